@@ -1,0 +1,66 @@
+"""`drone ...` and `python -m drone ...`: one sub-command per module in `drone.commands`.
+
+Each command module exposes `NAME`, `HELP`, `add_arguments(parser)` and `run(args) -> int`.
+A `DroneError` is printed as one line `drone: error: ...` and the exit status is 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import sys
+
+from drone.errors import DroneError
+
+# Sub-command name -> module in drone.commands. Imported lazily: `drone model info` must not pay
+# for rerun or matplotlib.
+COMMANDS = {
+    "model": "drone.commands.model",
+    "fly": "drone.commands.fly",
+    "log": "drone.commands.log",
+    "replay": "drone.commands.replay",
+    "plot": "drone.commands.plot",
+    "firmware": "drone.commands.firmware",
+    "bench": "drone.commands.bench",
+    "sweep": "drone.commands.sweep",
+}
+
+
+def _available() -> dict[str, str]:
+    out = {}
+    for name, mod in COMMANDS.items():
+        if importlib.util.find_spec(mod) is not None:
+            out[name] = mod
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from drone import __version__
+
+    parser = argparse.ArgumentParser(prog="drone", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"drone {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name, modname in _available().items():
+        mod = importlib.import_module(modname)
+        p = sub.add_parser(name, help=mod.HELP, description=mod.HELP)
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except DroneError as exc:
+        print(f"drone: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("drone: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

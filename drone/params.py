@@ -1,0 +1,103 @@
+"""Parameters declared once: name, unit, default, range, source and kind.
+
+A `ParamSet` is a list of declarations; `ParamSet.resolve(overrides)` checks names and ranges and
+returns a frozen `ParamValues` with attribute access. The model README's parameter table is
+generated from the same declarations (`ParamSet.markdown_table`), so the two cannot drift.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass
+from typing import Iterable, Mapping
+
+from drone.errors import ModelError
+
+KINDS = ("measured", "published", "assumed", "derived")
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    unit: str
+    default: float
+    min: float
+    max: float
+    kind: str  # one of KINDS
+    source: str  # where the number comes from
+    doc: str  # one sentence of meaning
+
+    def check(self, value: float, where: str) -> float:
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ModelError(f"{where}.{self.name}", f"not a number: {value!r}",
+                             f"give a value in {self.unit}") from None
+        if not math.isfinite(v) or v < self.min or v > self.max:
+            raise ModelError(f"{where}.{self.name}",
+                             f"{v!r} {self.unit} is outside [{self.min}, {self.max}]",
+                             f"choose a value in range; default {self.default}")
+        return v
+
+
+class ParamValues:
+    """Resolved, read-only parameter values: `values.mass_kg`, `values["mass_kg"]`."""
+
+    __slots__ = ("_d",)
+
+    def __init__(self, d: Mapping[str, float]):
+        object.__setattr__(self, "_d", dict(d))
+
+    def __getattr__(self, name: str) -> float:
+        try:
+            return self._d[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def __getitem__(self, name: str) -> float:
+        return self._d[name]
+
+    def __setattr__(self, name, value):
+        raise AttributeError("ParamValues are read-only; use ParamSet.resolve(overrides)")
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(self._d)
+
+    def __repr__(self) -> str:
+        return f"ParamValues({self._d!r})"
+
+
+class ParamSet:
+    def __init__(self, name: str, params: Iterable[Param]):
+        self.name = name
+        self.params: dict[str, Param] = {}
+        for p in params:
+            if p.kind not in KINDS:
+                raise ValueError(f"{name}.{p.name}: kind {p.kind!r} not in {KINDS}")
+            if p.name in self.params:
+                raise ValueError(f"{name}.{p.name}: declared twice")
+            if not (p.min <= p.default <= p.max):
+                raise ValueError(f"{name}.{p.name}: default outside its range")
+            self.params[p.name] = p
+
+    def resolve(self, overrides: Mapping[str, float] | None = None) -> ParamValues:
+        values = {k: p.default for k, p in self.params.items()}
+        for key, value in (overrides or {}).items():
+            if key not in self.params:
+                close = difflib.get_close_matches(key, self.params, n=1)
+                hint = f"did you mean {close[0]!r}?" if close else "see the model README's table"
+                raise ModelError(f"{self.name}.{key}", "unknown parameter name", hint)
+            values[key] = self.params[key].check(value, self.name)
+        return ParamValues(values)
+
+    def defaults(self) -> ParamValues:
+        return self.resolve(None)
+
+    def markdown_table(self) -> str:
+        rows = ["| name | unit | default | min | max | kind | source | meaning |",
+                "|---|---|---|---|---|---|---|---|"]
+        for p in self.params.values():
+            rows.append(f"| `{p.name}` | {p.unit} | {p.default:g} | {p.min:g} | {p.max:g} | "
+                        f"{p.kind} | {p.source} | {p.doc} |")
+        return "\n".join(rows)

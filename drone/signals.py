@@ -1,0 +1,144 @@
+"""Signals that cross module boundaries, in firmware axes (see `drone.frames`) and SI units.
+
+Plain slotted dataclasses of floats: cheap to build at 200 Hz and easy to log. Dependencies
+point one way: plant -> Truth -> sensors -> SensorReadings -> flight software -> MotorCommands.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+
+@dataclass(slots=True)
+class Truth:
+    """Ground truth from the simulator (the flight software never sees it)."""
+
+    t_s: float = 0.0
+    x_m: float = 0.0  # position of the CoG, world x forward
+    y_m: float = 0.0  # world y right
+    alt_m: float = 0.0  # CoG height above the floor (up positive)
+    vx_m_s: float = 0.0  # world velocity, x forward
+    vy_m_s: float = 0.0  # y right
+    vz_m_s: float = 0.0  # z down (NED-like: climbing is negative)
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.0
+    yaw_rad: float = 0.0
+    qw: float = 1.0  # MuJoCo world quaternion of the body (z-up world, FLU body), for replay
+    qx: float = 0.0
+    qy: float = 0.0
+    qz: float = 0.0
+    p_rad_s: float = 0.0  # body rates, FRD
+    q_rad_s: float = 0.0
+    r_rad_s: float = 0.0
+    fx_m_s2: float = 0.0  # specific force at the IMU site, FRD (an ideal accelerometer)
+    fy_m_s2: float = 0.0
+    fz_m_s2: float = 0.0
+    sonar_range_m: float = 0.0  # true slant range along body +z (down) to the floor; inf if none
+    battery_v: float = 0.0  # terminal voltage
+    battery_soc: float = 1.0  # state of charge, 0..1
+    rotor_speed_rad_s: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # signed by spin
+    tilt_rad: float = 0.0  # angle between body up and world up
+
+
+@dataclass(slots=True)
+class SensorReadings:
+    """What the firmware reports at 200 Hz (one sample of delay), body axes FRD."""
+
+    acc_x: float = 0.0  # m/s^2 (level at rest: acc_z ~ -g)
+    acc_y: float = 0.0
+    acc_z: float = 0.0
+    gyro_x: float = 0.0  # rad/s
+    gyro_y: float = 0.0
+    gyro_z: float = 0.0
+    sonar_m: float = 0.0  # downward ultrasonic range, m
+    pressure_pa: float = 0.0  # static pressure, Pa
+    battery_v: float = 0.0  # V
+    battery_pct: float = 0.0  # 0..100
+
+
+@dataclass(slots=True)
+class Estimate:
+    """The estimator's output: attitude, rates, altitude above the takeoff surface."""
+
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.0
+    yaw_rad: float = 0.0
+    p_rad_s: float = 0.0  # bias-corrected body rates, FRD
+    q_rad_s: float = 0.0
+    r_rad_s: float = 0.0
+    alt_m: float = 0.0  # up positive
+    vz_up_m_s: float = 0.0  # vertical speed, up positive
+    calibrated: bool = False
+
+
+@dataclass(slots=True)
+class Setpoint:
+    """What the mission asks for at one instant."""
+
+    alt_m: float = 0.0
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.0
+    yaw_rad: float = 0.0
+    armed: bool = False  # motors may spin
+    phase: str = "idle"  # mission phase: calibrate, takeoff, hover, step, land, idle
+
+
+@dataclass(slots=True)
+class ControlOutput:
+    """Controller output: collective thrust and body torques (FRD)."""
+
+    thrust_n: float = 0.0
+    tau_x_nm: float = 0.0  # roll torque
+    tau_y_nm: float = 0.0  # pitch torque
+    tau_z_nm: float = 0.0  # yaw torque
+
+
+@dataclass(slots=True)
+class MotorCommands:
+    """Four firmware motor commands, 0..500 units (clamped to [10, 500] when armed)."""
+
+    m1: int = 0  # front left
+    m2: int = 0  # front right
+    m3: int = 0  # rear right
+    m4: int = 0  # rear left
+
+    def as_tuple(self) -> tuple[int, int, int, int]:
+        return self.m1, self.m2, self.m3, self.m4
+
+
+class ExitStatus(enum.Enum):
+    """Why a flight ended. `value` is the stable name used in JSON and logs."""
+
+    COMPLETED = "completed"
+    NOT_LEVEL_AT_TAKEOFF = "not_level_at_takeoff"
+    NO_PRESSURE = "no_pressure"
+    BATTERY_LOW_AT_TAKEOFF = "battery_low_at_takeoff"
+    BATTERY_LOW_LANDED = "battery_low_landed"
+    ACCEL_LIMIT = "accel_limit"
+    POSITION_LIMIT = "position_limit"
+    UPSIDE_DOWN = "upside_down"
+    TILT_LIMIT = "tilt_limit"
+    SIM_DIVERGED = "sim_diverged"
+
+    @property
+    def reason(self) -> str:
+        return _REASONS[self]
+
+    @property
+    def ok(self) -> bool:
+        return self is ExitStatus.COMPLETED
+
+
+_REASONS = {
+    ExitStatus.COMPLETED: "mission completed",
+    ExitStatus.NOT_LEVEL_AT_TAKEOFF: "takeoff surface not level (|g + mean acc_z| > 0.7 m/s^2)",
+    ExitStatus.NO_PRESSURE: "pressure sensor never read non-zero",
+    ExitStatus.BATTERY_LOW_AT_TAKEOFF: "battery below 50 % at takeoff",
+    ExitStatus.BATTERY_LOW_LANDED: "battery below 30 % in flight: landed",
+    ExitStatus.ACCEL_LIMIT: "|acc_x| or |acc_y| over the limit after takeoff",
+    ExitStatus.POSITION_LIMIT: "|x| or |y| over 10 m",
+    ExitStatus.UPSIDE_DOWN: "tumble: upside down",
+    ExitStatus.TILT_LIMIT: "tumble: tilted past 60 degrees for 0.3 s",
+    ExitStatus.SIM_DIVERGED: "simulator diverged (non-finite state or MuJoCo warning)",
+}
