@@ -127,3 +127,22 @@ class ThrustTable:
             return self.thrust_n[0] * (hz / self.rotor_hz[0]) ** 2
         v = self._interp(self.rotor_hz, self.thrust_n, hz)
         return v if v > 0.0 else 0.0
+
+    # --- inverses used by the motor model and hover_command (added for the plant) ------------
+    def rotor_speed_for_thrust(self, thrust_n: float) -> float:
+        """Rotor speed (rad/s) that gives `thrust_n`: the inverse of thrust_for_rotor_speed."""
+        if thrust_n <= 0.0:
+            return 0.0
+        if thrust_n < self.thrust_n[0]:
+            return 2.0 * math.pi * self.rotor_hz[0] * math.sqrt(thrust_n / self.thrust_n[0])
+        return 2.0 * math.pi * self._interp(self.thrust_n, self.rotor_hz, thrust_n)
+
+    def command_for_rotor_speed(self, omega_rad_s: float) -> float:
+        """The command (units, unclamped) whose steady speed at the table's voltage is omega:
+        the inverse of rotor_speed."""
+        hz = abs(omega_rad_s) / (2.0 * math.pi)
+        if hz <= 0.0:
+            return 0.0
+        if hz < self.rotor_hz[0]:
+            return self.command[0] * hz / self.rotor_hz[0]
+        return self._interp(self.rotor_hz, self.command, hz)

@@ -1,0 +1,111 @@
+"""`drone fly`: fly one mission headless, write the MCAP log, print a summary."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+NAME = "fly"
+HELP = "fly one mission headless in the simulator and write its MCAP log"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--controller", default="pid", help="open_loop | p | pid (default pid)")
+    p.add_argument("--mission", default="hover", help="hover | step | FILE.csv (default hover)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="flight duration in s (default: the mission's)")
+    p.add_argument("--power-gain", type=float, default=1.0, metavar="G",
+                   help="scale of all motor commands, in (0, 1] (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--controller-impl", default="float",
+                   help="float | fixed | sil | pil (default float)")
+    p.add_argument("--no-noise", action="store_true", help="ideal sensors (no noise or bias)")
+    p.add_argument("--battery", type=float, default=100.0, metavar="PCT",
+                   help="battery charge at start, percent (default 100)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--log", default=None, metavar="PATH",
+                   help="MCAP log path (default logs/<controller>_<mission>_<time>.mcap)")
+    g.add_argument("--no-log", action="store_true", help="do not write a log")
+    p.add_argument("--replay", action="store_true",
+                   help="also write a Rerun replay (.rrd) next to the log")
+    p.add_argument("--json", action="store_true",
+                   help="print the summary as one JSON object on the last line")
+
+
+def _default_log(controller: str, mission: str) -> str:
+    stem = Path(mission).stem if mission.endswith(".csv") else mission
+    return f"logs/{controller}_{stem}_{time.strftime('%Y%m%d-%H%M%S')}.mcap"
+
+
+def run(args) -> int:
+    from drone.errors import ConfigError
+    from drone.flight import FlightConfig, fly
+
+    if not (0.0 <= args.battery <= 100.0) or math.isnan(args.battery):
+        raise ConfigError("--battery", f"{args.battery} % is outside [0, 100]", "give a percentage")
+    log_path = None if args.no_log else (args.log or _default_log(args.controller, args.mission))
+    cfg = FlightConfig(controller=args.controller, mission=args.mission,
+                       duration_s=args.duration, power_gain=args.power_gain, seed=args.seed,
+                       log_path=log_path, sensor_noise=not args.no_noise,
+                       battery_soc=args.battery / 100.0, controller_impl=args.controller_impl)
+    progress = None if args.json or not sys.stderr.isatty() else _progress_bar()
+    result = fly(cfg, progress=progress)
+    s = result.summary
+    if args.replay and s.get("log_path"):
+        from drone.replay import replay
+
+        rrd = str(Path(s["log_path"]).with_suffix(".rrd"))
+        replay(s["log_path"], rrd=rrd)
+        s["replay_path"] = rrd
+    _print_summary(s, result.events)
+    if args.json:
+        print(json.dumps(s, default=_json_default))
+    # A flight the supervisor stopped is still a finished simulation: exit 0 (errors exit 2).
+    return 0
+
+
+def _json_default(o):
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    return str(o)
+
+
+def _progress_bar():
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    prog = Progress(TextColumn("flying"), BarColumn(), TextColumn("{task.fields[t]:6.1f} s sim"),
+                    TimeElapsedColumn(), transient=True)
+    state = {}
+
+    def update(t_s: float, total_s: float) -> None:
+        if "task" not in state:
+            prog.start()
+            state["task"] = prog.add_task("fly", total=total_s, t=0.0)
+        prog.update(state["task"], completed=t_s, t=t_s)
+        if t_s >= total_s:
+            prog.stop()
+
+    update.stop = prog.stop
+    return update
+
+
+def _print_summary(s: dict, events: list) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="flight summary", show_header=False)
+    for key, value in s.items():
+        if isinstance(value, float):
+            value = f"{value:.4g}"
+        table.add_row(key, str(value))
+    console = Console(stderr=False)
+    console.print(table)
+    for t, text in events[:20]:
+        console.print(f"  {t:7.3f} s  {text}")
+    if s.get("log_path"):
+        console.print(f"log:    {s['log_path']}  (open in Foxglove, or `drone log info`)")
+    if s.get("replay_path"):
+        console.print(f"replay: {s['replay_path']}  (open with `.venv/bin/rerun {s['replay_path']}`)")

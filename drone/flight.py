@@ -1,0 +1,233 @@
+"""The flight loop: MuJoCo physics at 1 kHz, the flight software at 200 Hz, logging, a summary.
+
+    plant (MuJoCo + motors + battery)  --Truth-->  sensors  --SensorReadings (1 sample late)-->
+    flight software (estimator, controller, mixer, supervisor)  --MotorCommands-->  plant
+
+`fly()` is the one call behind `drone fly`; it returns a `FlightResult` with the summary (the
+`--json` object) and the recorded arrays. Deterministic for a given seed.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from drone import __version__
+from drone.errors import ConfigError
+from drone.frames import vec_from_frd
+from drone.metrics import rms, stepinfo
+from drone.signals import ExitStatus
+
+MODEL_DIR = Path(__file__).resolve().parent.parent / "models" / "rolling_spider"
+CONTROLLER_IMPLS = ("float", "fixed", "sil", "pil")
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    controller: str = "pid"  # open_loop | p | pid
+    mission: str = "hover"  # hover | step | path to a setpoint CSV
+    duration_s: float | None = None  # None: the mission's own duration
+    power_gain: float = 1.0  # scales all motor commands, (0, 1]
+    seed: int = 0
+    physics_dt_s: float = 0.001  # MuJoCo timestep
+    control_dt_s: float = 0.005  # flight-software period (200 Hz)
+    log_path: str | None = None  # MCAP path; None: record in memory only
+    sensor_noise: bool = True  # IMU/pressure noise and biases on
+    ground_effect: bool = True
+    drag: bool = True
+    wheels: bool = False
+    battery_soc: float = 1.0  # state of charge at start, 0..1
+    motor_spread: float = 0.02  # std of per-flight motor thrust mismatch (assumed; see README)
+    controller_impl: str = "float"  # float | fixed | sil | pil
+    model_dir: str = str(MODEL_DIR)
+    model_params: dict = field(default_factory=dict)  # overrides of the model's parameters
+    plant_options: dict = field(default_factory=dict)  # extra keyword arguments for Plant
+    sensor_options: dict = field(default_factory=dict)  # extra keyword arguments for Sensors
+
+    def validate(self) -> None:
+        if not (0.0 < self.power_gain <= 1.0):
+            raise ConfigError("--power-gain", f"{self.power_gain} is outside (0, 1]",
+                              "give a gain such as 0.8")
+        if self.duration_s is not None and not (self.duration_s >= 0.0):
+            raise ConfigError("--duration", f"{self.duration_s} s is negative",
+                              "give a duration in seconds >= 0")
+        if self.controller_impl not in CONTROLLER_IMPLS:
+            raise ConfigError("--controller-impl", f"unknown implementation {self.controller_impl!r}",
+                              f"choose one of {', '.join(CONTROLLER_IMPLS)}")
+        ratio = self.control_dt_s / self.physics_dt_s
+        if self.physics_dt_s <= 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(f"control period {self.control_dt_s} s must be a whole multiple of "
+                             f"the physics step {self.physics_dt_s} s")
+
+
+@dataclass
+class FlightResult:
+    summary: dict
+    arrays: dict  # topic -> {"t_s": array, field: array, ...}
+    events: list  # (t_s, text)
+
+    @property
+    def exit_status(self) -> ExitStatus:
+        return ExitStatus(self.summary["exit_status"])
+
+
+def git_revision() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, cwd=Path(__file__).parent, timeout=5)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float], None] | None = None,
+        **kwargs) -> FlightResult:
+    """Fly one flight. `fly(controller="p", duration_s=10)` or `fly(FlightConfig(...))`."""
+    cfg = replace(config or FlightConfig(), **kwargs) if kwargs else (config or FlightConfig())
+    cfg.validate()
+    from drone.flight_setup import build_flight  # imports mujoco; kept out of `import drone`
+
+    rig = build_flight(cfg)
+    plant, sensors, fsw, mission, rec = rig.plant, rig.sensors, rig.fsw, rig.mission, rig.recorder
+    dt = cfg.control_dt_s
+    n_sub = int(round(dt / cfg.physics_dt_s))
+    duration = mission.duration_s if cfg.duration_s is None else cfg.duration_s
+    n_steps = int(round(duration / dt))
+    write = rec.write
+    internals_topic = "/control/internals"
+
+    status = ExitStatus.COMPLETED
+    events: list[tuple[float, str]] = []
+    wall0 = time.perf_counter()
+    truth = plant.truth()
+    t = 0.0
+    k = 0
+    next_progress = 0
+    phase = None
+    phases: list[tuple[float, str]] = []  # (start time, phase name)
+    try:
+        for k in range(n_steps):
+            t = k * dt
+            readings = sensors.step(truth)
+            sp = mission.setpoint(t)
+            if sp.phase != phase:
+                phase = sp.phase
+                phases.append((t, phase))
+            cmds = fsw.step(readings, sp, truth.x_m, truth.y_m)
+            c = cmds.as_tuple()
+            armed = fsw.armed
+            plant.set_commands(c, armed, dt)
+            plant.advance(n_sub)
+            # --- log what this cycle saw and did (time = the cycle's start) ---------------
+            write("/sensors/imu", t, (readings.acc_x, readings.acc_y, readings.acc_z,
+                                      readings.gyro_x, readings.gyro_y, readings.gyro_z))
+            write("/sensors/sonar", t, (readings.sonar_m,))
+            write("/sensors/pressure", t, (readings.pressure_pa,))
+            write("/sensors/battery", t, (readings.battery_v, readings.battery_pct))
+            e = fsw.estimate
+            write("/estimate", t, (e.roll_rad, e.pitch_rad, e.yaw_rad, e.p_rad_s, e.q_rad_s,
+                                   e.r_rad_s, e.alt_m, e.vz_up_m_s))
+            sp_eff = fsw.setpoint
+            write("/setpoint", t, (sp_eff.alt_m, sp_eff.roll_rad, sp_eff.pitch_rad,
+                                   sp_eff.yaw_rad, 1.0 if sp_eff.armed else 0.0))
+            u = fsw.control
+            write("/control", t, (u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm))
+            write(internals_topic, t, fsw.internals())
+            w = truth.rotor_speed_rad_s
+            write("/motors", t, (c[0], c[1], c[2], c[3], w[0], w[1], w[2], w[3]))
+            _write_truth(write, t, truth)
+            rig.after_step(t)
+            # --- next state, health, supervisor --------------------------------------------
+            truth = plant.truth()
+            why = plant.health()
+            if why is not None:
+                status = ExitStatus.SIM_DIVERGED
+                events.append((t + dt, f"simulator diverged: {why}"))
+                break
+            if fsw.status is not None:
+                status = fsw.status
+                break
+            if progress is not None and k >= next_progress:
+                progress(t, duration)
+                next_progress = k + 200
+        else:
+            k = n_steps
+    finally:
+        sim_time = k * dt if status is ExitStatus.COMPLETED else t + dt
+        for ev_t, text in fsw.events:
+            events.append((ev_t, text))
+        events.sort(key=lambda ev: ev[0])
+        for ev_t, text in events:
+            rec.event(ev_t, "warning" if status is not ExitStatus.COMPLETED else "info", text)
+        wall = time.perf_counter() - wall0
+        if progress is not None:
+            progress(duration, duration)
+        log_path = rec.close()
+    arrays = rec.arrays()
+    summary = _summary(cfg, rig, status, sim_time, wall, arrays, phases, log_path)
+    return FlightResult(summary=summary, arrays=arrays, events=events)
+
+
+def _write_truth(write, t: float, s) -> None:
+    x, y, z = vec_from_frd(s.x_m, s.y_m, -s.alt_m)  # MuJoCo world (z up) for Foxglove/Rerun
+    write("/truth/pose", t, (x, y, z, s.qw, s.qx, s.qy, s.qz))
+    write("/truth/twist", t, (s.x_m, s.y_m, s.alt_m, s.vx_m_s, s.vy_m_s, s.vz_m_s, s.roll_rad,
+                              s.pitch_rad, s.yaw_rad, s.p_rad_s, s.q_rad_s, s.r_rad_s))
+
+
+HOVER_SETTLE_S = 3.0  # hover-phase figures start this long after the hover phase begins
+
+
+def phase_windows(phases: list[tuple[float, str]], end_s: float, name: str):
+    """[(start, end)] of every stretch of the named mission phase."""
+    out = []
+    for i, (t0, ph) in enumerate(phases):
+        if ph == name:
+            out.append((t0, phases[i + 1][0] if i + 1 < len(phases) else end_s))
+    return out
+
+
+def _summary(cfg, rig, status, sim_time, wall, arrays, phases, log_path) -> dict:
+    tw = arrays["/truth/twist"]
+    t = tw["t_s"]
+    alt_gain = tw["alt_m"] - rig.alt0_m  # height gained above the takeoff surface
+    roll, pitch = tw["roll_rad"], tw["pitch_rad"]
+    tilt = np.arccos(np.clip(np.cos(roll) * np.cos(pitch), -1.0, 1.0))
+    sp = arrays["/setpoint"]
+    mot = arrays["/motors"]
+    cmd_mean = (mot["cmd1"] + mot["cmd2"] + mot["cmd3"] + mot["cmd4"]) / 4.0
+    sel = np.zeros(len(t), dtype=bool)
+    for t0, t1 in phase_windows(phases, sim_time, "hover"):
+        sel |= (t >= t0 + HOVER_SETTLE_S) & (t < t1)
+    nan = math.nan
+    summary = {
+        "exit_status": status.value,
+        "exit_reason": status.reason,
+        "controller": cfg.controller,
+        "controller_impl": cfg.controller_impl,
+        "mission": cfg.mission,
+        "seed": cfg.seed,
+        "sim_time_s": round(sim_time, 6),
+        "wall_time_s": wall,
+        "real_time_factor": sim_time / wall if wall > 0 else nan,
+        "hover_command_mean": float(np.mean(cmd_mean[sel])) if sel.any() else nan,
+        "altitude_rms_error_m": rms(alt_gain[sel] - sp["alt_m"][sel]) if sel.any() else nan,
+        "roll_std_rad": float(np.std(roll[sel])) if sel.any() else nan,
+        "pitch_std_rad": float(np.std(pitch[sel])) if sel.any() else nan,
+        "max_tilt_rad": float(np.max(tilt)) if len(tilt) else nan,
+        "max_tilt_hover_rad": float(np.max(tilt[sel])) if sel.any() else nan,
+        "max_altitude_m": float(np.max(alt_gain)) if len(t) else nan,
+        "hover_window_s": float(np.count_nonzero(sel) * cfg.control_dt_s),
+        "log_path": str(log_path) if log_path else None,
+    }
+    for name, (t_step, y0, y1) in getattr(rig.mission, "steps", {}).items():
+        if name == "alt_m" and t_step < sim_time:
+            info = stepinfo(t, alt_gain, t_step, y0, y1)
+            summary.update({f"step_{k}": v for k, v in info.items()})
+    return summary

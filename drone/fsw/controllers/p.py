@@ -1,0 +1,55 @@
+"""`p`: proportional negative feedback on attitude and altitude — the thesis's second experiment.
+
+    tau_x = kp_roll (roll_sp - roll)        tau_y = kp_pitch (pitch_sp - pitch)
+    tau_z = kp_yaw wrap(yaw_sp - yaw)       thrust = weight + kp_alt (alt_sp - alt)
+
+Gains are what a student would pick: attitude gains that give a ~12 rad/s natural frequency
+(kp = I w^2) and an altitude gain of half the weight per metre. With no damping term, the motor
+lag (~0.03 s) and one sample of delay add phase lag to an undamped double integrator, so the
+oscillations grow: this controller does not hold a stable hover, as in the thesis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from drone.fsw import ops
+from drone.fsw.controllers.base import Controller, Vehicle
+from drone.signals import ControlOutput, Estimate, Setpoint
+
+
+@dataclass(frozen=True)
+class PConfig:
+    kp_roll_nm_rad: float = 0.01  # N m per rad (I_xx * (12 rad/s)^2)
+    kp_pitch_nm_rad: float = 0.013  # N m per rad (I_yy * (12 rad/s)^2)
+    kp_yaw_nm_rad: float = 0.003  # N m per rad
+    kp_alt_n_m: float = 0.33  # N per m (half the weight per metre)
+    torque_limit_nm: float = 0.012  # |tau_x|, |tau_y| limit, N m
+    yaw_torque_limit_nm: float = 0.001  # |tau_z| limit, N m
+    thrust_min_n: float = 0.0  # N
+    thrust_max_n: float = 1.2  # N
+
+
+class PController(Controller):
+    NAME = "p"
+    STATE_FIELDS = ()
+    INTERNAL_FIELDS = ("p_roll", "p_pitch", "p_yaw", "p_alt")
+
+    def __init__(self, config: PConfig = PConfig(), vehicle: Vehicle = Vehicle()) -> None:
+        self.cfg, self.vehicle = config, vehicle
+        self.weight_n = vehicle.weight_n
+        self.reset()
+
+    def step(self, est: Estimate, sp: Setpoint) -> ControlOutput:
+        c = self.cfg
+        self.p_roll = c.kp_roll_nm_rad * (sp.roll_rad - est.roll_rad)
+        self.p_pitch = c.kp_pitch_nm_rad * (sp.pitch_rad - est.pitch_rad)
+        self.p_yaw = c.kp_yaw_nm_rad * ops.wrap_pi(sp.yaw_rad - est.yaw_rad)
+        self.p_alt = c.kp_alt_n_m * (sp.alt_m - est.alt_m)
+        lim, ylim = c.torque_limit_nm, c.yaw_torque_limit_nm
+        return ControlOutput(
+            thrust_n=ops.clamp(self.weight_n + self.p_alt, c.thrust_min_n, c.thrust_max_n),
+            tau_x_nm=ops.clamp(self.p_roll, -lim, lim),
+            tau_y_nm=ops.clamp(self.p_pitch, -lim, lim),
+            tau_z_nm=ops.clamp(self.p_yaw, -ylim, ylim),
+        )

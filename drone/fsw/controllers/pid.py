@@ -1,0 +1,140 @@
+"""`pid`: discrete cascaded PID — the thesis's third experiment, the one that hovers.
+
+Attitude (roll, pitch): PID on the angle error with the derivative on the measured body rate
+(no derivative kick on setpoint steps). Yaw: PD, derivative on the measured rate. Altitude: PID
+on the altitude error, derivative on the estimated vertical speed, plus gravity feed-forward
+(weight x 1/(cos roll cos pitch), as a bounded series), so the integrator only trims.
+Anti-windup: integrators run only when armed and airborne (estimated altitude above
+`integrate_above_m`), only while the error is within `i_band` of the setpoint (integral
+separation: no integral build-up during large steps), not while the output is saturated in the
+error's direction (conditional integration), and are clamped to their limits. Outputs are
+clamped too. Integration is forward Euler: i += ki * e * dt.
+
+Gains (SI) come from `PidConfig.design`: each loop is the plant J s^2 (J = inertia, or mass for
+altitude) under PD, placed at natural frequency w and damping zeta (kp = J w^2,
+kd = 2 zeta w J), with the integral zero at a fraction of w (ki = kp w r). w is kept well below
+what the motor lag (tau ~0.03 s, pole at 33 rad/s) and the 5 ms sample + 5 ms delay allow:
+w = 15 rad/s, zeta 0.8, r = 1/8 for roll/pitch costs ~24 deg of phase for the motor lag and
+~9 deg for the delays (kp_roll = 0.0154 N m/rad, kd_roll = 0.00165 N m s/rad); yaw w = 6 rad/s,
+zeta 0.9, PD (its drag-torque authority is small); altitude w = 4 rad/s, zeta 0.9, r = 1/4
+(kp = 1.09 N/m, ki = 1.09 N/(m s), kd = 0.49 N s/m), with the integrator frozen while the
+vertical speed exceeds 0.15 m/s so that steps and the takeoff ramp do not wind it up. On the
+MuJoCo plant the 1.1 -> 1.6 m step then rises in ~0.75 s with ~1.5 % overshoot and settles
+(2 %) in ~1.3 s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from drone.fsw import ops
+from drone.fsw.controllers.base import Controller, Vehicle, tilt_compensation
+from drone.signals import ControlOutput, Estimate, Setpoint
+
+
+@dataclass(frozen=True)
+class PidConfig:
+    kp_roll_nm_rad: float  # N m per rad
+    ki_roll_nm_rad_s: float  # N m per (rad s)
+    kd_roll_nm_s_rad: float  # N m per rad/s (on the measured rate)
+    kp_pitch_nm_rad: float
+    ki_pitch_nm_rad_s: float
+    kd_pitch_nm_s_rad: float
+    kp_yaw_nm_rad: float
+    kd_yaw_nm_s_rad: float
+    kp_alt_n_m: float  # N per m
+    ki_alt_n_m_s: float  # N per (m s)
+    kd_alt_n_s_m: float  # N per m/s (on the estimated vertical speed)
+    i_limit_att_nm: float = 0.002  # |roll/pitch integral| limit, N m
+    i_limit_alt_n: float = 0.15  # |altitude integral| limit, N
+    i_band_att_rad: float = 0.2  # integrate attitude only within this error, rad
+    i_band_alt_m: float = 0.15  # integrate altitude only within this error, m
+    i_band_vz_m_s: float = 0.15  # ... and while the estimated |vertical speed| is below this, m/s
+    torque_limit_nm: float = 0.012  # |tau_x|, |tau_y| limit, N m
+    yaw_torque_limit_nm: float = 0.001  # |tau_z| limit, N m
+    thrust_min_n: float = 0.05  # N
+    thrust_max_n: float = 1.2  # N
+    integrate_above_m: float = 0.2  # integrators frozen below this estimated altitude, m
+    weight_n: float = 0.068 * 9.80665  # gravity feed-forward, N
+
+    @classmethod
+    def design(cls, v: Vehicle = Vehicle(), w_att: float = 15.0, zeta_att: float = 0.8,
+               w_yaw: float = 6.0, zeta_yaw: float = 0.9, w_alt: float = 4.0,
+               zeta_alt: float = 0.9, ki_ratio_att: float = 1 / 8, ki_ratio_alt: float = 1 / 4,
+               **kw) -> "PidConfig":
+        """Gains by pole placement (see the module docstring); w in rad/s, the integral zero at
+        `ki_ratio` x w; `kw` overrides fields."""
+        def pid(j, w, z, ratio=0.0):
+            kp = j * w * w
+            return kp, kp * w * ratio, 2.0 * z * w * j
+
+        r = pid(v.ixx_kgm2, w_att, zeta_att, ki_ratio_att)
+        p = pid(v.iyy_kgm2, w_att, zeta_att, ki_ratio_att)
+        a = pid(v.mass_kg, w_alt, zeta_alt, ki_ratio_alt)
+        y = pid(v.izz_kgm2, w_yaw, zeta_yaw)
+        base = cls(r[0], r[1], r[2], p[0], p[1], p[2], y[0], y[2], a[0], a[1], a[2],
+                   weight_n=v.weight_n)
+        return replace(base, **kw)
+
+
+def _integrate(i, ki_e_dt, limit, active, e, band, u_unsat, u_lo, u_hi):
+    """One anti-windup integrator step (conditional integration + clamping)."""
+    pushing_out = ops.logical_or(ops.logical_and(u_unsat >= u_hi, e > 0.0),
+                                 ops.logical_and(u_unsat <= u_lo, e < 0.0))
+    ok = ops.logical_and(ops.logical_and(active, ops.absolute(e) < band),
+                         ops.logical_not(pushing_out))
+    return ops.clamp(ops.select(ok, i + ki_e_dt, i), -limit, limit)
+
+
+class PidController(Controller):
+    NAME = "pid"
+    STATE_FIELDS = ("i_roll", "i_pitch", "i_alt")
+    INTERNAL_FIELDS = ("p_roll", "i_roll", "d_roll", "p_pitch", "i_pitch", "d_pitch",
+                       "p_yaw", "d_yaw", "p_alt", "i_alt", "d_alt", "ff_alt")
+
+    def __init__(self, config: PidConfig | None = None, vehicle: Vehicle = Vehicle()) -> None:
+        self.cfg = config if config is not None else PidConfig.design(vehicle)
+        self.dt = vehicle.dt_s
+        self.reset()
+
+    def step(self, est: Estimate, sp: Setpoint) -> ControlOutput:
+        c, dt = self.cfg, self.dt
+        active = ops.logical_and(sp.armed, est.alt_m > c.integrate_above_m)
+        lim = c.torque_limit_nm
+        # roll
+        e = ops.wrap_pi(sp.roll_rad - est.roll_rad)
+        self.p_roll = c.kp_roll_nm_rad * e
+        self.d_roll = -c.kd_roll_nm_s_rad * est.p_rad_s
+        u = self.p_roll + self.i_roll + self.d_roll
+        self.i_roll = ops.select(sp.armed, _integrate(
+            self.i_roll, c.ki_roll_nm_rad_s * dt * e, c.i_limit_att_nm, active, e,
+            c.i_band_att_rad, u, -lim, lim), 0.0)
+        tau_x = ops.clamp(self.p_roll + self.i_roll + self.d_roll, -lim, lim)
+        # pitch
+        e = sp.pitch_rad - est.pitch_rad
+        self.p_pitch = c.kp_pitch_nm_rad * e
+        self.d_pitch = -c.kd_pitch_nm_s_rad * est.q_rad_s
+        u = self.p_pitch + self.i_pitch + self.d_pitch
+        self.i_pitch = ops.select(sp.armed, _integrate(
+            self.i_pitch, c.ki_pitch_nm_rad_s * dt * e, c.i_limit_att_nm, active, e,
+            c.i_band_att_rad, u, -lim, lim), 0.0)
+        tau_y = ops.clamp(self.p_pitch + self.i_pitch + self.d_pitch, -lim, lim)
+        # yaw (PD)
+        self.p_yaw = c.kp_yaw_nm_rad * ops.wrap_pi(sp.yaw_rad - est.yaw_rad)
+        self.d_yaw = -c.kd_yaw_nm_s_rad * est.r_rad_s
+        ylim = c.yaw_torque_limit_nm
+        tau_z = ops.clamp(self.p_yaw + self.d_yaw, -ylim, ylim)
+        # altitude
+        e = sp.alt_m - est.alt_m
+        comp = tilt_compensation(est.roll_rad, est.pitch_rad)
+        self.ff_alt = c.weight_n * comp
+        self.p_alt = c.kp_alt_n_m * e * comp
+        self.d_alt = -c.kd_alt_n_s_m * est.vz_up_m_s * comp
+        u = self.ff_alt + self.p_alt + self.i_alt + self.d_alt
+        steady = ops.logical_and(active, ops.absolute(est.vz_up_m_s) < c.i_band_vz_m_s)
+        self.i_alt = ops.select(sp.armed, _integrate(
+            self.i_alt, c.ki_alt_n_m_s * dt * e, c.i_limit_alt_n, steady, e, c.i_band_alt_m,
+            u, c.thrust_min_n, c.thrust_max_n), 0.0)
+        thrust = ops.clamp(self.ff_alt + self.p_alt + self.i_alt + self.d_alt,
+                           c.thrust_min_n, c.thrust_max_n)
+        return ControlOutput(thrust, tau_x, tau_y, tau_z)

@@ -1,0 +1,159 @@
+"""State estimator: sees only `SensorReadings`, outputs `Estimate` (traceable style, see ops.py).
+
+1. Calibration at rest, the first `cal_cycles` (400 = 2 s) cycles: sums of gyro, accelerometer and
+   pressure. Gyro bias = mean gyro; accelerometer bias = mean acc - (0, 0, -g) (the drone sits
+   level, which the supervisor checks); reference pressure = mean pressure. Until it ends the
+   estimate holds the drone level at `alt_on_ground_m` and `calibrated` is False.
+2. Attitude: complementary filter. Gyro rates are integrated through first-order Euler-angle
+   kinematics and blended with the accelerometer's gravity angles (roll = atan2(-ay, -az),
+   pitch = atan2(ax, sqrt(ay^2 + az^2))) with time constant `att_tau_s`; yaw integrates the gyro.
+3. Altitude: 2-state Kalman filter (altitude up, vertical speed up), predicted with the calibrated
+   vertical acceleration, corrected by pressure altitude and by sonar altitude
+   (range * cos(tilt) + `sonar_offset_m`). Sonar is used only when its reading is >= `sonar_min_m`,
+   the tilt is small and the innovation passes a gate (`sonar_gate_m`); after `sonar_reacquire`
+   consecutive gated readings it is trusted again (so a drifted estimate can re-lock). The gains
+   are the steady-state gains of the two measurement sets (pressure + sonar, pressure alone),
+   computed once at construction from the noise figures: no covariance runs in the loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solve_discrete_are
+
+from drone.fsw import ops
+from drone.fsw.approx import cos_approx, sin_approx
+from drone.signals import Estimate, SensorReadings
+
+G = 9.80665  # m/s^2
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    dt_s: float = 0.005  # flight-software period, s
+    cal_cycles: int = 400  # calibration length, cycles (2 s at 200 Hz)
+    # Complementary-filter time constant, s (accelerometer weight dt/tau). Long on purpose: in
+    # flight a quadrotor's accelerometer mostly sees its own thrust axis, not gravity, so it pulls
+    # the estimate towards "level" while the drone is tilted; 5 s keeps that error small over a
+    # manoeuvre while still removing the residual gyro bias (< 0.002 rad after calibration).
+    att_tau_s: float = 5.0
+    pressure_gradient_pa_m: float = 12.01725  # Pa per m of altitude (g * 1.225 kg/m^3)
+    alt_on_ground_m: float = 0.0  # CoG altitude when sitting on the floor, m (from the model)
+    sonar_offset_m: float = 0.0  # CoG altitude minus sonar range when level, m (from the model)
+    # Sonar readings below this are not used, m. The README says readings below 0.44 m are not
+    # trusted; the junk it reads on the ground (~0.438 m) spreads up to 0.4407 m in the
+    # recording, so 0.44 would let junk through: 0.45 keeps a margin over that spread.
+    sonar_min_m: float = 0.45
+    sonar_max_m: float = 4.0  # above this it is not used, m
+    sonar_max_tilt_rad: float = 0.26  # sonar not used beyond this |roll| or |pitch|, rad
+    sonar_gate_m: float = 0.3  # innovation gate on sonar altitude, m
+    sonar_reacquire: int = 40  # consecutive gated sonar readings after which sonar is trusted, cycles
+    acc_sigma_m_s2: float = 0.5  # process noise: vertical-acceleration error std, m/s^2
+    sonar_sigma_m: float = 0.01  # sonar altitude noise std used in the gains, m
+    pressure_sigma_pa: float = 5.7  # pressure noise std used in the gains, Pa
+
+
+def steady_state_gains(cfg: EstimatorConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Steady-state Kalman gains (K_both 2x2 for [pressure alt, sonar alt], K_p 2x1 pressure only)
+    of x = [alt, vz_up], x+ = F x + B a, white acceleration error of std `acc_sigma_m_s2`."""
+    dt = cfg.dt_s
+    F = np.array([[1.0, dt], [0.0, 1.0]])
+    Bw = np.array([[0.5 * dt * dt], [dt]])
+    Q = Bw @ Bw.T * cfg.acc_sigma_m_s2 ** 2
+    sp = cfg.pressure_sigma_pa / cfg.pressure_gradient_pa_m
+    out = []
+    for H, R in ((np.array([[1.0, 0.0], [1.0, 0.0]]), np.diag([sp ** 2, cfg.sonar_sigma_m ** 2])),
+                 (np.array([[1.0, 0.0]]), np.array([[sp ** 2]]))):
+        P = solve_discrete_are(F.T, H.T, Q + 1e-15 * np.eye(2), R)  # a-priori covariance
+        out.append(P @ H.T @ np.linalg.inv(H @ P @ H.T + R))
+    return out[0], out[1]
+
+
+class Estimator:
+    STATE_FIELDS: tuple[str, ...] = (
+        "n", "sum_gx", "sum_gy", "sum_gz", "sum_ax", "sum_ay", "sum_az", "sum_p",
+        "roll", "pitch", "yaw", "alt", "vz", "sonar_rejects")
+
+    def __init__(self, config: EstimatorConfig = EstimatorConfig()) -> None:
+        self.cfg = config
+        kb, kp = steady_state_gains(config)
+        # constants of the step (plain floats)
+        self.k_both = tuple(tuple(float(v) for v in row) for row in kb)  # [alt, vz] x [p, sonar]
+        self.k_p = (float(kp[0, 0]), float(kp[1, 0]))
+        self.inv_n = 1.0 / config.cal_cycles
+        self.inv_grad = 1.0 / config.pressure_gradient_pa_m
+        self.alpha = config.att_tau_s / (config.att_tau_s + config.dt_s)
+        self.estimate = Estimate()
+        self.reset()
+
+    def reset(self) -> None:
+        for f in self.STATE_FIELDS:
+            setattr(self, f, 0.0)
+        self.alt = self.cfg.alt_on_ground_m
+        self.estimate = Estimate(alt_m=self.cfg.alt_on_ground_m)
+
+    def step(self, r: SensorReadings) -> Estimate:
+        c = self.cfg
+        dt = c.dt_s
+        # --- 1. calibration ---------------------------------------------------------------
+        cal = self.n < c.cal_cycles  # still calibrating this cycle
+        self.sum_gx = self.sum_gx + ops.select(cal, r.gyro_x, 0.0)
+        self.sum_gy = self.sum_gy + ops.select(cal, r.gyro_y, 0.0)
+        self.sum_gz = self.sum_gz + ops.select(cal, r.gyro_z, 0.0)
+        self.sum_ax = self.sum_ax + ops.select(cal, r.acc_x, 0.0)
+        self.sum_ay = self.sum_ay + ops.select(cal, r.acc_y, 0.0)
+        self.sum_az = self.sum_az + ops.select(cal, r.acc_z + G, 0.0)
+        self.sum_p = self.sum_p + ops.select(cal, r.pressure_pa, 0.0)
+        self.n = self.n + ops.select(cal, 1.0, 0.0)
+        k = self.inv_n
+        p = r.gyro_x - self.sum_gx * k
+        q = r.gyro_y - self.sum_gy * k
+        rr = r.gyro_z - self.sum_gz * k
+        ax = r.acc_x - self.sum_ax * k
+        ay = r.acc_y - self.sum_ay * k
+        az = r.acc_z - self.sum_az * k
+        # --- 2. attitude: complementary filter ----------------------------------------------
+        roll, pitch = self.roll, self.pitch
+        roll_g = roll + dt * (p + rr * pitch)
+        pitch_g = pitch + dt * (q - rr * roll)
+        yaw_g = self.yaw + dt * (rr + q * roll)
+        roll_a = ops.atan2(-ay, -az)
+        pitch_a = ops.atan2(ax, ops.sqrt(ay * ay + az * az))
+        w = 1.0 - self.alpha
+        roll_n = ops.wrap_pi(roll_g + w * ops.wrap_pi(roll_a - roll_g))
+        pitch_n = pitch_g + w * (pitch_a - pitch_g)
+        self.roll = ops.select(cal, 0.0, roll_n)
+        self.pitch = ops.select(cal, 0.0, pitch_n)
+        self.yaw = ops.select(cal, 0.0, ops.wrap_pi(yaw_g))
+        # --- 3. altitude: steady-state Kalman filter ----------------------------------------
+        cr, sr = cos_approx(self.roll), sin_approx(self.roll)
+        cp, sp = cos_approx(self.pitch), sin_approx(self.pitch)
+        f_down = -sp * ax + sr * cp * ay + cr * cp * az  # specific force, world down, m/s^2
+        a_up = -f_down - G
+        h_pred = self.alt + dt * self.vz + (0.5 * dt * dt) * a_up
+        v_pred = self.vz + dt * a_up
+        h_press = c.alt_on_ground_m + (self.sum_p * k - r.pressure_pa) * self.inv_grad
+        h_sonar = r.sonar_m * (cr * cp) + c.sonar_offset_m
+        e_p = h_press - h_pred
+        e_s = h_sonar - h_pred
+        in_range = ops.logical_and(r.sonar_m >= c.sonar_min_m, r.sonar_m <= c.sonar_max_m)
+        level = ops.logical_and(ops.absolute(self.roll) < c.sonar_max_tilt_rad,
+                                ops.absolute(self.pitch) < c.sonar_max_tilt_rad)
+        usable = ops.logical_and(in_range, level)
+        passes = ops.logical_or(ops.absolute(e_s) < c.sonar_gate_m,
+                                self.sonar_rejects >= c.sonar_reacquire)
+        use = ops.logical_and(usable, passes)
+        self.sonar_rejects = ops.select(ops.logical_and(usable, ops.logical_not(passes)),
+                                        self.sonar_rejects + 1.0, 0.0)
+        (k00, k01), (k10, k11) = self.k_both
+        h_both = h_pred + k00 * e_p + k01 * e_s
+        v_both = v_pred + k10 * e_p + k11 * e_s
+        h_ponly = h_pred + self.k_p[0] * e_p
+        v_ponly = v_pred + self.k_p[1] * e_p
+        self.alt = ops.select(cal, c.alt_on_ground_m, ops.select(use, h_both, h_ponly))
+        self.vz = ops.select(cal, 0.0, ops.select(use, v_both, v_ponly))
+        self.estimate = Estimate(self.roll, self.pitch, self.yaw, p, q, rr, self.alt, self.vz,
+                                 ops.logical_not(self.n < c.cal_cycles))
+        return self.estimate

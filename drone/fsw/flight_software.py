@@ -1,0 +1,167 @@
+"""The flight software: everything between sensor readings and the four motor commands.
+
+    SensorReadings -> Estimator -> Estimate --+--> Controller -> ControlOutput -> Mixer -> commands
+    Setpoint (mission) -----------------------+        ^                          ^
+    x, y (optical-flow stand-in) -> Supervisor: cut (motors 0), battery-low landing setpoint
+
+`core_step` is the traceable part (numbers and booleans in, four float commands out; see
+`drone.fsw.ops`), the one `firmware_gen` turns into fixed point. `step` is the simulator's
+wrapper around it: mission phase names to flags, rounding to int16 (half up), the event list.
+Never imports mujoco or the plant: the model's numbers come in through `FswConfig`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from drone.fsw import ops
+from drone.fsw.controllers import Vehicle, make_controller
+from drone.fsw.estimator import Estimator, EstimatorConfig
+from drone.fsw.mixer import DEFAULT_ROTOR_XY, DEFAULT_SPIN, K_OVER_B, Mixer, MixerConfig
+from drone.fsw.supervisor import Supervisor, SupervisorConfig
+from drone.model.thrust_table import ThrustTable
+from drone.signals import ControlOutput, Estimate, ExitStatus, MotorCommands, SensorReadings, Setpoint
+
+
+@dataclass(frozen=True)
+class FswConfig:
+    table: ThrustTable  # the measured thrust-stand table (mixer inversion, open-loop command)
+    controller: str = "pid"  # open_loop | p | pid
+    controller_config: object = None  # that controller's config dataclass; None: its defaults
+    power_gain: float = 1.0  # scales all motor commands, (0, 1]
+    vehicle: Vehicle = Vehicle()  # mass, inertia, dt
+    rotor_xy_m: tuple = DEFAULT_ROTOR_XY  # FRD rotor positions, m
+    spin: tuple = DEFAULT_SPIN  # rotor spin directions
+    k_over_b_m: float = K_OVER_B  # yaw torque per thrust, m
+    hover_command: float | None = None  # per-motor hover command (open_loop default); None: table
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+
+    @classmethod
+    def from_model(cls, model, *, rest_truth=None, surface_height_m: float = 0.0,
+                   alt_on_ground_m: float | None = None, sonar_offset_m: float | None = None,
+                   **kw) -> "FswConfig":
+        """From a `drone.model.DroneModel`-like object (duck-typed: mass_kg, inertia_kgm2 (FRD),
+        rotor_xy_frd_m, spin_dirs, k_over_b_m, table, hover_command).
+
+        The estimator needs where the CoG sits at rest and where the sonar is: give
+        `rest_truth`, a `Truth` of the drone at rest (after at least one physics step, so the
+        rangefinder has been evaluated), and `surface_height_m`, the height above the floor of
+        what it rests on (the takeoff platform's height, 0 on the floor). Then
+        alt_on_ground = rest alt, sonar_offset = rest alt - rest range - surface height (the
+        sonar's offset from the CoG, so that over the floor alt = range * cos(tilt) + offset).
+        Or give `alt_on_ground_m` / `sonar_offset_m` directly."""
+        if rest_truth is not None:
+            alt_on_ground_m = rest_truth.alt_m if alt_on_ground_m is None else alt_on_ground_m
+            if sonar_offset_m is None:
+                sonar_offset_m = rest_truth.alt_m - rest_truth.sonar_range_m - surface_height_m
+        inertia = model.inertia_kgm2
+        v = Vehicle(mass_kg=model.mass_kg, ixx_kgm2=inertia[0][0], iyy_kgm2=inertia[1][1],
+                    izz_kgm2=inertia[2][2], dt_s=kw.pop("dt_s", 0.005))
+        est = EstimatorConfig(dt_s=v.dt_s, alt_on_ground_m=alt_on_ground_m or 0.0,
+                              sonar_offset_m=sonar_offset_m or 0.0)
+        return cls(table=model.table, vehicle=v, rotor_xy_m=tuple(model.rotor_xy_frd_m),
+                   spin=tuple(model.spin_dirs), k_over_b_m=model.k_over_b_m,
+                   hover_command=model.hover_command, estimator=est,
+                   supervisor=SupervisorConfig(dt_s=v.dt_s), **kw)
+
+
+class FlightSoftware:
+    def __init__(self, config: FswConfig) -> None:
+        self.cfg = config
+        self.estimator = Estimator(config.estimator)
+        self.controller = make_controller(config.controller, config.vehicle,
+                                          config.controller_config, config.table,
+                                          config.hover_command)
+        self.mixer = Mixer(MixerConfig.from_table(
+            config.table, rotor_xy_m=config.rotor_xy_m, spin=config.spin,
+            k_over_b_m=config.k_over_b_m, power_gain=config.power_gain))
+        self.supervisor = Supervisor(config.supervisor)
+        self.reset()
+
+    @property
+    def components(self) -> dict:
+        """The traced components, each with STATE_FIELDS, reset() and step()."""
+        return {"estimator": self.estimator, "controller": self.controller,
+                "mixer": self.mixer, "supervisor": self.supervisor}
+
+    def reset(self) -> None:
+        for c in self.components.values():
+            c.reset()
+        self.cycle = 0
+        self.events: list[tuple[float, str]] = []
+        self.control = ControlOutput()
+        self.setpoint = Setpoint()  # the setpoint the controller got (after a battery landing)
+        self.commands_float = (0.0, 0.0, 0.0, 0.0)
+        self._was = (False, 0.0, False, None)  # calibrated, flown, land, status
+
+    # --- the traceable core -----------------------------------------------------------------
+    def core_step(self, r: SensorReadings, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff,
+                  x_m, y_m):
+        """Readings + setpoint numbers + flags -> four float commands (0 or [10, 500])."""
+        est = self.estimator.step(r)
+        cut, land, land_alt = self.supervisor.step(r, est, armed, takeoff, x_m, y_m)
+        run = ops.logical_and(armed, ops.logical_not(cut))
+        sp = Setpoint(alt_m=ops.select(land, land_alt, alt_sp),
+                      roll_rad=ops.select(land, 0.0, roll_sp),
+                      pitch_rad=ops.select(land, 0.0, pitch_sp),
+                      yaw_rad=yaw_sp, armed=run)
+        self.setpoint = sp
+        self.control = u = self.controller.step(est, sp)
+        return self.mixer.step(u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm, run)
+
+    # --- the simulator's wrapper --------------------------------------------------------------
+    def step(self, readings: SensorReadings, setpoint: Setpoint, x_m: float, y_m: float
+             ) -> MotorCommands:
+        t = self.cycle * self.cfg.vehicle.dt_s
+        cmds = self.core_step(readings, setpoint.alt_m, setpoint.roll_rad, setpoint.pitch_rad,
+                              setpoint.yaw_rad, setpoint.armed, setpoint.phase == "takeoff",
+                              x_m, y_m)
+        self.setpoint.phase = setpoint.phase
+        self.commands_float = cmds
+        self.cycle += 1
+        self._note_events(t, readings)
+        return MotorCommands(*(int(math.floor(c + 0.5)) for c in cmds))
+
+    def _note_events(self, t: float, r: SensorReadings) -> None:
+        e, s = self.estimator, self.supervisor
+        was_cal, was_flown, was_land, was_status = self._was
+        cal = bool(self.estimate.calibrated)
+        if cal and not was_cal:
+            n = self.estimator.inv_n
+            self.events.append((t, "calibration done: gyro bias ({:.4f}, {:.4f}, {:.4f}) rad/s, "
+                                   "reference pressure {:.1f} Pa".format(
+                                       e.sum_gx * n, e.sum_gy * n, e.sum_gz * n, e.sum_p * n)))
+        if s.flown > 0.5 and not was_flown > 0.5:
+            self.events.append((t, f"takeoff: battery {r.battery_pct:.0f} %"))
+        if s.land > 0.5 and not was_land:
+            self.events.append((t, f"battery {r.battery_pct:.1f} % < "
+                                   f"{s.cfg.battery_flight_pct:g} % in flight: landing"))
+        status = s.status
+        if status is not None and was_status is None:
+            self.events.append((t, f"motors cut: {status.reason}"))
+        self._was = (cal, s.flown, s.land > 0.5, status)
+
+    # --- read-outs -----------------------------------------------------------------------------
+    @property
+    def estimate(self) -> Estimate:
+        return self.estimator.estimate
+
+    @property
+    def armed(self) -> bool:
+        """Whether this cycle's commands may spin the motors (mission armed, supervisor not cut)."""
+        return bool(self.setpoint.armed)
+
+    @property
+    def status(self) -> ExitStatus | None:
+        """Why the supervisor cut the motors, or None while it has not."""
+        return self.supervisor.status
+
+    @property
+    def internal_fields(self) -> tuple[str, ...]:
+        return self.controller.INTERNAL_FIELDS
+
+    def internals(self) -> tuple[float, ...]:
+        """The controller's per-step terms, named by `internal_fields`."""
+        return self.controller.internals()

@@ -1,0 +1,185 @@
+"""Scan an MCAP file record by record, keeping every complete record, tolerant of truncation.
+
+The data section is walked from the start (the summary is not needed), so a file cut anywhere,
+e.g. by a SIGKILL, yields everything complete before the cut. Record contents are parsed with
+the `mcap` library's record classes; chunk contents are indexed with numpy when the chunk holds
+uniform message records (ours do) and walked record by record otherwise.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from dataclasses import dataclass, field
+from io import BytesIO
+from pathlib import Path
+
+import numpy as np
+import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import Attachment, Channel, Header, Metadata, Schema
+from mcap.writer import MCAP0_MAGIC
+
+from drone.errors import LogError
+
+_REC = struct.Struct("<BQ")
+_MSG = struct.Struct("<HIQ")  # channel, sequence, log time
+_CHUNK = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression length
+
+
+@dataclass
+class ChunkData:
+    """Decompressed records of one chunk and where its messages are."""
+
+    data: bytes
+    channel: np.ndarray  # u2, channel of each message
+    log_ns: np.ndarray  # u8, log time of each message
+    offset: np.ndarray  # i8, offset of each Message record in `data`
+    length: np.ndarray  # i8, total length of each Message record (9-byte prefix included)
+
+
+@dataclass
+class Contents:
+    path: Path
+    header: Header | None = None
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    metadata: list[Metadata] = field(default_factory=list)
+    attachments: list[Attachment] = field(default_factory=list)
+    chunks: list[ChunkData] = field(default_factory=list)
+    complete: bool = False  # DataEnd, footer and closing magic present
+    stopped: str = ""  # why the scan stopped early ("" when the data section ended normally)
+    kept_bytes: int = 0  # offset after the last complete record of the data section
+
+
+def _parse(cls, content) -> object:
+    return cls.read(ReadDataStream(BytesIO(bytes(content))))
+
+
+def _index_uniform(data: bytes) -> ChunkData | None:
+    if len(data) < 9 + 22:
+        return None
+    op, ln = _REC.unpack_from(data, 0)
+    size = 9 + ln
+    if op != Opcode.MESSAGE or len(data) % size:
+        return None
+    n = len(data) // size
+    dt = np.dtype({"names": ["op", "ln", "ch", "log"], "formats": ["u1", "<u8", "<u2", "<u8"],
+                   "offsets": [0, 1, 9, 15], "itemsize": size})
+    rec = np.frombuffer(data, dtype=dt)
+    if not (np.all(rec["op"] == op) and np.all(rec["ln"] == ln)
+            and np.all(rec["ch"] == rec["ch"][0])):
+        return None
+    return ChunkData(data, rec["ch"].astype(np.uint16), rec["log"].astype(np.uint64),
+                     np.arange(n, dtype=np.int64) * size, np.full(n, size, dtype=np.int64))
+
+
+def _index_walk(data: bytes, out: Contents) -> ChunkData:
+    ch, log, off, length = [], [], [], []
+    pos, end = 0, len(data)
+    while pos + 9 <= end:
+        op, ln = _REC.unpack_from(data, pos)
+        if pos + 9 + ln > end:
+            raise ValueError("record overruns its chunk")
+        if op == Opcode.MESSAGE:
+            c, _, t = _MSG.unpack_from(data, pos + 9)
+            ch.append(c)
+            log.append(t)
+            off.append(pos)
+            length.append(9 + ln)
+        elif op == Opcode.SCHEMA:
+            s = _parse(Schema, data[pos + 9:pos + 9 + ln])
+            out.schemas[s.id] = s
+        elif op == Opcode.CHANNEL:
+            c = _parse(Channel, data[pos + 9:pos + 9 + ln])
+            out.channels[c.id] = c
+        pos += 9 + ln
+    return ChunkData(data, np.array(ch, dtype=np.uint16), np.array(log, dtype=np.uint64),
+                     np.array(off, dtype=np.int64), np.array(length, dtype=np.int64))
+
+
+def _decompress(content: memoryview) -> bytes:
+    t0, t1, usize, crc, clen = _CHUNK.unpack_from(content, 0)
+    pos = _CHUNK.size
+    compression = bytes(content[pos:pos + clen]).decode()
+    pos += clen
+    (dlen,) = struct.unpack_from("<Q", content, pos)
+    pos += 8
+    if pos + dlen > len(content):
+        raise ValueError("chunk data overruns its record")
+    raw = bytes(content[pos:pos + dlen])
+    if compression == "zstd":
+        data = zstandard.ZstdDecompressor().decompress(raw, max_output_size=usize)
+    elif compression == "lz4":
+        import lz4.frame
+
+        data = lz4.frame.decompress(raw)
+    elif compression == "":
+        data = raw
+    else:
+        raise ValueError(f"unknown compression {compression!r}")
+    if len(data) != usize or (crc and zlib.crc32(data) != crc):
+        raise ValueError("chunk CRC or size mismatch")
+    return data
+
+
+def scan(path: str | Path) -> Contents:
+    """Every complete record of the file. Raises LogError if it is not an MCAP file at all."""
+    path = Path(path)
+    try:
+        buf = path.read_bytes()
+    except OSError as exc:
+        raise LogError(path, f"cannot read: {exc.strerror}", "check the path") from None
+    if not buf:
+        raise LogError(path, "empty file, not an MCAP log",
+                       "the flight wrote nothing; fly again")
+    if buf[:8] != MCAP0_MAGIC:
+        raise LogError(path, "not an MCAP file (bad magic bytes)", "give a .mcap flight log")
+    out = Contents(path)
+    view = memoryview(buf)
+    pos, end = 8, len(buf)
+    loose: list[bytes] = []
+    while True:
+        if pos + 9 > end:
+            out.stopped = f"file ends at byte {end} inside a record header (truncated)"
+            break
+        op, ln = _REC.unpack_from(buf, pos)
+        if pos + 9 + ln > end:
+            out.stopped = f"record at byte {pos} is cut at byte {end} (truncated)"
+            break
+        content = view[pos + 9:pos + 9 + ln]
+        try:
+            if op == Opcode.CHUNK:
+                data = _decompress(content)
+                chunk = _index_uniform(data) or _index_walk(data, out)
+                out.chunks.append(chunk)
+            elif op == Opcode.MESSAGE:
+                loose.append(bytes(view[pos:pos + 9 + ln]))
+            elif op == Opcode.HEADER:
+                out.header = _parse(Header, content)
+            elif op == Opcode.SCHEMA:
+                s = _parse(Schema, content)
+                out.schemas[s.id] = s
+            elif op == Opcode.CHANNEL:
+                c = _parse(Channel, content)
+                out.channels[c.id] = c
+            elif op == Opcode.METADATA:
+                out.metadata.append(_parse(Metadata, content))
+            elif op == Opcode.ATTACHMENT:
+                a = _parse(Attachment, content)
+                (crc,) = struct.unpack_from("<I", content, len(content) - 4)
+                if crc and zlib.crc32(content[:-4]) != crc:
+                    raise ValueError("attachment CRC mismatch")
+                out.attachments.append(a)
+        except Exception as exc:  # noqa: BLE001 - any damage ends the readable part
+            out.stopped = f"record at byte {pos} is damaged ({exc})"
+            break
+        pos += 9 + ln
+        out.kept_bytes = pos
+        if op == Opcode.DATA_END:
+            out.complete = buf[-8:] == MCAP0_MAGIC
+            break
+    if loose:
+        out.chunks.append(_index_walk(b"".join(loose), out))
+    return out

@@ -1,0 +1,129 @@
+"""The single declaration of every flight-log topic: name, fields with units, schema, meaning.
+
+A topic of kind "doubles" is a flat protobuf message `drone.log.<message>` whose fields are all
+`double`, numbered 1..n in declaration order (see `drone.log.wire`). Field names follow
+`drone.signals`. Two topics use Foxglove's well-known schemas so that Foxglove's 3D panel and
+Rerun's MCAP loader understand them: `/truth/pose` (foxglove.PoseInFrame) and `/tf`
+(foxglove.FrameTransform, world -> drone), both written by one `write("/truth/pose", ...)`.
+`/events` uses foxglove.Log. Log time is simulation time in nanoseconds.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+from drone.errors import LogError
+
+LOG_SCHEMA_VERSION = 1  # bump when a topic or field changes meaning; readers refuse newer logs
+
+KINDS = ("doubles", "pose", "tf", "events")
+
+
+@dataclass(frozen=True)
+class Field:
+    name: str
+    unit: str  # SI unit, "1" for dimensionless, "" for text
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str  # MCAP topic, e.g. "/sensors/imu"
+    message: str  # protobuf message name: "Imu" (-> drone.log.Imu) or "foxglove.PoseInFrame"
+    fields: tuple[Field, ...]  # values of one write(), in order (not the time)
+    description: str  # frames and meaning; stored in the channel's metadata
+    kind: str = "doubles"  # one of KINDS
+
+    @property
+    def field_names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.fields)
+
+    @property
+    def schema_name(self) -> str:
+        return self.message if "." in self.message else f"drone.log.{self.message}"
+
+    @property
+    def writable(self) -> bool:
+        """False for /tf, which the recorder derives from /truth/pose."""
+        return self.kind != "tf"
+
+
+def _f(spec: str) -> tuple[Field, ...]:
+    """'acc_x:m/s^2 acc_y:m/s^2' -> Fields."""
+    out = []
+    for item in spec.split():
+        name, _, unit = item.partition(":")
+        out.append(Field(name, unit))
+    return tuple(out)
+
+
+_POSE_FIELDS = _f("x_m:m y_m:m z_m:m qw:1 qx:1 qy:1 qz:1")
+_WORLD = ("MuJoCo world frame: x forward (initial heading), y left, z up, origin on the floor; "
+          "quaternion of the drone body (FLU) in that frame")
+
+_ALL = (
+    Topic("/sensors/imu", "Imu", _f("acc_x:m/s^2 acc_y:m/s^2 acc_z:m/s^2 gyro_x:rad/s "
+                                    "gyro_y:rad/s gyro_z:rad/s"),
+          "IMU as the firmware reads it, body axes FRD (x forward, y right, z down); "
+          "level at rest acc_z ~ -g"),
+    Topic("/sensors/sonar", "Sonar", _f("sonar_m:m"), "downward ultrasonic range"),
+    Topic("/sensors/pressure", "Pressure", _f("pressure_pa:Pa"), "static pressure"),
+    Topic("/sensors/battery", "Battery", _f("battery_v:V battery_pct:%"),
+          "battery terminal voltage and charge (0..100)"),
+    Topic("/estimate", "Estimate", _f("roll_rad:rad pitch_rad:rad yaw_rad:rad p_rad_s:rad/s "
+                                      "q_rad_s:rad/s r_rad_s:rad/s alt_m:m vz_up_m_s:m/s"),
+          "estimator output: ZYX Euler angles and rates of the FRD body, altitude and vertical "
+          "speed up positive"),
+    Topic("/setpoint", "Setpoint", _f("alt_m:m roll_rad:rad pitch_rad:rad yaw_rad:rad armed:1"),
+          "mission setpoint; armed is 0 or 1"),
+    Topic("/control", "Control", _f("thrust_n:N tau_x_nm:N*m tau_y_nm:N*m tau_z_nm:N*m"),
+          "controller output: collective thrust and body torques, FRD"),
+    Topic("/motors", "Motors", _f("cmd1:1 cmd2:1 cmd3:1 cmd4:1 omega1:rad/s omega2:rad/s "
+                                  "omega3:rad/s omega4:rad/s"),
+          "motor commands (0..500 firmware units; 1 front left, 2 front right, 3 rear right, "
+          "4 rear left) and rotor speeds signed by spin direction"),
+    Topic("/truth/pose", "foxglove.PoseInFrame", _POSE_FIELDS,
+          "ground-truth pose, frame_id 'world'. " + _WORLD, kind="pose"),
+    Topic("/tf", "foxglove.FrameTransform", _POSE_FIELDS,
+          "ground truth as transform world -> drone, derived from /truth/pose. " + _WORLD,
+          kind="tf"),
+    Topic("/truth/twist", "TruthTwist",
+          _f("x_m:m y_m:m alt_m:m vx_m_s:m/s vy_m_s:m/s vz_m_s:m/s roll_rad:rad pitch_rad:rad "
+             "yaw_rad:rad p_rad_s:rad/s q_rad_s:rad/s r_rad_s:rad/s"),
+          "ground truth in firmware axes (drone.signals.Truth): world x forward, y right, "
+          "altitude up, velocity z down; FRD body rates"),
+    Topic("/events", "foxglove.Log", _f("level: text:"),
+          "supervisor events (foxglove.Log: level, message)", kind="events"),
+)
+
+TOPICS: dict[str, Topic] = {t.name: t for t in _ALL}
+
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+def doubles_topic(name: str, fields, description: str = "", message: str | None = None) -> Topic:
+    """Declare an extra flat topic (controller internals, /firmware/pil, ...).
+
+    `fields`: names, or (name, unit) pairs. Raises LogError on a bad name or duplicate field.
+    """
+    items = []
+    for f in fields:
+        fname, unit = (f, "") if isinstance(f, str) else (str(f[0]), str(f[1]))
+        if not _NAME.match(fname):
+            raise LogError(f"topic {name} field {fname!r}", "not a valid field name",
+                           "use letters, digits and _ (a protobuf field name)")
+        items.append(Field(fname, unit))
+    names = [f.name for f in items]
+    if len(set(names)) != len(names) or not names:
+        raise LogError(f"topic {name}", f"fields must be unique and non-empty, got {names}")
+    if not name.startswith("/"):
+        raise LogError(f"topic {name!r}", "topic names start with '/'", "e.g. /control/internals")
+    if message is None:
+        message = "".join(p.capitalize() for p in re.split(r"[^A-Za-z0-9]+", name) if p)
+    return Topic(name, message, tuple(items), description or f"{name} (declared at run time)")
+
+
+def internals_topic(fields, description: str = "controller internals (P/I/D terms per loop)"
+                    ) -> Topic:
+    """`/control/internals` with the controller's own field names."""
+    return doubles_topic("/control/internals", fields, description, message="ControlInternals")

@@ -1,0 +1,255 @@
+"""FlightRecorder: the flight loop's log writer.
+
+`write()` is the 200 Hz hot path: it appends one tuple to a per-topic list (well under 1 us).
+Every `CHECK_EVERY` writes it looks at the wall clock; once `flush_interval_s` has passed, the
+buffered rows become numpy blocks, are encoded in bulk (`drone.log.wire`) into one zstd chunk
+per topic and handed to the OS, so a killed flight loses at most the last interval.
+"""
+
+from __future__ import annotations
+
+import time
+from array import array
+from pathlib import Path
+
+import numpy as np
+
+from drone import __version__
+from drone.errors import LogError
+from drone.log import schemas, wire
+from drone.log.meta import METADATA_NAME, channel_metadata, encode_metadata
+from drone.log.topics import TOPICS, Topic, doubles_topic
+
+CHECK_EVERY = 64  # writes between wall-clock checks (~40 ms of flight at real time)
+
+
+class _Channel:
+    __slots__ = ("topic", "id", "layout", "seq", "blocks", "n", "buf")
+
+    def __init__(self, topic: Topic, channel_id: int) -> None:
+        self.topic = topic
+        self.id = channel_id
+        self.layout = wire.layout_for(topic)
+        self.seq = 0
+        self.blocks: list[np.ndarray] = []  # (N, 1 + n) float64: t_s then the fields
+        self.n = len(topic.fields)
+        self.buf = array("d")  # pending rows, flat: t_s, field 1, ..., field n, t_s, ...
+
+
+class FlightRecorder:
+    """Record a flight to `path` (MCAP) or, with `path=None`, in memory only.
+
+    `metadata`: what reproduces the flight (str values kept, others stored as JSON).
+    `attachments`: (name, data, media_type), e.g. `model_attachments(folder)`.
+    `topics`: extra topics beyond TOPICS (e.g. `doubles_topic("/firmware/pil", ["instr_count"])`).
+    """
+
+    def __init__(self, path: str | Path | None, metadata: dict | None = None,
+                 attachments=(), flush_interval_s: float = 1.0, topics=()) -> None:
+        self.path = Path(path) if path is not None else None
+        self.metadata = dict(metadata or {})
+        self.flush_interval_s = float(flush_interval_s)
+        self._live: dict[str, _Channel] = {}  # writable topics; emptied by close()
+        self._chan: dict[str, _Channel] = {}
+        self._tf: _Channel | None = None
+        self._events: list[tuple[float, str, str]] = []
+        self._event_blocks: list[tuple[float, str, str]] = []
+        self._events_chan: _Channel | None = None
+        self._countdown = CHECK_EVERY
+        self._last_flush = time.monotonic()
+        self._closed = False
+        self._out = None
+        encoded = encode_metadata(self.metadata)
+        if self.path is not None:
+            from drone.log.mcap_out import McapOut
+
+            self._out = McapOut(self.path, f"drone {__version__}")
+            self._out.add_metadata(METADATA_NAME, encoded)
+            for name, data, media_type in attachments:
+                self._out.add_attachment(str(name), str(media_type), bytes(data))
+        for topic in list(TOPICS.values()) + list(topics):
+            self._add(topic)
+        if self._out is not None:
+            self._out.flush()
+
+    # -- declaration -------------------------------------------------------------------------
+    def _add(self, topic: Topic) -> None:
+        if topic.name in self._chan:
+            raise LogError(f"topic {topic.name}", "declared twice", "declare each topic once")
+        cid = 0
+        if self._out is not None:
+            sid = self._out.add_schema(topic.schema_name, "protobuf", schemas.schema_data(topic))
+            cid = self._out.add_channel(topic.name, "protobuf", sid, channel_metadata(topic))
+        ch = _Channel(topic, cid)
+        self._chan[topic.name] = ch
+        if topic.kind == "tf":
+            self._tf = ch
+        elif topic.kind == "events":
+            self._events_chan = ch
+        else:
+            self._live[topic.name] = ch
+
+    def declare(self, name: str, fields, description: str = "") -> Topic:
+        """Declare a topic of doubles at run time, e.g. `/control/internals` with the
+        controller's P/I/D term names; `fields` are names or (name, unit) pairs."""
+        topic = doubles_topic(name, fields, description,
+                              message="ControlInternals" if name == "/control/internals" else None)
+        self._add(topic)
+        if self._out is not None:
+            self._out.flush()
+        return topic
+
+    @property
+    def topics(self) -> dict[str, Topic]:
+        return {name: ch.topic for name, ch in self._chan.items()}
+
+    # -- hot path ----------------------------------------------------------------------------
+    def write(self, topic: str, t_s: float, values: tuple) -> None:
+        """One message: `values` in the topic's field order (see TOPICS). Sim time t_s >= 0."""
+        try:
+            ch = self._live[topic]
+        except KeyError:
+            raise self._unknown(topic) from None
+        buf = ch.buf
+        try:
+            if len(values) != ch.n:
+                raise TypeError
+            buf.append(t_s)
+            buf.extend(values)
+        except TypeError:
+            raise self._bad_values(ch, values) from None
+        self._countdown -= 1
+        if self._countdown <= 0:
+            self._countdown = CHECK_EVERY
+            if time.monotonic() - self._last_flush >= self.flush_interval_s:
+                self.flush()
+
+    def _bad_values(self, ch: _Channel, values) -> LogError:
+        del ch.buf[len(ch.buf) - len(ch.buf) % (ch.n + 1):]  # drop the partial row
+        fields = ", ".join(ch.topic.field_names)
+        try:
+            count = len(values)
+        except TypeError:
+            count = None
+        if count != ch.n:
+            return LogError(f"topic {ch.topic.name}", f"a write had {count} values {values!r}",
+                            f"give {ch.n}: {fields}")
+        return LogError(f"topic {ch.topic.name}", f"a write had a value that is not a number "
+                        f"{values!r}", f"give {ch.n} numbers: {fields}")
+
+    def event(self, t_s: float, level: str, text: str) -> None:
+        """A supervisor event; level is one of debug, info, warning, error, fatal."""
+        lv = str(level).lower()
+        if lv not in schemas.LEVELS:
+            raise LogError(f"event level {level!r}", "unknown level",
+                           f"use one of {', '.join(schemas.LEVELS)}")
+        self._events.append((float(t_s), lv, str(text)))
+
+    def _unknown(self, topic: str) -> LogError:
+        if self._closed:
+            return LogError(self.path or "in-memory log", f"write to {topic} after close()")
+        if topic == "/tf":
+            return LogError("topic /tf", "is derived from /truth/pose", "write /truth/pose")
+        if topic == "/events":
+            return LogError("topic /events", "takes events", "use rec.event(t_s, level, text)")
+        return LogError(f"topic {topic!r}", "not declared",
+                        f"use one of {', '.join(self._live)} or rec.declare(name, fields)")
+
+    # -- bulk --------------------------------------------------------------------------------
+    def _block(self, ch: _Channel, buf: array, copy: bool) -> np.ndarray:
+        """Rows of `buf` as an (N, 1 + n) array; copy=False shares a buffer no longer written."""
+        flat = np.array(buf, dtype=np.float64) if copy else np.frombuffer(buf, dtype=np.float64)
+        arr = flat.reshape(-1, ch.n + 1)
+        t = arr[:, 0]
+        if not (np.all(t >= 0.0) and np.all(np.isfinite(t))):
+            raise LogError(f"topic {ch.topic.name}", "time t_s must be finite and >= 0",
+                           "log simulation time in seconds")
+        return arr
+
+    def _encode(self, ch: _Channel, t_ns: np.ndarray, values: np.ndarray) -> None:
+        recs = wire.encode_records(ch.layout, ch.id, ch.seq, t_ns, values)
+        size = wire.RECORD_HEADER + ch.layout.size
+        n = len(t_ns)
+        ch.seq += n
+        self._out.add_chunk(recs, np.full(n, ch.id, dtype=np.uint16), t_ns,
+                            np.arange(n, dtype=np.int64) * size)
+
+    def flush(self) -> None:
+        """Encode everything buffered and hand it to the OS (called about once a second)."""
+        for ch in self._live.values():
+            if not ch.buf:
+                continue
+            buf, ch.buf = ch.buf, array("d")
+            arr = self._block(ch, buf, copy=False)
+            ch.blocks.append(arr)
+            if self._out is not None:
+                t_ns = np.rint(arr[:, 0] * 1e9).astype(np.uint64)
+                self._encode(ch, t_ns, arr[:, 1:])
+                if ch.topic.kind == "pose" and self._tf is not None:
+                    self._encode(self._tf, t_ns, arr[:, 1:])
+        if self._events:
+            events, self._events = self._events, []
+            self._event_blocks.extend(events)
+            if self._out is not None:
+                self._write_events(events)
+        if self._out is not None:
+            self._out.flush()
+        self._last_flush = time.monotonic()
+
+    def _write_events(self, events) -> None:
+        ch = self._events_chan
+        parts, offsets, times = [], [], []
+        pos = 0
+        for t_s, level, text in events:
+            t_ns = int(round(t_s * 1e9))
+            payload = schemas.encode_event(t_ns, level, text)
+            rec = (bytes([0x05]) + (22 + len(payload)).to_bytes(8, "little")
+                   + ch.id.to_bytes(2, "little") + ch.seq.to_bytes(4, "little")
+                   + t_ns.to_bytes(8, "little") * 2 + payload)
+            ch.seq += 1
+            parts.append(rec)
+            offsets.append(pos)
+            times.append(t_ns)
+            pos += len(rec)
+        self._out.add_chunk(b"".join(parts), np.full(len(parts), ch.id, dtype=np.uint16),
+                            np.array(times, dtype=np.uint64), np.array(offsets, dtype=np.int64))
+
+    def close(self) -> Path | None:
+        """Flush and write the summary; the file is then a complete, indexed MCAP."""
+        if self._closed:
+            return self.path
+        self.flush()
+        self._closed = True
+        self._live = {}
+        if self._out is not None:
+            self._out.close()
+        return self.path
+
+    def __enter__(self) -> FlightRecorder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- in memory ---------------------------------------------------------------------------
+    def arrays(self) -> dict[str, dict[str, np.ndarray]]:
+        """Every topic written so far as arrays: "t_s" plus one array per field."""
+        out: dict[str, dict[str, np.ndarray]] = {}
+        for name, ch in self._chan.items():
+            if ch.topic.kind in ("tf", "events"):
+                continue
+            blocks = list(ch.blocks)
+            if ch.buf:
+                blocks.append(self._block(ch, ch.buf, copy=True))
+            arr = np.concatenate(blocks) if blocks else np.empty((0, ch.n + 1))
+            cols = {"t_s": arr[:, 0]}
+            cols.update({f: arr[:, i + 1] for i, f in enumerate(ch.topic.field_names)})
+            out[name] = cols
+        pose = next((n for n, c in self._chan.items() if c.topic.kind == "pose"), None)
+        if self._tf is not None and pose in out:
+            out[self._tf.topic.name] = out[pose]  # /tf carries the same pose
+        ev = self._event_blocks + self._events
+        out["/events"] = {"t_s": np.array([e[0] for e in ev], dtype=np.float64),
+                          "level": np.array([e[1] for e in ev], dtype=object),
+                          "text": np.array([e[2] for e in ev], dtype=object)}
+        return out

@@ -1,0 +1,31 @@
+"""Ground effect and linear drag, plain floats.
+
+Ground effect (Cheeseman & Bennett, "The effect of the ground on a helicopter rotor in forward
+flight", ARC R&M 3021, 1955; the hover case): at rotor height z above the surface and rotor
+radius R,
+    T / T_inf = 1 / (1 - (R / (4 z))^2),
+clipped to [1, max_gain] because the formula diverges at z = R/4 and is only validated for
+z/R above about 0.5 (where it gives 1.33).
+
+Linear drag: F = -c v on the centre of mass, v the world velocity, c_xy horizontal and c_z
+vertical (N s/m; assumed values, see the parameters). Good at the low speeds of this drone.
+"""
+
+from __future__ import annotations
+
+
+def ground_effect_gain(height_m: float, radius_m: float, max_gain: float) -> float:
+    """T / T_inf for a rotor `height_m` above the surface below it (inf: no surface)."""
+    if not height_m > 0.0:
+        return max_gain
+    r = radius_m / (4.0 * height_m)
+    r2 = r * r
+    if r2 >= 1.0:
+        return max_gain
+    g = 1.0 / (1.0 - r2)
+    return max_gain if g > max_gain else g
+
+
+def linear_drag(vx: float, vy: float, vz: float, c_xy: float, c_z: float) -> tuple[float, float, float]:
+    """Drag force (N) in the frame the velocity is given in (z vertical)."""
+    return -c_xy * vx, -c_xy * vy, -c_z * vz

@@ -1,0 +1,64 @@
+"""One LiPo cell: state of charge, open-circuit voltage, sag under load, current of the motors.
+
+    SoC' = -I / (3600 C)                 C in A h, I in A
+    V    = OCV(SoC) - I R                terminal voltage
+    OCV  = V_empty + (V_full - V_empty) * shape(SoC)
+shape() is a typical 1S LiPo discharge curve (3.30 ... 4.20 V normalised; steep at both ends,
+flat plateau around 3.7-3.9 V). Current model (assumed): momentum theory gives rotor power
+~ T^1.5, so each motor draws I_m = (I_hover - I_elec) / 4 * (T / T_hover)^1.5, plus the
+electronics' constant I_elec; I_hover is fixed by the published ~8 minutes of hover.
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass
+
+_SOC = (0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+_V_TYPICAL = (3.30, 3.55, 3.68, 3.73, 3.77, 3.79, 3.82, 3.87, 3.92, 3.98, 4.06, 4.20)
+_SHAPE = tuple((v - 3.30) / 0.90 for v in _V_TYPICAL)
+
+
+@dataclass
+class Battery:
+    capacity_ah: float  # A h
+    v_full: float  # V, open circuit at SoC 1
+    v_empty: float  # V, open circuit at SoC 0
+    r_ohm: float  # internal resistance
+    hover_current_a: float  # A, total while hovering
+    electronics_current_a: float  # A, motors stopped
+    hover_thrust_n: float  # N per motor at hover
+    soc: float = 1.0  # state of charge 0..1
+    current_a: float = 0.0  # A, drawn over the last period
+
+    def ocv(self, soc: float | None = None) -> float:
+        """Open-circuit voltage (V) at a state of charge (default: the present one)."""
+        s = self.soc if soc is None else soc
+        s = 0.0 if s < 0.0 else 1.0 if s > 1.0 else s
+        i = min(max(bisect.bisect_right(_SOC, s), 1), len(_SOC) - 1)
+        f = _SHAPE[i - 1] + (_SHAPE[i] - _SHAPE[i - 1]) * (s - _SOC[i - 1]) / (_SOC[i] - _SOC[i - 1])
+        return self.v_empty + (self.v_full - self.v_empty) * f
+
+    @property
+    def voltage_v(self) -> float:
+        """Terminal voltage under the last period's current."""
+        v = self.ocv() - self.current_a * self.r_ohm
+        return v if v > 0.0 else 0.0
+
+    @property
+    def percent(self) -> float:
+        """State of charge in percent, as the firmware reports it."""
+        return 100.0 * self.soc
+
+    def motor_current_a(self, thrust_n: float) -> float:
+        """Current of one motor producing `thrust_n` (momentum-theory power ~ T^1.5)."""
+        if thrust_n <= 0.0:
+            return 0.0
+        per_motor = (self.hover_current_a - self.electronics_current_a) / 4.0
+        return per_motor * (thrust_n / self.hover_thrust_n) ** 1.5
+
+    def discharge(self, thrusts_n, h_s: float) -> None:
+        """Draw the current of these four motor thrusts for h_s seconds."""
+        self.current_a = self.electronics_current_a + sum(self.motor_current_a(t) for t in thrusts_n)
+        soc = self.soc - self.current_a * h_s / (3600.0 * self.capacity_ah)
+        self.soc = soc if soc > 0.0 else 0.0

@@ -1,0 +1,78 @@
+"""The Rolling Spider model's parameters, declared once (unit, default, range, kind, source).
+
+Sources: "RS data" is `../shared/data/rolling_spider/README.md` (published parameters of MIT's
+RollingSpiderEdu toolbox and the Simulink Parrot Minidrone package, and the thrust stand).
+The model README's table is generated from these declarations.
+
+Mass budget: the published total 0.068 kg = frame 0.033 + battery 0.011 + 4 x motor 0.006. The
+propellers need bodies of their own (they spin on hinge joints), so each propeller's assumed
+0.0005 kg is taken out of its motor's published 0.006 kg: the total stays 0.068 kg.
+"""
+
+from __future__ import annotations
+
+from drone.params import Param, ParamSet
+
+_RS = "RS data"
+
+MODEL_PARAMS = ParamSet("model", [
+    # --- masses -------------------------------------------------------------------------------
+    Param("mass_frame_kg", "kg", 0.033, 1e-4, 1.0, "published", _RS,
+          "frame with electronics, camera and sonar (one rigid part)"),
+    Param("mass_battery_kg", "kg", 0.011, 1e-4, 1.0, "published", _RS, "1S LiPo battery pack"),
+    Param("mass_motor_kg", "kg", 0.0055, 1e-4, 1.0, "derived", "RS data 0.006 minus mass_prop_kg",
+          "one motor without its propeller"),
+    Param("mass_prop_kg", "kg", 0.0005, 1e-5, 0.1, "assumed", "2-blade 66 mm injection-moulded prop",
+          "one propeller (its own body on a hinge joint)"),
+    Param("mass_wheel_kg", "kg", 0.00465, 1e-4, 0.1, "published", _RS,
+          "one removable wheel (only with wheels=True)"),
+    # --- geometry (body frame origin = the published centre of gravity) ----------------------
+    Param("rotor_x_m", "m", 0.04412, 0.01, 0.2, "published", _RS, "rotor hub |x| from the CoG"),
+    Param("rotor_y_m", "m", 0.04412, 0.01, 0.2, "published", _RS, "rotor hub |y| from the CoG"),
+    Param("rotor_z_m", "m", 0.015876, -0.05, 0.05, "published", _RS,
+          "rotor plane height above the CoG"),
+    Param("prop_radius_m", "m", 0.033, 0.005, 0.2, "published", _RS, "propeller radius"),
+    Param("wheel_y_m", "m", 0.084, 0.02, 0.3, "assumed", "outside the propeller discs",
+          "wheel centre |y| from the CoG (axle along y)"),
+    Param("imu_z_m", "m", 0.004, -0.03, 0.03, "assumed", "IMU chip on the main board",
+          "IMU height above the CoG (on the rotor axis of symmetry)"),
+    # --- aerodynamics -------------------------------------------------------------------------
+    Param("k_over_b_m", "m", 0.0024137, 0.0, 0.05, "published", _RS,
+          "yaw drag torque per newton of thrust (k/b)"),
+    Param("ground_effect_max_gain", "1", 1.3, 1.0, 2.0, "assumed",
+          "Cheeseman & Bennett 1955 valid for z/R > ~0.5",
+          "upper clip of the ground-effect thrust ratio T/T_inf"),
+    Param("drag_xy_n_s_m", "N s/m", 0.02, 0.0, 1.0, "assumed", "order of 0.5 rho Cd A v at 1 m/s",
+          "linear drag coefficient, horizontal world axes"),
+    Param("drag_z_n_s_m", "N s/m", 0.03, 0.0, 1.0, "assumed", "larger area seen from below",
+          "linear drag coefficient, vertical world axis"),
+    # --- motors -------------------------------------------------------------------------------
+    Param("motor_tau_s", "s", 0.03, 0.001, 0.5, "assumed",
+          "typical of 8 mm coreless motors with 66 mm props (tens of ms); not measured",
+          "first-order time constant of rotor speed"),
+    Param("command_min", "units", 10.0, 0.0, 500.0, "published", _RS,
+          "lowest motor command when armed"),
+    Param("command_max", "units", 500.0, 1.0, 500.0, "published", _RS, "highest motor command"),
+    # --- battery ------------------------------------------------------------------------------
+    Param("battery_capacity_ah", "A h", 0.55, 0.01, 10.0, "assumed", "550 mAh pack label",
+          "charge of a full battery"),
+    Param("battery_v_full", "V", 4.2, 3.0, 5.0, "assumed", "LiPo chemistry",
+          "open-circuit voltage at 100 % charge"),
+    Param("battery_v_nominal", "V", 3.7, 3.0, 5.0, "assumed", "LiPo chemistry",
+          "terminal voltage at which hover_command is stated"),
+    Param("battery_v_empty", "V", 3.3, 2.5, 4.0, "assumed", "LiPo chemistry",
+          "open-circuit voltage at 0 % charge"),
+    Param("battery_r_ohm", "ohm", 0.08, 0.0, 1.0, "assumed", "small 1S LiPo plus wiring",
+          "internal resistance (terminal voltage sag = I * R)"),
+    Param("table_voltage_v", "V", 3.7, 3.0, 5.0, "assumed", "stand voltage not recorded",
+          "terminal voltage the thrust table represents"),
+    Param("hover_current_a", "A", 3.7, 0.1, 30.0, "derived",
+          "0.9 x 0.55 A h / 8 min of flight (RS data)", "total battery current while hovering"),
+    Param("electronics_current_a", "A", 0.15, 0.0, 2.0, "assumed", "ARM board, sensors, camera",
+          "current drawn with the motors stopped"),
+    # --- scene --------------------------------------------------------------------------------
+    Param("platform_half_m", "m", 0.1, 0.05, 1.0, "assumed", "scene",
+          "half side of the square takeoff platform"),
+    Param("platform_height_m", "m", 0.02, 0.005, 0.5, "assumed", "scene",
+          "height of the takeoff platform's top above the floor"),
+])

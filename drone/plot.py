@@ -1,0 +1,52 @@
+"""`drone plot`: a matplotlib figure of acceleration, gyro, height and motor commands over time
+(the thesis's scopes), from a flight log. Uses the Agg backend: no display needed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from drone.log.reader import FlightLog, read_log
+
+NEEDED = ("/sensors/imu", "/motors")
+PANELS = (  # (title, unit, [(label, topic, field)])
+    ("acceleration", "m/s²", [(f"acc_{a}", "/sensors/imu", f"acc_{a}") for a in "xyz"]),
+    ("gyro", "rad/s", [(f"gyro_{a}", "/sensors/imu", f"gyro_{a}") for a in "xyz"]),
+    ("height", "m", [("estimate", "/estimate", "alt_m"), ("setpoint", "/setpoint", "alt_m"),
+                     ("sonar", "/sensors/sonar", "sonar_m")]),
+    ("motor commands", "0..500", [(f"cmd{i}", "/motors", f"cmd{i}") for i in range(1, 5)]),
+)
+
+
+def figure(log: FlightLog):
+    """The figure (matplotlib Figure) of a read log. LogError if a needed topic is empty."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    log.require(NEEDED, "drone plot")
+    fig = Figure(figsize=(10, 9), layout="constrained")
+    axes = fig.subplots(len(PANELS), 1, sharex=True)
+    for ax, (title, unit, series) in zip(axes, PANELS):
+        for label, topic, field in series:
+            cols = log.topics.get(topic)
+            if cols is None or not len(cols["t_s"]):
+                continue
+            ax.plot(cols["t_s"], cols[field], label=label, linewidth=0.8)
+        ax.set_title(title, loc="left", fontsize=10)
+        ax.set_ylabel(unit)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=7, ncols=4)
+    axes[-1].set_xlabel("simulation time (s)")
+    state = "" if log.complete else " (truncated log)"
+    fig.suptitle(f"{log.path.name}{state}", fontsize=11)
+    return fig
+
+
+def plot(log_path: str | Path, out_path: str | Path | None = None, dpi: int = 110) -> Path:
+    """Write the figure of `log_path` to `out_path` (default: same name, .png)."""
+    out = Path(out_path) if out_path else Path(log_path).with_suffix(".png")
+    fig = figure(read_log(log_path))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=dpi)
+    return out

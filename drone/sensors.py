@@ -1,0 +1,162 @@
+"""Sensors as the Rolling Spider firmware reports them: `Truth` -> `SensorReadings` at 200 Hz.
+
+Simulation side (numpy allowed). One call of `Sensors.step(truth)` per flight-software cycle
+returns the readings measured at the *previous* call: one sample of delay, as on the drone. The
+first call returns its own measurement (the delay line is primed with it), so the estimator never
+sees an all-zero first sample.
+
+Axes are the firmware's body axes FRD (x forward, y right, z down): a level drone at rest reads
+acc_z close to -g. `Truth` already carries the specific force and rates in FRD (converted by
+`drone.frames` in the plant), so no frame conversion happens here.
+
+Models (numbers declared once in `SENSOR_PARAMS`, with unit, range, kind and source):
+  * IMU (MPU6050): white noise per axis with the std of the quiet windows of
+    `imu_at_rest.csv` (rows 300-600 and 2700-3035, mean removed per window), a per-flight
+    constant bias drawn from the injected generator, saturation at the ranges the recording
+    shows (+-4 g accelerometer, +-2000 deg/s gyro, read from its LSB steps) and quantization
+    to those LSBs.
+  * Sonar: slant range along body +z plus noise. Below its minimum range the real sensor does
+    not measure: sitting on the ground it reads ~0.438 m of junk (the recording's most common
+    values are 0.4356..0.4407 m), so below `sonar_min_m` the reading is that junk value plus a
+    little noise. Beyond `sonar_max_m` (no echo) and on a dropout it reads 0.
+  * Pressure (MS5607): ground pressure minus 12.01725 Pa per metre of altitude, plus white noise
+    with the quiet windows' std.
+  * Battery: volts and percent straight from `Truth`.
+Noise is drawn from the injected `numpy.random.Generator` in blocks of `BLOCK` samples.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from drone.params import Param, ParamSet
+from drone.signals import SensorReadings, Truth
+
+G = 9.80665  # m/s^2
+CSV = "models/rolling_spider/imu_at_rest.csv"
+QUIET = "std over the quiet windows (rows 300-600, 2700-3035) of " + CSV
+
+SENSOR_PARAMS = ParamSet("sensors", [
+    Param("acc_noise_x", "m/s^2", 0.0202, 0.0, 1.0, "measured", QUIET, "accelerometer x noise std"),
+    Param("acc_noise_y", "m/s^2", 0.0284, 0.0, 1.0, "measured", QUIET, "accelerometer y noise std"),
+    Param("acc_noise_z", "m/s^2", 0.0269, 0.0, 1.0, "measured", QUIET, "accelerometer z noise std"),
+    Param("gyro_noise_x", "rad/s", 0.0044, 0.0, 0.1, "measured", QUIET, "gyro x noise std"),
+    Param("gyro_noise_y", "rad/s", 0.0071, 0.0, 0.1, "measured", QUIET, "gyro y noise std"),
+    Param("gyro_noise_z", "rad/s", 0.0026, 0.0, 0.1, "measured", QUIET, "gyro z noise std"),
+    Param("acc_bias_std", "m/s^2", 0.1, 0.0, 0.5, "assumed",
+          "order of the at-rest offsets of " + CSV + " on x/y", "per-flight accelerometer bias std"),
+    Param("gyro_bias_std", "rad/s", 0.02, 0.0, 0.2, "measured",
+          "at-rest gyro means of " + CSV + " (-0.031, 0.009, 0.006 rad/s)",
+          "per-flight gyro bias std"),
+    Param("acc_range", "m/s^2", 4 * G, 1.0, 16 * G, "measured",
+          "LSB 0.0012 m/s^2 in " + CSV + " = MPU6050 +-4 g range", "accelerometer saturation"),
+    Param("acc_lsb", "m/s^2", 4 * G / 32768, 0.0, 0.1, "measured",
+          "step between readings in " + CSV, "accelerometer quantization step"),
+    Param("gyro_range", "rad/s", math.radians(2000.0), 1.0, 100.0, "measured",
+          "LSB 0.001065 rad/s in " + CSV + " = MPU6050 +-2000 deg/s", "gyro saturation"),
+    Param("gyro_lsb", "rad/s", math.radians(2000.0) / 32768, 0.0, 0.01, "measured",
+          "step between readings in " + CSV, "gyro quantization step"),
+    Param("sonar_min_m", "m", 0.44, 0.0, 1.0, "published",
+          "data README: readings below 0.44 m are not trusted", "sonar minimum range"),
+    Param("sonar_max_m", "m", 4.0, 0.5, 10.0, "assumed",
+          "typical ultrasonic altimeter of that class", "sonar maximum range (beyond: reads 0)"),
+    Param("sonar_junk_m", "m", 0.438, 0.0, 1.0, "measured",
+          "most common at-rest values of " + CSV, "what the sonar reads below its minimum range"),
+    Param("sonar_junk_std_m", "m", 0.0015, 0.0, 0.1, "measured",
+          "spread of the 0.4356..0.4407 m cluster of " + CSV, "noise of the junk reading"),
+    Param("sonar_noise_m", "m", 0.005, 0.0, 0.1, "assumed",
+          "no in-range rest data; ultrasonic rangers of that class", "sonar noise std in range"),
+    Param("sonar_dropout_prob", "1", 0.0, 0.0, 1.0, "assumed", "off by default",
+          "probability per sample that the sonar reads 0 (no echo)"),
+    Param("ground_pressure_pa", "Pa", 101325.0, 50000.0, 110000.0, "published",
+          "standard atmosphere at sea level", "static pressure at the floor"),
+    Param("pressure_gradient_pa_m", "Pa/m", 12.01725, 10.0, 14.0, "published",
+          "data README: g * 1.225 kg/m^3", "pressure drop per metre of altitude"),
+    Param("pressure_noise_pa", "Pa", 5.7, 0.0, 50.0, "measured", QUIET, "pressure noise std"),
+])
+
+BLOCK = 1024  # samples of noise drawn at a time
+_N = 10  # noise channels: acc xyz, gyro xyz, sonar, sonar junk, pressure, dropout (uniform)
+
+
+class Sensors:
+    """Truth -> SensorReadings with one sample of delay. `noise=False` gives ideal sensors
+    (no noise, bias, quantization or dropouts; saturation and the sonar range limits stay)."""
+
+    def __init__(self, rng: np.random.Generator, params=None, noise: bool = True,
+                 **overrides: float) -> None:
+        if params is not None and overrides:
+            raise TypeError("give either params or keyword overrides, not both")
+        self.p = params if params is not None else SENSOR_PARAMS.resolve(overrides)
+        self.rng = rng
+        self.noise = bool(noise)
+        p = self.p
+        self._std = (p.acc_noise_x, p.acc_noise_y, p.acc_noise_z,
+                     p.gyro_noise_x, p.gyro_noise_y, p.gyro_noise_z) if self.noise else (0.0,) * 6
+        if self.noise:
+            ab = rng.normal(0.0, p.acc_bias_std, 3)
+            gb = rng.normal(0.0, p.gyro_bias_std, 3)
+            self.bias = tuple(float(v) for v in np.concatenate([ab, gb]))  # acc xyz, gyro xyz
+        else:
+            self.bias = (0.0,) * 6
+        self._block = np.zeros((0, _N))
+        self._i = 0
+        self._prev: SensorReadings | None = None
+
+    # --- noise -----------------------------------------------------------------------------
+    def _draw(self) -> list[float]:
+        if self._i >= len(self._block):
+            self._block = self.rng.standard_normal((BLOCK, _N))
+            self._block[:, 9] = self.rng.random(BLOCK)
+            self._i = 0
+        row = self._block[self._i].tolist()
+        self._i += 1
+        return row
+
+    @staticmethod
+    def _quant_sat(x: float, lsb: float, rng_: float) -> float:
+        if lsb > 0.0:
+            x = math.floor(x / lsb + 0.5) * lsb
+        return rng_ if x > rng_ else -rng_ if x < -rng_ else x
+
+    def measure(self, truth: Truth) -> SensorReadings:
+        """The readings of this instant (no delay)."""
+        p = self.p
+        n = self._draw() if self.noise else [0.0] * (_N - 1) + [1.0]
+        s, b = self._std, self.bias
+        alsb = p.acc_lsb if self.noise else 0.0
+        glsb = p.gyro_lsb if self.noise else 0.0
+        ar, gr = p.acc_range, p.gyro_range
+        q = self._quant_sat
+        r = truth.sonar_range_m
+        if r < p.sonar_min_m:
+            sonar = p.sonar_junk_m + p.sonar_junk_std_m * n[7] * self.noise
+        elif r > p.sonar_max_m or not math.isfinite(r):
+            sonar = 0.0
+        else:
+            sonar = r + p.sonar_noise_m * n[6] * self.noise
+        if n[9] < p.sonar_dropout_prob:
+            sonar = 0.0
+        pressure = (p.ground_pressure_pa - p.pressure_gradient_pa_m * truth.alt_m
+                    + p.pressure_noise_pa * n[8] * self.noise)
+        return SensorReadings(
+            acc_x=q(truth.fx_m_s2 + b[0] + s[0] * n[0], alsb, ar),
+            acc_y=q(truth.fy_m_s2 + b[1] + s[1] * n[1], alsb, ar),
+            acc_z=q(truth.fz_m_s2 + b[2] + s[2] * n[2], alsb, ar),
+            gyro_x=q(truth.p_rad_s + b[3] + s[3] * n[3], glsb, gr),
+            gyro_y=q(truth.q_rad_s + b[4] + s[4] * n[4], glsb, gr),
+            gyro_z=q(truth.r_rad_s + b[5] + s[5] * n[5], glsb, gr),
+            sonar_m=sonar,
+            pressure_pa=pressure,
+            battery_v=truth.battery_v,
+            battery_pct=100.0 * truth.battery_soc,
+        )
+
+    def step(self, truth: Truth) -> SensorReadings:
+        """Measure `truth` and return the previous cycle's readings (one sample of delay)."""
+        now = self.measure(truth)
+        out = self._prev if self._prev is not None else now
+        self._prev = now
+        return out

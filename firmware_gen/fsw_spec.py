@@ -1,0 +1,120 @@
+"""What the firmware is: `FlightSoftware.core_step` traced, with declared input and state ranges.
+
+Inputs are the sensor readings (ranges of the Rolling Spider's chips: MPU6050 at +-8 g and
++-2000 deg/s, MS5607 0..120 kPa, sonar 0..10 m, one LiPo cell) plus the setpoint numbers and
+flags and the x, y position stand-in. State ranges are physical bounds of each estimator,
+controller and supervisor field; a state is saturated to its range when stored. Outputs: the four
+int16 motor commands (rounded half up, as `FlightSoftware.step` rounds), then, in int32, what
+the flight loop logs (estimate, effective setpoint, control output, controller internals,
+supervisor code and landing flag).
+"""
+
+from __future__ import annotations
+
+import math
+
+from drone.fsw.flight_software import FlightSoftware, FswConfig
+from drone.signals import SensorReadings
+from firmware_gen.capture import OutputDecl, trace_controller
+from firmware_gen.ir import Graph
+
+NAME = "rs_fsw"
+PI = math.pi
+SENSOR_RANGES = {  # SensorReadings field -> (lo, hi), SI
+    "acc_x": (-78.5, 78.5), "acc_y": (-78.5, 78.5), "acc_z": (-78.5, 78.5),  # m/s^2, +-8 g
+    "gyro_x": (-34.9, 34.9), "gyro_y": (-34.9, 34.9), "gyro_z": (-34.9, 34.9),  # rad/s
+    "sonar_m": (0.0, 10.0),  # m
+    "pressure_pa": (0.0, 120000.0),  # Pa
+    "battery_v": (0.0, 5.0),  # V
+    "battery_pct": (0.0, 100.0),  # %
+}
+COMMAND_RANGES = {
+    "alt_sp_m": (-1.0, 10.0), "roll_sp_rad": (-1.0, 1.0), "pitch_sp_rad": (-1.0, 1.0),
+    "yaw_sp_rad": (-PI, PI), "armed": (0.0, 1.0), "takeoff": (0.0, 1.0),
+    "x_m": (-100.0, 100.0), "y_m": (-100.0, 100.0),
+}
+INPUT_RANGES = {**SENSOR_RANGES, **COMMAND_RANGES}
+MOTORS = ("m1", "m2", "m3", "m4")
+ESTIMATE = ("roll_rad", "pitch_rad", "yaw_rad", "p_rad_s", "q_rad_s", "r_rad_s", "alt_m",
+            "vz_up_m_s", "calibrated")
+SETPOINT = ("alt_m", "roll_rad", "pitch_rad", "yaw_rad", "armed")
+CONTROL = ("thrust_n", "tau_x_nm", "tau_y_nm", "tau_z_nm")
+WIDE = (-1e9, 1e9)  # saturation bounds of logged outputs: their own range decides the format
+
+
+def state_ranges(fsw: FlightSoftware) -> dict[str, tuple[float, float]]:
+    """Declared range of every state field, keyed "component.field"."""
+    est, sup, ctl = fsw.cfg.estimator, fsw.cfg.supervisor, fsw.controller
+    n_est, n_sup = est.cal_cycles + 1.0, sup.cal_cycles + 1.0
+    acc, gyro, press = SENSOR_RANGES["acc_x"][1], SENSOR_RANGES["gyro_x"][1], 120000.0
+    r = {
+        "estimator.n": (0.0, n_est),
+        "estimator.sum_gx": (-gyro * n_est, gyro * n_est),
+        "estimator.sum_gy": (-gyro * n_est, gyro * n_est),
+        "estimator.sum_gz": (-gyro * n_est, gyro * n_est),
+        "estimator.sum_ax": (-acc * n_est, acc * n_est),
+        "estimator.sum_ay": (-acc * n_est, acc * n_est),
+        "estimator.sum_az": (-(acc + 10.0) * n_est, (acc + 10.0) * n_est),
+        "estimator.sum_p": (0.0, press * n_est),
+        "estimator.roll": (-PI, PI), "estimator.pitch": (-PI, PI), "estimator.yaw": (-PI, PI),
+        "estimator.alt": (-20.0, 100.0),  # m
+        "estimator.vz": (-30.0, 30.0),  # m/s
+        "estimator.sonar_rejects": (0.0, est.sonar_reacquire + 1.0),
+        "supervisor.n": (0.0, n_sup),
+        "supervisor.sum_az": (-(acc + 10.0) * n_sup, (acc + 10.0) * n_sup),
+        "supervisor.pressure_seen": (0.0, 1.0), "supervisor.flown": (0.0, 1.0),
+        "supervisor.land": (0.0, 1.0),
+        "supervisor.land_alt": (-20.0, 100.0),  # m
+        "supervisor.tilt_time": (0.0, 100.0),  # s (the trip latches after 0.3 s)
+        "supervisor.code": (0.0, 16.0),
+    }
+    cfg = getattr(ctl, "cfg", None)
+    for fld in ctl.STATE_FIELDS:
+        lim = None
+        if fld == "i_alt":
+            lim = getattr(cfg, "i_limit_alt_n", None)
+        elif fld in ("i_roll", "i_pitch"):
+            lim = getattr(cfg, "i_limit_att_nm", None)
+        if lim is not None:
+            r[f"controller.{fld}"] = (-lim, lim)
+    return r
+
+
+def output_decls(fsw: FlightSoftware) -> dict[str, OutputDecl]:
+    out = {m: OutputDecl(0.0, 500.0, word=16) for m in MOTORS}
+    names = ([f"est_{f}" for f in ESTIMATE] + [f"sp_{f}" for f in SETPOINT]
+             + [f"u_{f}" for f in CONTROL] + [f"int_{f}" for f in fsw.internal_fields]
+             + ["sup_code", "sup_land"])
+    out.update({n: OutputDecl(*WIDE) for n in names})
+    return out
+
+
+def trace_fsw(fsw: FlightSoftware, name: str = NAME) -> Graph:
+    """The IR of `fsw.core_step` (fsw is reset before and after)."""
+    def step(i: dict) -> dict:
+        r = SensorReadings(**{f: i[f] for f in SENSOR_RANGES})
+        cmds = fsw.core_step(r, i["alt_sp_m"], i["roll_sp_rad"], i["pitch_sp_rad"],
+                             i["yaw_sp_rad"], i["armed"], i["takeoff"], i["x_m"], i["y_m"])
+        out = dict(zip(MOTORS, cmds))
+        e, sp, u, s = fsw.estimate, fsw.setpoint, fsw.control, fsw.supervisor
+        out.update({f"est_{f}": getattr(e, f) for f in ESTIMATE})
+        out.update({f"sp_{f}": getattr(sp, f) for f in SETPOINT})
+        out.update({f"u_{f}": getattr(u, f) for f in CONTROL})
+        out.update({f"int_{f}": getattr(fsw.controller, f) for f in fsw.internal_fields})
+        out.update(sup_code=s.code, sup_land=s.land)
+        return out
+
+    fsw.reset()
+    try:
+        return trace_controller(name, step, INPUT_RANGES, fsw.components, output_decls(fsw),
+                                state_ranges=state_ranges(fsw))
+    finally:
+        fsw.reset()
+
+
+def default_fsw(controller: str = "pid") -> FlightSoftware:
+    """The flight software with the repository's thrust table and default constants."""
+    from drone.model.thrust_table import ThrustTable
+    from firmware_gen.demo import TABLE
+
+    return FlightSoftware(FswConfig(table=ThrustTable.load(TABLE), controller=controller))
