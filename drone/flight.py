@@ -97,7 +97,7 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
     plant, sensors, fsw, mission, rec = rig.plant, rig.sensors, rig.fsw, rig.mission, rig.recorder
     dt = cfg.control_dt_s
     n_sub = int(round(dt / cfg.physics_dt_s))
-    duration = mission.duration_s if cfg.duration_s is None else cfg.duration_s
+    duration = mission.duration_s  # the mission fits its phases to cfg.duration_s
     n_steps = int(round(duration / dt))
     write = rec.write
     internals_topic = "/control/internals"
@@ -196,7 +196,7 @@ def phase_windows(phases: list[tuple[float, str]], end_s: float, name: str):
 def _summary(cfg, rig, status, sim_time, wall, arrays, phases, log_path) -> dict:
     tw = arrays["/truth/twist"]
     t = tw["t_s"]
-    alt_gain = tw["alt_m"] - rig.alt0_m  # height gained above the takeoff surface
+    alt = tw["alt_m"]  # CoG height above the floor, as the missions' setpoints are
     roll, pitch = tw["roll_rad"], tw["pitch_rad"]
     tilt = np.arccos(np.clip(np.cos(roll) * np.cos(pitch), -1.0, 1.0))
     sp = arrays["/setpoint"]
@@ -217,17 +217,21 @@ def _summary(cfg, rig, status, sim_time, wall, arrays, phases, log_path) -> dict
         "wall_time_s": wall,
         "real_time_factor": sim_time / wall if wall > 0 else nan,
         "hover_command_mean": float(np.mean(cmd_mean[sel])) if sel.any() else nan,
-        "altitude_rms_error_m": rms(alt_gain[sel] - sp["alt_m"][sel]) if sel.any() else nan,
+        "altitude_rms_error_m": rms(alt[sel] - sp["alt_m"][sel]) if sel.any() else nan,
         "roll_std_rad": float(np.std(roll[sel])) if sel.any() else nan,
         "pitch_std_rad": float(np.std(pitch[sel])) if sel.any() else nan,
         "max_tilt_rad": float(np.max(tilt)) if len(tilt) else nan,
         "max_tilt_hover_rad": float(np.max(tilt[sel])) if sel.any() else nan,
-        "max_altitude_m": float(np.max(alt_gain)) if len(t) else nan,
+        "max_altitude_m": float(np.max(alt)) if len(t) else nan,
         "hover_window_s": float(np.count_nonzero(sel) * cfg.control_dt_s),
         "log_path": str(log_path) if log_path else None,
     }
-    for name, (t_step, y0, y1) in getattr(rig.mission, "steps", {}).items():
-        if name == "alt_m" and t_step < sim_time:
-            info = stepinfo(t, alt_gain, t_step, y0, y1)
-            summary.update({f"step_{k}": v for k, v in info.items()})
+    # The first altitude step of the mission, by MATLAB's stepinfo definitions.
+    alt_steps = [s for s in rig.mission.steps if s[1] == "alt_m" and s[0] < sim_time]
+    if alt_steps:
+        t_step, _, y0, y1 = alt_steps[0]
+        t_end = next((s[0] for s in rig.mission.steps if s[0] > t_step), sim_time)
+        within = t < t_end
+        info = stepinfo(t[within], alt[within], t_step, y0, y1)
+        summary.update({f"step_{k}": v for k, v in info.items()})
     return summary

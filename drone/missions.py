@@ -13,8 +13,9 @@ ends disarmed (`idle`). Altitudes are CoG heights above the floor (m); angles ra
     `Setpoint` attribute (alt_m, roll_rad, pitch_rad, yaw_rad).
   * a CSV path: header `time,z,roll,pitch,yaw` (s, m, rad), times strictly increasing from >= 0;
     the setpoint holds each row until the next (zero-order hold). The rows are flown after the
-    2 s calibration and a 3 s takeoff to the first row's z; the mission lands after the last
-    row (its time + 1 s hold, or `duration_s` after the calibration).
+    2 s calibration and a 3 s takeoff to the first row's z (row times count from the end of
+    the takeoff); the mission lands 1 s after the last row's time, or at row time `duration_s`
+    when given.
 """
 
 from __future__ import annotations
@@ -182,7 +183,8 @@ def _csv(path: Path, duration_s: float | None) -> Mission:
 
 def make_mission(spec: str, duration_s: float | None = None) -> Mission:
     """`hover`, `step` or a CSV path (see the module docstring). `duration_s`: hover time
-    (hover), extra final hover (step), flown time of the CSV rows (CSV); None: defaults."""
+    (hover), extra final hover (step), flown time of the CSV rows (CSV); None: defaults.
+    `Mission.duration_s` is the whole mission, calibration and landing included."""
     if duration_s is not None and not (duration_s >= 0.0):
         raise ConfigError("--duration", f"{duration_s} s is negative", "give a duration >= 0 s")
     if spec == "hover":

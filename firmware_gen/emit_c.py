@@ -20,6 +20,11 @@ def c_ident(name: str) -> str:
     return re.sub(r"[^0-9A-Za-z_]", "_", name)
 
 
+def motor_outputs(g: Graph) -> list[str]:
+    """Names of the int16 outputs (the motor commands the hook writes), in order."""
+    return [nm for nm, i in g.outputs if g.nodes[i].fmt.word == 16]
+
+
 def _lit64(v: int) -> str:
     return f"INT64_C({v})"
 
@@ -101,7 +106,8 @@ class CEmitter:
         if not g.states:
             out.append("    int32_t unused;")
         out += [f"}} {N}_state;", "", f"#define {U}_N_INPUTS {len(g.inputs)}",
-                f"#define {U}_N_OUTPUTS {len(g.outputs)}", ""]
+                f"#define {U}_N_OUTPUTS {len(g.outputs)}",
+                f"#define {U}_N_MOTORS {len(motor_outputs(g))} /* the int16 outputs */", ""]
         for k, (nm, _) in enumerate(g.inputs):
             out.append(f"#define {U}_IN_{c_ident(nm).upper()} {k}")
         out += ["", f"void {N}_initialize({N}_state *s);",
@@ -246,7 +252,7 @@ class CEmitter:
                "    return t < lo ? lo : (t > hi ? hi : t);", "}", "",
                f"/* Called at 200 Hz by the custom-firmware hook: readings in SI units (see "
                f"{U}_IN_*),\n   commands out. */",
-               f"void {N}_hook(const float in_si[{U}_N_INPUTS], int16_t cmd[{U}_N_OUTPUTS], "
+               f"void {N}_hook(const float in_si[{U}_N_INPUTS], int16_t cmd[{U}_N_MOTORS], "
                f"{N}_state *s)", "{", f"    {N}_inputs in;", f"    {N}_outputs out;"]
         for k, (nm, i) in enumerate(g.inputs):
             n = g.nodes[i]
@@ -255,8 +261,8 @@ class CEmitter:
             out.append(f"    in.{c_ident(nm)} = fx_from_si(in_si[{k}], {float(2.0**f)!r}, "
                        f"INT32_C({lo}), INT32_C({hi}));")
         out.append(f"    {N}_step(&in, &out, s);")
-        for k, (nm, _) in enumerate(g.outputs):
-            out.append(f"    cmd[{k}] = (int16_t)out.{c_ident(nm)};")
+        for k, nm in enumerate(motor_outputs(g)):
+            out.append(f"    cmd[{k}] = out.{c_ident(nm)};")
         out += ["}", ""]
         return "\n".join(out)
 
@@ -265,7 +271,7 @@ class CEmitter:
         return "\n".join([self.banner(), f"#ifndef {U}_HOOK_H", f"#define {U}_HOOK_H",
                           f'#include "{N}.h"', "",
                           f"void {N}_hook(const float in_si[{U}_N_INPUTS], "
-                          f"int16_t cmd[{U}_N_OUTPUTS], {N}_state *s);", "", "#endif", ""])
+                          f"int16_t cmd[{U}_N_MOTORS], {N}_state *s);", "", "#endif", ""])
 
     def write(self, out_dir: Path) -> dict[str, Path]:
         """Write the five files; returns {kind: path}."""

@@ -11,7 +11,7 @@ import ctypes
 from pathlib import Path
 
 from drone.errors import FirmwareError
-from firmware_gen.emit_c import c_ident
+from firmware_gen.emit_c import c_ident, motor_outputs
 from firmware_gen.ir import Graph
 
 
@@ -44,7 +44,7 @@ class SilLibrary:
                                ctypes.POINTER(self.State)]
         self._hook = getattr(self.lib, f"{n}_hook", None)
         if self._hook is not None:
-            nin, nout = len(graph.inputs), len(graph.outputs)
+            nin, nout = len(graph.inputs), len(motor_outputs(graph))
             self._hook.argtypes = [ctypes.POINTER(ctypes.c_float * nin),
                                    ctypes.POINTER(ctypes.c_int16 * nout), ctypes.POINTER(self.State)]
         self._in, self._out, self._st = self.Inputs(), self.Outputs(), self.State()
@@ -74,6 +74,6 @@ class SilLibrary:
     def hook(self, in_si: list[float]) -> list[int]:
         """The float adapter: SI readings in graph input order -> int16 commands."""
         arr = (ctypes.c_float * len(in_si))(*in_si)
-        cmd = (ctypes.c_int16 * len(self.graph.outputs))()
+        cmd = (ctypes.c_int16 * len(motor_outputs(self.graph)))()
         self._hook(ctypes.byref(arr), ctypes.byref(cmd), ctypes.byref(self._st))
         return list(cmd)

@@ -33,6 +33,9 @@ def hover_states(graph: Graph, rng: random.Random, steps: int = 700) -> list[dic
     for k in range(steps):
         si = {nm: rng.gauss(*HOVER_SI[nm]) if nm in HOVER_SI else
               (HOVER_COMMANDS.get(nm, 0.0) if k >= 450 else 0.0) for nm, _ in graph.inputs}
+        up = 1.0 if k >= 450 else 0.0  # m: the readings of a drone 1 m up once armed
+        si.update(sonar_m=up + rng.gauss(0.0, 0.01),
+                  pressure_pa=101325.0 - 12.0 * up + rng.gauss(0.0, 2.0))
         ii.step(ii.quantize_inputs(si))
         if k >= 460:
             out.append(dict(ii.state))

@@ -78,3 +78,15 @@ def test_unknown_mission_name_lists_the_valid_ones():
 def test_negative_duration_is_a_config_error():
     with pytest.raises(ConfigError, match="negative"):
         make_mission("hover", -1.0)
+
+
+def test_csv_rows_count_from_the_end_of_takeoff_and_duration_cuts_them(tmp_path):
+    f = tmp_path / "late.csv"
+    f.write_text("time,z,roll,pitch,yaw\n1.0,1.0,0,0,0\n3,1.5,0,0,0\n")
+    t0 = 2.0 + 3.0
+    m = make_mission(str(f))
+    assert m.setpoint(t0 + 0.5).alt_m == 1.0  # first row's z held until its time
+    assert m.setpoint(t0 + 3.5).alt_m == 1.5
+    short = make_mission(str(f), 2.0)
+    assert short.setpoint(t0 + 2.5).phase == "land"
+    assert short.duration_s == pytest.approx(t0 + 2.0 + 3.0 + 0.5)

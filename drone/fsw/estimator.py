@@ -14,6 +14,10 @@
    consecutive gated readings it is trusted again (so a drifted estimate can re-lock). The gains
    are the steady-state gains of the two measurement sets (pressure + sonar, pressure alone),
    computed once at construction from the noise figures: no covariance runs in the loop.
+   Altitude means the CoG height above the floor, like the setpoints: it starts at
+   `alt_on_ground_m` (which includes the takeoff platform's height) and the sonar offset is
+   relative to the floor, so over the platform the sonar reads that much short (real physics:
+   the sonar sees whatever is below it; the drone drifts off the 0.2 m platform within seconds).
 """
 
 from __future__ import annotations

@@ -1,6 +1,7 @@
 """FlightRecorder: the flight loop's log writer.
 
-`write()` is the 200 Hz hot path: it appends one tuple to a per-topic list (well under 1 us).
+`write()` is the 200 Hz hot path: it checks the value count and appends the time and values
+to a per-topic flat `array('d')` (well under 1 us; a bad count or a non-number raises at once).
 Every `CHECK_EVERY` writes it looks at the wall clock; once `flush_interval_s` has passed, the
 buffered rows become numpy blocks, are encoded in bulk (`drone.log.wire`) into one zstd chunk
 per topic and handed to the OS, so a killed flight loses at most the last interval.

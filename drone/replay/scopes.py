@@ -8,7 +8,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from drone.log.reader import FlightLog
-from drone.replay.scene import DRONE, TIMELINE, WORLD
+from drone.replay.scene import TIMELINE, WORLD
 
 # scope entity -> [(series name, topic, field)]
 SCOPES: dict[str, list[tuple[str, str, str]]] = {
@@ -70,4 +70,4 @@ def blueprint(log: FlightLog) -> rrb.Blueprint:
                        rrb.Grid(*scopes, grid_columns=2), column_shares=[2, 3]))
 
 
-__all__ = ["log_scopes", "blueprint", "SCOPES", "NEEDED", "DRONE"]
+__all__ = ["log_scopes", "blueprint", "SCOPES", "NEEDED"]

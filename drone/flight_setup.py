@@ -1,0 +1,113 @@
+"""Everything a flight needs, built from a `FlightConfig`: plant, sensors, flight software,
+mission, recorder. Kept apart from the loop so `drone.flight` stays the loop alone."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from drone import __version__
+from drone.fsw.flight_software import FlightSoftware, FswConfig
+from drone.log import FlightRecorder
+from drone.log.meta import model_attachments
+from drone.log.topics import doubles_topic
+from drone.missions import make_mission
+from drone.model import DroneModel, Plant
+from drone.sensors import Sensors
+
+
+@dataclass
+class FlightRig:
+    plant: Plant
+    sensors: Sensors
+    fsw: FlightSoftware
+    mission: object
+    recorder: FlightRecorder
+    model: DroneModel
+    alt0_m: float  # CoG height at rest before takeoff, m
+    motor_scale: tuple[float, float, float, float]
+
+    def after_step(self, t_s: float) -> None:
+        """Per-cycle hook for implementations that log more (firmware-in-the-loop)."""
+
+
+def model_hash(folder: str | Path) -> str:
+    """SHA-256 over the model folder's MJCF, STL parts and tables (names and bytes)."""
+    h = hashlib.sha256()
+    folder = Path(folder)
+    for p in sorted(folder.rglob("*")):
+        if p.is_file() and p.suffix.lower() in (".xml", ".stl", ".csv"):
+            h.update(p.relative_to(folder).as_posix().encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def build_flight(cfg) -> FlightRig:
+    from drone.flight import git_revision
+
+    seeds = np.random.SeedSequence(cfg.seed).spawn(2)
+    sensor_rng = np.random.default_rng(seeds[0])
+    vehicle_rng = np.random.default_rng(seeds[1])  # this airframe's manufacturing spread
+    mission = make_mission(cfg.mission, cfg.duration_s)
+    model = DroneModel.load(cfg.model_dir, wheels=cfg.wheels, params=cfg.model_params or None)
+    spread = vehicle_rng.normal(0.0, 1.0, 4) * cfg.motor_spread
+    motor_scale = tuple(float(max(0.0, 1.0 + s)) for s in spread)
+    if "motor_scale" in cfg.plant_options:  # an explicit fault (e.g. a weak motor) multiplies
+        motor_scale = tuple(a * float(b) for a, b in
+                            zip(motor_scale, cfg.plant_options["motor_scale"]))
+    options = {k: v for k, v in cfg.plant_options.items() if k != "motor_scale"}
+    plant = Plant(model, physics_dt_s=cfg.physics_dt_s, ground_effect=cfg.ground_effect,
+                  drag=cfg.drag, battery_soc=cfg.battery_soc, motor_scale=motor_scale, **options)
+    rest = plant.truth()
+    surface = model.params.platform_height_m if plant.start == "platform" else 0.0
+    fsw_cfg = FswConfig.from_model(model, rest_truth=rest, surface_height_m=surface,
+                                   controller=cfg.controller, power_gain=cfg.power_gain,
+                                   dt_s=cfg.control_dt_s)
+    fsw = _make_fsw(cfg, fsw_cfg)
+    sensors = Sensors(sensor_rng, noise=cfg.sensor_noise, **cfg.sensor_options)
+    metadata = {
+        "package_version": __version__,
+        "git_revision": git_revision(),
+        "model_hash": model_hash(cfg.model_dir),
+        "flight_config": _jsonable(dataclasses.asdict(cfg)),
+        "model_params": model.params.as_dict(),
+        "controller": cfg.controller,
+        "controller_gains": _jsonable(_gains(fsw)),
+        "mission": cfg.mission,
+        "seed": cfg.seed,
+        "motor_scale": list(motor_scale),
+        "sensor_bias": list(sensors.bias),
+    }
+    attachments = model_attachments(cfg.model_dir) if cfg.log_path else ()
+    recorder = FlightRecorder(cfg.log_path, metadata, attachments,
+                              topics=[doubles_topic("/control/internals", fsw.internal_fields,
+                                                    f"{cfg.controller} controller terms")])
+    return FlightRig(plant, sensors, fsw, mission, recorder, model, rest.alt_m, motor_scale)
+
+
+def _make_fsw(cfg, fsw_cfg: FswConfig):
+    if cfg.controller_impl == "float":
+        return FlightSoftware(fsw_cfg)
+    from drone.errors import ConfigError
+
+    raise ConfigError("--controller-impl", f"{cfg.controller_impl!r} is not available yet",
+                      "use --controller-impl float")
+
+
+def _gains(fsw) -> dict:
+    c = getattr(fsw.controller, "cfg", None) or getattr(fsw.controller, "config", None)
+    return dataclasses.asdict(c) if dataclasses.is_dataclass(c) else {"repr": repr(c)}
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (int, float, str, bool)) or obj is None:
+        return obj
+    return repr(obj)
