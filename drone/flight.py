@@ -153,7 +153,7 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
             if fsw.status is not None:
                 status = fsw.status
                 break
-            if progress is not None and k >= next_progress:
+            if progress is not None and k >= next_progress:  # once per simulated second
                 progress(t, duration)
                 next_progress = k + 200
         else:

@@ -29,14 +29,24 @@ def _lit64(v: int) -> str:
     return f"INT64_C({v})"
 
 
-def conv(expr: str, f_from: int, f_to: int) -> str:
-    """C for fixed.conv on an int64_t expression."""
+def conv(expr: str, f_from: int, f_to: int, w32: bool = False) -> str:
+    """C for fixed.conv on an int64_t expression (int32_t with `w32`: the caller has shown that
+    every intermediate fits, so the narrower arithmetic gives the same integers)."""
     k = f_from - f_to
+    lit = _lit32 if w32 else _lit64
     if k > 0:
-        return f"(({expr} + {_lit64(1 << (k - 1))}) >> {k})"
+        return f"(({expr} + {lit(1 << (k - 1))}) >> {k})"
     if k < 0:
-        return f"({expr} * {_lit64(1 << -k)})"
+        return f"({expr} * {lit(1 << -k)})"
     return expr
+
+
+def _lit32(v: int) -> str:
+    return f"INT32_C({v})"
+
+
+def _mag(n: Node) -> float:
+    return max(abs(n.lo), abs(n.hi))
 
 
 class CEmitter:
@@ -55,6 +65,17 @@ class CEmitter:
 
     def r64(self, i: int) -> str:
         return f"(int64_t){self.ref(i)}"
+
+    @staticmethod
+    def fits(n: Node, f_to: int) -> bool:
+        """Whether n converted to fraction f_to (rounding included) stays inside int32."""
+        k = n.fmt.frac - f_to
+        peak = _mag(n) * 2.0 ** max(n.fmt.frac, f_to) + (2 ** (k - 1) if k > 0 else 0)
+        return k < 31 and peak + 2 < 2**31 - 1
+
+    def arg(self, n: Node, f_to: int, w32: bool) -> str:
+        """n converted to fraction f_to, as int32_t or int64_t arithmetic."""
+        return conv(self.ref(n.id) if w32 else self.r64(n.id), n.fmt.frac, f_to, w32)
 
     # -- files ----------------------------------------------------------------------------
     def banner(self) -> str:
@@ -119,7 +140,9 @@ class CEmitter:
         N, U, g = self.N, self.U, self.g
         out = [self.banner(), f'#include "{N}.h"', f'#include "{N}_params.h"', "",
                "static int32_t fx_sat(int64_t x, int32_t lo, int32_t hi)",
-               "{", "    return (int32_t)(x < lo ? lo : (x > hi ? hi : x));", "}", ""]
+               "{", "    return (int32_t)(x < lo ? lo : (x > hi ? hi : x));", "}", "",
+               "static int32_t fx_sat32(int32_t x, int32_t lo, int32_t hi)",
+               "{", "    return x < lo ? lo : (x > hi ? hi : x);", "}", ""]
         ops = {n.op for n in g.nodes}
         if "atan2" in ops:
             out += [
@@ -188,18 +211,22 @@ class CEmitter:
         if op in ("add", "sub", "cmp"):
             x, y = nodes[a[0]], nodes[a[1]]
             gf = fixed.common_frac(x, y)
-            ex, ey = conv(self.r64(x.id), x.fmt.frac, gf), conv(self.r64(y.id), y.fmt.frac, gf)
+            sym = {"add": "+", "sub": "-", "lt": "<", "le": "<=", "gt": ">", "ge": ">=",
+                   "eq": "==", "ne": "!="}[n.cmp or op]
+            k = gf - fr
+            total = (_mag(x) + _mag(y)) * 2.0**gf + (2 ** (k - 1) if k > 0 else 0)
+            w32 = (self.fits(x, gf) and self.fits(y, gf)
+                   and (op == "cmp" or total + 2 < 2**31 - 1))
+            ex, ey = self.arg(x, gf, w32), self.arg(y, gf, w32)
             if op == "cmp":
-                sym = {"lt": "<", "le": "<=", "gt": ">", "ge": ">=", "eq": "==", "ne": "!="}
-                return f"const int32_t {v} = (int32_t)({ex} {sym[n.cmp]} {ey});"
-            sign = "+" if op == "add" else "-"
-            return f"const int32_t {v} = (int32_t){conv(f'({ex} {sign} {ey})', gf, fr)};"
+                return f"const int32_t {v} = (int32_t)({ex} {sym} {ey});"
+            return f"const int32_t {v} = (int32_t){conv(f'({ex} {sym} {ey})', gf, fr, w32)};"
         if op == "mul":
             x, y = nodes[a[0]], nodes[a[1]]
             e = conv(f"({self.r64(x.id)} * {self.r64(y.id)})", x.fmt.frac + y.fmt.frac, fr)
             return f"const int32_t {v} = (int32_t){e};"
         if op == "neg":
-            return f"const int32_t {v} = (int32_t)(-{self.r64(a[0])});"
+            return f"const int32_t {v} = (int32_t)(-{self.ref(a[0])});"
         if op in ("and", "or"):
             sym = "&" if op == "and" else "|"
             return f"const int32_t {v} = ({self.ref(a[0])} {sym} {self.ref(a[1])});"
@@ -207,14 +234,16 @@ class CEmitter:
             return f"const int32_t {v} = ({self.ref(a[0])} ^ 1);"
         if op == "select":
             t, f = nodes[a[1]], nodes[a[2]]
-            et, ef = conv(self.r64(t.id), t.fmt.frac, fr), conv(self.r64(f.id), f.fmt.frac, fr)
+            w32 = self.fits(t, fr) and self.fits(f, fr)
+            et, ef = self.arg(t, fr, w32), self.arg(f, fr, w32)
             return f"const int32_t {v} = (int32_t)({self.ref(a[0])} ? {et} : {ef});"
         if op == "clamp":
             x = nodes[a[0]]
             lo, hi = (fixed.quantize(b, fr) for b in n.bounds)
             lo, hi = max(lo, n.fmt.int_min), min(hi, n.fmt.int_max)
-            e = conv(self.r64(x.id), x.fmt.frac, fr)
-            return f"const int32_t {v} = fx_sat({e}, INT32_C({lo}), INT32_C({hi}));"
+            w32 = self.fits(x, fr)
+            fn = "fx_sat32" if w32 else "fx_sat"
+            return f"const int32_t {v} = {fn}({self.arg(x, fr, w32)}, INT32_C({lo}), INT32_C({hi}));"
         if op == "interp":
             x = nodes[a[0]]
             bq, _, _, fs = fixed.interp_tables(n, x)

@@ -33,6 +33,8 @@ def add_arguments(p) -> None:
                    help="also write a Rerun replay (.rrd) next to the log")
     p.add_argument("--json", action="store_true",
                    help="print the summary as one JSON object on the last line")
+    p.add_argument("--heartbeat", action="store_true",
+                   help="print 'heartbeat SIM_S MONOTONIC_S' to stderr every simulated second")
 
 
 def _default_log(controller: str, mission: str) -> str:
@@ -51,7 +53,10 @@ def run(args) -> int:
                        duration_s=args.duration, power_gain=args.power_gain, seed=args.seed,
                        log_path=log_path, sensor_noise=not args.no_noise,
                        battery_soc=args.battery / 100.0, controller_impl=args.controller_impl)
-    progress = None if args.json or not sys.stderr.isatty() else _progress_bar()
+    if args.heartbeat:
+        progress = _heartbeat
+    else:
+        progress = None if args.json or not sys.stderr.isatty() else _progress_bar()
     result = fly(cfg, progress=progress)
     s = result.summary
     if args.replay and s.get("log_path"):
@@ -71,6 +76,10 @@ def _json_default(o):
     if isinstance(o, float) and not math.isfinite(o):
         return None
     return str(o)
+
+
+def _heartbeat(t_s: float, total_s: float) -> None:
+    print(f"heartbeat {t_s:.3f} {time.monotonic():.6f}", file=sys.stderr, flush=True)
 
 
 def _progress_bar():

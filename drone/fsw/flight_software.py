@@ -67,6 +67,12 @@ class FswConfig:
                    supervisor=SupervisorConfig(dt_s=v.dt_s), **kw)
 
 
+# Mission phases in which the supervisor allows the takeoff's 3x lateral-acceleration limit: the
+# firmware's rule is for leaving the ground; touching down again shakes the IMU as much (a
+# nominal landing on the MuJoCo floor reads |acc_y| ~13 m/s^2 for a cycle).
+NEAR_GROUND_PHASES = ("takeoff", "land")
+
+
 class FlightSoftware:
     def __init__(self, config: FswConfig) -> None:
         self.cfg = config
@@ -99,7 +105,8 @@ class FlightSoftware:
     # --- the traceable core -----------------------------------------------------------------
     def core_step(self, r: SensorReadings, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff,
                   x_m, y_m):
-        """Readings + setpoint numbers + flags -> four float commands (0 or [10, 500])."""
+        """Readings + setpoint numbers + flags -> four float commands (0 or [10, 500]).
+        `takeoff`: the mission is in a phase near the ground (takeoff or land)."""
         est = self.estimator.step(r)
         cut, land, land_alt = self.supervisor.step(r, est, armed, takeoff, x_m, y_m)
         run = ops.logical_and(armed, ops.logical_not(cut))
@@ -115,9 +122,9 @@ class FlightSoftware:
     def step(self, readings: SensorReadings, setpoint: Setpoint, x_m: float, y_m: float
              ) -> MotorCommands:
         t = self.cycle * self.cfg.vehicle.dt_s
+        near_ground = setpoint.phase in NEAR_GROUND_PHASES
         cmds = self.core_step(readings, setpoint.alt_m, setpoint.roll_rad, setpoint.pitch_rad,
-                              setpoint.yaw_rad, setpoint.armed, setpoint.phase == "takeoff",
-                              x_m, y_m)
+                              setpoint.yaw_rad, setpoint.armed, near_ground, x_m, y_m)
         self.setpoint.phase = setpoint.phase
         self.commands_float = cmds
         self.cycle += 1

@@ -10,7 +10,9 @@ Rules (data README, "Safety rules of the firmware that flew it"), checked every 
       descends from the current estimate at `land_rate_m_s` down to `land_floor_m` (below the
       floor, so the drone is pressed onto it); once it is there and the estimate is below
       `landed_alt_m` the motors are cut with BATTERY_LOW_LANDED
-    * ACCEL_LIMIT            |acc_x| or |acc_y| > 6 m/s^2 (3 x that in the mission's takeoff phase)
+    * ACCEL_LIMIT            |acc_x| or |acc_y| > 6 m/s^2 (3 x that while `takeoff` is set:
+                             FlightSoftware sets it in the takeoff and land phases, where
+                             ground contact shakes the IMU)
     * POSITION_LIMIT         |x| or |y| > 10 m (x, y: an input; the firmware used optical flow,
                              the simulator feeds ground truth as its stand-in)
     * UPSIDE_DOWN            estimated cos(roll) cos(pitch) < 0

@@ -1,0 +1,107 @@
+"""`drone fly` as a user runs it: JSON summary, one-line errors, and a SIGKILLed flight whose log
+`drone log recover` brings back with all but the last second."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from drone.log import read
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def drone(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "drone", *args], capture_output=True, text=True,
+                          cwd=ROOT, timeout=timeout)
+
+
+def test_fly_json_last_line_has_the_summary_fields(tmp_path):
+    log = tmp_path / "f.mcap"
+    r = drone("fly", "--duration", "3", "--seed", "4", "--log", str(log), "--json")
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    for key in ("exit_status", "sim_time_s", "wall_time_s", "hover_command_mean",
+                "altitude_rms_error_m", "roll_std_rad", "pitch_std_rad", "max_tilt_rad",
+                "log_path"):
+        assert key in s, key
+    assert s["exit_status"] == "completed"
+    assert s["log_path"] == str(log) and log.stat().st_size > 0
+    data = read(log)
+    assert abs(data["/motors"]["t_s"][-1] - (s["sim_time_s"] - 0.005)) < 1e-6
+
+
+@pytest.mark.parametrize("args, where", [
+    (("--controller", "lqr"), "--controller"),
+    (("--mission", "circle"), "--mission"),
+    (("--power-gain", "1.5"), "--power-gain"),
+    (("--power-gain", "0"), "--power-gain"),
+    (("--duration", "-1"), "--duration"),
+    (("--controller-impl", "gpu"), "--controller-impl"),
+])
+def test_bad_fly_option_is_one_line_naming_it_and_exits_2(args, where):
+    r = drone("fly", "--no-log", *args)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("drone: error:") and where in lines[0], r.stderr
+
+
+def test_malformed_setpoint_csv_error_names_the_file_line(tmp_path):
+    bad = tmp_path / "sp.csv"
+    bad.write_text("time,z,roll,pitch,yaw\n0,1.0,0,0,0\n1,high,0,0,0\n")
+    r = drone("fly", "--no-log", "--mission", str(bad))
+    assert r.returncode == 2
+    assert str(bad) in r.stderr and ":3" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_csv_mission_flies_its_setpoints(tmp_path):
+    sp = tmp_path / "sp.csv"
+    sp.write_text("time,z,roll,pitch,yaw\n0,0.8,0,0,0\n4,1.3,0,0,0\n8,1.3,0,0,0\n")
+    from drone.flight import fly
+
+    r = fly(mission=str(sp), seed=5)
+    tw, t = r.arrays["/truth/twist"], r.arrays["/truth/twist"]["t_s"]
+    assert r.summary["exit_status"] == "completed"
+    start = 2.0 + 3.0  # calibration + takeoff
+    near = lambda a, b: abs(t - a) < b
+    assert abs(tw["alt_m"][near(start + 3.5, 0.1)].mean() - 0.8) < 0.08
+    assert abs(tw["alt_m"][near(start + 7.5, 0.1)].mean() - 1.3) < 0.08
+
+
+def test_sigkilled_flight_loses_at_most_the_last_second_after_recover(tmp_path):
+    log, fixed = tmp_path / "killed.mcap", tmp_path / "fixed.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "drone", "fly", "--duration", "100000",
+                             "--log", str(log), "--heartbeat"], cwd=ROOT, text=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    beats = []  # (sim time, monotonic time) as the flight reported them
+    t_kill = None
+    try:
+        for line in proc.stderr:
+            if line.startswith("heartbeat"):
+                _, sim, mono = line.split()
+                beats.append((float(sim), float(mono)))
+                if t_kill is None and float(sim) >= 3.0:  # calibrated, in the air
+                    t_kill = time.monotonic() + 3.0
+                if t_kill is not None and time.monotonic() >= t_kill:
+                    os.kill(proc.pid, signal.SIGKILL)
+                    t_kill = time.monotonic()
+                    break
+    finally:
+        proc.kill()
+        proc.wait(timeout=30)
+    assert t_kill is not None and len(beats) > 5
+    r = drone("log", "recover", str(log), str(fixed))
+    assert r.returncode == 0, r.stderr
+    data = read(fixed)
+    kept_until = data["/motors"]["t_s"][-1]
+    # everything simulated up to one wall second before the kill must be in the log
+    due = max(sim for sim, mono in beats if mono <= t_kill - 1.0)
+    assert kept_until >= due - 0.005, (kept_until, due)
+    assert kept_until <= beats[-1][0] + 2.0  # and nothing from after the kill is invented
