@@ -138,11 +138,14 @@ class CEmitter:
 
     def source(self) -> str:
         N, U, g = self.N, self.U, self.g
-        out = [self.banner(), f'#include "{N}.h"', f'#include "{N}_params.h"', "",
-               "static int32_t fx_sat(int64_t x, int32_t lo, int32_t hi)",
-               "{", "    return (int32_t)(x < lo ? lo : (x > hi ? hi : x));", "}", "",
-               "static int32_t fx_sat32(int32_t x, int32_t lo, int32_t hi)",
-               "{", "    return x < lo ? lo : (x > hi ? hi : x);", "}", ""]
+        body = self.step_body()
+        out = [self.banner(), f'#include "{N}.h"', f'#include "{N}_params.h"', ""]
+        if "fx_sat(" in body:
+            out += ["static int32_t fx_sat(int64_t x, int32_t lo, int32_t hi)",
+                    "{", "    return (int32_t)(x < lo ? lo : (x > hi ? hi : x));", "}", ""]
+        if "fx_sat32(" in body:
+            out += ["static int32_t fx_sat32(int32_t x, int32_t lo, int32_t hi)",
+                    "{", "    return x < lo ? lo : (x > hi ? hi : x);", "}", ""]
         ops = {n.op for n in g.nodes}
         if "atan2" in ops:
             out += [
@@ -169,20 +172,28 @@ class CEmitter:
                 "    }", "    return z;", "}", ""]
         if "sqrt" in ops:
             out += [
-                "/* floor(sqrt(v)) bit by bit, no division. */",
+                "/* floor(sqrt(v >> 2s)) << s, s the fewest 2-bit shifts bringing v below 2^32:",
+                "   bit by bit on 32 bits, no division; 16 significant bits. */",
                 "static int32_t fx_isqrt(uint64_t v)", "{",
-                "    uint64_t r = 0, b = (uint64_t)1 << 62;",
-                "    while (b > v) b >>= 2;",
+                "    uint32_t hi = (uint32_t)(v >> 32), n, r = 0, b = (uint32_t)1 << 30;",
+                "    int32_t sh = 0;",
+                "    while (hi != 0) { hi >>= 2; sh += 1; }",
+                "    n = (uint32_t)(v >> (2 * sh));",
+                "    while (b > n) b >>= 2;",
                 "    while (b != 0) {",
-                "        if (v >= r + b) { v -= r + b; r = (r >> 1) + b; }",
+                "        if (n >= r + b) { n -= r + b; r = (r >> 1) + b; }",
                 "        else { r >>= 1; }",
-                "        b >>= 2;", "    }", "    return (int32_t)r;", "}", ""]
+                "        b >>= 2;", "    }", "    return (int32_t)(r << sh);", "}", ""]
         out += [f"void {N}_initialize({N}_state *s)", "{"]
         for st in g.states:
             q = fixed._q_checked(st.init, g.nodes[st.read])
             out.append(f"    s->{c_ident(st.name)} = INT32_C({q}); /* {st.init!r} */")
         out += ["}", "", f"void {N}_step(const {N}_inputs *in, {N}_outputs *out, {N}_state *s)",
-                "{"]
+                "{", body, "}", ""]
+        return "\n".join(out)
+
+    def step_body(self) -> str:
+        g, out = self.g, []
         used = g.used()
         for n in g.nodes:
             if n.op in ("input", "state") and n.id not in used:
@@ -196,7 +207,6 @@ class CEmitter:
         for nm, i in g.outputs:
             w = g.nodes[i].fmt.word
             out.append(f"    out->{c_ident(nm)} = (int{w}_t){self.ref(i)};")
-        out += ["}", ""]
         return "\n".join(out)
 
     def node(self, n: Node) -> str:
@@ -239,9 +249,10 @@ class CEmitter:
             return f"const int32_t {v} = (int32_t)({self.ref(a[0])} ? {et} : {ef});"
         if op == "clamp":
             x = nodes[a[0]]
-            lo, hi = (fixed.quantize(b, fr) for b in n.bounds)
-            lo, hi = max(lo, n.fmt.int_min), min(hi, n.fmt.int_max)
+            lo, hi = fixed.clamp_limits(n, x)
             w32 = self.fits(x, fr)
+            if lo is None:  # the argument's range is inside the limits: no saturation
+                return f"const int32_t {v} = (int32_t){self.arg(x, fr, w32)};"
             fn = "fx_sat32" if w32 else "fx_sat"
             return f"const int32_t {v} = {fn}({self.arg(x, fr, w32)}, INT32_C({lo}), INT32_C({hi}));"
         if op == "interp":

@@ -69,6 +69,18 @@ def interp_tables(node: Node, x: Node) -> tuple[list[int], list[int], list[int],
     return bq, yq, sq, fs
 
 
+def clamp_limits(node: Node, arg: Node) -> tuple[int | None, int | None]:
+    """Integer saturation limits of a clamp node, or (None, None) when the argument's range
+    lies inside them with a margin (the saturation is then left out, in C too)."""
+    fr = node.fmt.frac
+    lo, hi = (quantize(b, fr) for b in node.bounds)
+    lo, hi = max(lo, node.fmt.int_min), min(hi, node.fmt.int_max)
+    margin = 8 * node.fmt.lsb
+    if (arg.lo - margin) * 2.0**fr > lo and (arg.hi + margin) * 2.0**fr < hi:
+        return None, None
+    return lo, hi
+
+
 def input_bounds(node: Node) -> tuple[int, int]:
     """Integer limits an input is saturated to: its declared range, quantized."""
     return quantize(node.bounds[0], node.fmt.frac), quantize(node.bounds[1], node.fmt.frac)
@@ -96,6 +108,15 @@ def cordic_atan2(yq: int, xq: int) -> int:
         else:
             xq, yq, z = xq - (yq >> i), yq + (xq >> i), z - ATAN_TABLE[i]
     return z
+
+
+def isqrt_16bit(n: int) -> int:
+    """floor(sqrt(n >> 2s)) << s with s the fewest 2-bit shifts that bring n below 2^32: the
+    square root of a 64-bit radicand by a 32-bit loop, 16 significant bits (rel. error < 2^-15)."""
+    hi, s = n >> 32, 0
+    while hi:
+        hi, s = hi >> 2, s + 1
+    return math.isqrt(n >> (2 * s)) << s
 
 
 def sqrt_shift(a: Node, node: Node) -> int:
@@ -134,9 +155,9 @@ def eval_int(node: Node, nodes: list[Node], v: list[int]) -> int:
         t, f = nodes[node.args[1]], nodes[node.args[2]]
         return conv(v[t.id], t.fmt.frac, fr) if v[a.id] else conv(v[f.id], f.fmt.frac, fr)
     if op == "clamp":
-        lo, hi = (quantize(b, fr) for b in node.bounds)
-        lo, hi = max(lo, node.fmt.int_min), min(hi, node.fmt.int_max)
-        return min(max(conv(v[a.id], a.fmt.frac, fr), lo), hi)
+        lo, hi = clamp_limits(node, a)
+        x = conv(v[a.id], a.fmt.frac, fr)
+        return x if lo is None else min(max(x, lo), hi)
     if op == "interp":
         bq, yq, sq, fs = interp_tables(node, a)
         x = v[a.id]
@@ -151,7 +172,7 @@ def eval_int(node: Node, nodes: list[Node], v: list[int]) -> int:
         return conv(z, CORDIC_FRAC, fr)
     if op == "sqrt":
         x = max(v[a.id], 0)
-        return math.isqrt(conv(x, a.fmt.frac, sqrt_shift(a, node)))
+        return isqrt_16bit(conv(x, a.fmt.frac, sqrt_shift(a, node)))
     raise FirmwareError(f"node {node.id}", f"op {op!r} has no integer semantics", "generator bug")
 
 

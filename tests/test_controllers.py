@@ -76,12 +76,19 @@ def test_pid_derivative_acts_on_measured_rate_so_a_setpoint_step_gives_no_kick()
     assert c.d_roll == d_before == pytest.approx(-c.cfg.kd_roll_nm_s_rad * 0.2)
 
 
-def test_pid_integrator_is_frozen_while_disarmed_or_on_the_ground():
+def test_pid_integrators_are_zero_while_disarmed():
     c = make_controller("pid")
     for _ in range(100):
-        c.step(est(roll_rad=0.05, alt_m=0.03), HOVER)  # sitting on the floor
-        c.step(est(roll_rad=0.05), replace(HOVER, armed=False))
-    assert (c.i_roll, c.i_alt) == (0.0, 0.0)
+        c.step(est(roll_rad=0.05, alt_m=1.05), replace(HOVER, armed=False))
+    assert (c.i_roll, c.i_pitch, c.i_alt) == (0.0, 0.0, 0.0)
+
+
+def test_pid_altitude_integrator_is_frozen_on_the_ground_attitude_ones_are_not():
+    c = make_controller("pid")
+    for _ in range(100):
+        c.step(est(roll_rad=0.05, alt_m=0.03), HOVER)  # armed, sitting on the floor
+    assert c.i_alt == 0.0
+    assert c.i_roll < 0.0  # trims a motor mismatch from lift-off
 
 
 def test_saturated_output_does_not_wind_up_the_integrator():

@@ -4,8 +4,9 @@ Attitude (roll, pitch): PID on the angle error with the derivative on the measur
 (no derivative kick on setpoint steps). Yaw: PD, derivative on the measured rate. Altitude: PID
 on the altitude error, derivative on the estimated vertical speed, plus gravity feed-forward
 (weight x 1/(cos roll cos pitch), as a bounded series), so the integrator only trims.
-Anti-windup: integrators run only when armed and airborne (estimated altitude above
-`integrate_above_m`), only while the error is within `i_band` of the setpoint (integral
+Anti-windup: integrators run only when armed (the altitude one only when airborne: estimated
+altitude above `integrate_above_m`; the attitude ones above `integrate_att_above_m`, by default
+from arming, so a motor mismatch is trimmed from lift-off), only while the error is within `i_band` of the setpoint (integral
 separation: no integral build-up during large steps), not while the output is saturated in the
 error's direction (conditional integration), and are clamped to their limits. Outputs are
 clamped too. Integration is forward Euler: i += ki * e * dt.
@@ -54,7 +55,9 @@ class PidConfig:
     yaw_torque_limit_nm: float = 0.001  # |tau_z| limit, N m
     thrust_min_n: float = 0.05  # N
     thrust_max_n: float = 1.2  # N
-    integrate_above_m: float = 0.2  # integrators frozen below this estimated altitude, m
+    integrate_above_m: float = 0.1  # altitude integrator frozen below this estimated altitude, m
+    integrate_att_above_m: float = -1.0  # attitude integrators: the same, m (-1: whenever armed,
+    #   so a motor mismatch is trimmed from lift-off; the clamp bounds what the ground adds)
     weight_n: float = 0.068 * 9.80665  # gravity feed-forward, N
 
     @classmethod
@@ -100,6 +103,7 @@ class PidController(Controller):
     def step(self, est: Estimate, sp: Setpoint) -> ControlOutput:
         c, dt = self.cfg, self.dt
         active = ops.logical_and(sp.armed, est.alt_m > c.integrate_above_m)
+        active_att = ops.logical_and(sp.armed, est.alt_m > c.integrate_att_above_m)
         lim = c.torque_limit_nm
         # roll
         e = ops.wrap_pi(sp.roll_rad - est.roll_rad)
@@ -107,7 +111,7 @@ class PidController(Controller):
         self.d_roll = -c.kd_roll_nm_s_rad * est.p_rad_s
         u = self.p_roll + self.i_roll + self.d_roll
         self.i_roll = ops.select(sp.armed, _integrate(
-            self.i_roll, c.ki_roll_nm_rad_s * dt * e, c.i_limit_att_nm, active, e,
+            self.i_roll, c.ki_roll_nm_rad_s * dt * e, c.i_limit_att_nm, active_att, e,
             c.i_band_att_rad, u, -lim, lim), 0.0)
         tau_x = ops.clamp(self.p_roll + self.i_roll + self.d_roll, -lim, lim)
         # pitch
@@ -116,7 +120,7 @@ class PidController(Controller):
         self.d_pitch = -c.kd_pitch_nm_s_rad * est.q_rad_s
         u = self.p_pitch + self.i_pitch + self.d_pitch
         self.i_pitch = ops.select(sp.armed, _integrate(
-            self.i_pitch, c.ki_pitch_nm_rad_s * dt * e, c.i_limit_att_nm, active, e,
+            self.i_pitch, c.ki_pitch_nm_rad_s * dt * e, c.i_limit_att_nm, active_att, e,
             c.i_band_att_rad, u, -lim, lim), 0.0)
         tau_y = ops.clamp(self.p_pitch + self.i_pitch + self.d_pitch, -lim, lim)
         # yaw (PD)
