@@ -59,7 +59,7 @@ class SensorReadings:
 
 @dataclass(slots=True)
 class Estimate:
-    """The estimator's output: attitude, rates, altitude above the takeoff surface."""
+    """The estimator's output: attitude, rates, altitude."""
 
     roll_rad: float = 0.0
     pitch_rad: float = 0.0
@@ -67,7 +67,7 @@ class Estimate:
     p_rad_s: float = 0.0  # bias-corrected body rates, FRD
     q_rad_s: float = 0.0
     r_rad_s: float = 0.0
-    alt_m: float = 0.0  # up positive
+    alt_m: float = 0.0  # CoG height above the floor (as Truth.alt_m and the setpoints), m
     vz_up_m_s: float = 0.0  # vertical speed, up positive
     calibrated: bool = False
 

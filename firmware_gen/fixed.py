@@ -184,6 +184,10 @@ class IntInterpreter:
         self.state: dict[str, int] = {}
         # clamp node id -> {"lo", "hi"}: which saturation paths have been taken (if recording)
         self.saturated: dict[int, set[str]] | None = {} if record_saturation else None
+        # integer limits every node's value is checked against: its range +- 1 LSB, in int32
+        self._limits = [(max(math.floor(n.lo * 2.0**n.fmt.frac) - 1, INT32_MIN),
+                         min(math.ceil(n.hi * 2.0**n.fmt.frac) + 1, INT32_MAX))
+                        for n in graph.nodes]
         self.initialize()
 
     def initialize(self) -> None:
@@ -204,6 +208,7 @@ class IntInterpreter:
         """One step on integer inputs; updates `state`; returns integer outputs."""
         g = self.graph
         v = [0] * len(g.nodes)
+        limits = self._limits
         for n in g.nodes:
             if n.op == "const":
                 r = quantize(n.value, n.fmt.frac)
@@ -217,9 +222,11 @@ class IntInterpreter:
                     raw = conv(v[n.args[0]], g.nodes[n.args[0]].fmt.frac, n.fmt.frac)
                     if raw != r:
                         self.saturated.setdefault(n.id, set()).add("lo" if raw < r else "hi")
-            if not (INT32_MIN <= r <= INT32_MAX):
-                raise FirmwareError(f"node {n.id} ({n.op} {n.name or ''})",
-                                    f"integer value {r} leaves int32 (range [{n.lo}, {n.hi}])",
+            lo, hi = limits[n.id]
+            if not (lo <= r <= hi):
+                raise FirmwareError(f"node {n.id} ({n.op} {n.src or n.name or ''})",
+                                    f"integer value {r} (x 2^-{n.fmt.frac}) leaves the node's "
+                                    f"range [{n.lo}, {n.hi}]",
                                     "generator bug: range analysis is unsound here")
             v[n.id] = r
         for s in g.states:

@@ -242,13 +242,28 @@ class Tracer:
     def sqrt(self, a) -> Signal:
         a = self.lift(a)
         n = a.node
-        return self._add("sqrt", (a.id,), math.sqrt(max(n.lo, 0.0)), math.sqrt(max(n.hi, 0.0)))
+        lo = math.sqrt(max(n.lo, 0.0)) * (1.0 - 2.0**-14)  # the integer root has 16 bits
+        return self._add("sqrt", (a.id,), lo, math.sqrt(max(n.hi, 0.0)))
 
     def wrap_pi(self, a) -> Signal:
+        """ops.wrap_pi's four steps; a step the range shows cannot fire is left out, and the
+        range after a step is that of its two branches given the condition."""
         two_pi, pi = 2 * math.pi, math.pi
-        a = self.select(self.compare("lt", a, -pi), a + two_pi, a)
-        a = self.select(self.compare("ge", a, pi), a - two_pi, a)
-        a = self.select(self.compare("lt", a, -pi), a + two_pi, a)
-        a = self.select(self.compare("ge", a, pi), a - two_pi, a)
+        a = self.lift(a)
+        for up in (True, False, True, False):
+            n = a.node
+            m = 2 * n.fmt.lsb  # beyond quantization of the bound
+            if (up and n.lo >= -pi + m) or (not up and n.hi < pi - m):
+                continue  # never fires
+            moved = a + two_pi if up else a - two_pi
+            if (up and n.hi < -pi - m) or (not up and n.lo >= pi + m):
+                a = moved  # always fires
+                continue
+            c = self.compare("lt", a, -pi) if up else self.compare("ge", a, pi)
+            if up:  # true: a in [lo, -pi) moved up; false: a in [-pi, hi]
+                lo, hi = min(n.lo + two_pi, -pi), max(-pi + two_pi, n.hi)
+            else:  # true: a in [pi, hi] moved down; false: a in [lo, pi)
+                lo, hi = min(n.lo, pi - two_pi), max(n.hi - two_pi, pi)
+            a = self._add("select", (c.id, moved.id, a.id), lo, hi)
         return self.clamp(a, -pi, pi, guard=True)
 

@@ -194,6 +194,9 @@ def _add_hover_key(spec: mujoco.MjSpec, model: DroneModel) -> None:
 
 
 # --- the scene: floor, takeoff platform, light ------------------------------------------------
+FLOOR_HALF_M = 15.0  # floor half-size: beyond the supervisor's 10 m limit, so the sonar always sees it
+
+
 def scene_elements(model: DroneModel) -> dict:
     p = model.params
     h = p.platform_height_m
@@ -206,11 +209,12 @@ def add_scene(spec: mujoco.MjSpec, model: DroneModel) -> None:
     spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
                      builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, rgb1=[0.2, 0.3, 0.4],
                      rgb2=[0.1, 0.2, 0.3], width=512, height=512)
-    mat = spec.add_material(name="grid", texrepeat=[8, 8], reflectance=0.1)
+    mat = spec.add_material(name="grid", texrepeat=[24, 24], reflectance=0.1)
     mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "grid"
     spec.worldbody.add_light(name="sun", pos=[0, 0, 3], dir=[0, 0, -1],
                              type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-    spec.worldbody.add_geom(name="floor", type=G.mjGEOM_PLANE, size=[5, 5, 0.05], material="grid")
+    spec.worldbody.add_geom(name="floor", type=G.mjGEOM_PLANE, size=[FLOOR_HALF_M, FLOOR_HALF_M, 0.05],
+                            material="grid")
     spec.worldbody.add_geom(name="platform", type=G.mjGEOM_BOX, pos=e["platform_pos"],
                             size=e["platform_size"], rgba=[0.6, 0.55, 0.45, 1.0])
 
@@ -226,12 +230,12 @@ def scene_xml(model: DroneModel) -> str:
 
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3" width="512" height="512"/>
-    <material name="grid" texture="grid" texrepeat="8 8" reflectance="0.1"/>
+    <material name="grid" texture="grid" texrepeat="24 24" reflectance="0.1"/>
   </asset>
 
   <worldbody>
     <light name="sun" pos="0 0 3" dir="0 0 -1" type="directional"/>
-    <geom name="floor" type="plane" size="5 5 0.05" material="grid"/>
+    <geom name="floor" type="plane" size="{FLOOR_HALF_M:g} {FLOOR_HALF_M:g} 0.05" material="grid"/>
     <geom name="platform" type="box" pos="{f(e['platform_pos'])}" size="{f(e['platform_size'])}" rgba="0.6 0.55 0.45 1"/>
   </worldbody>
 </mujoco>

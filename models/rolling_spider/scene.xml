@@ -6,12 +6,12 @@
 
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3" width="512" height="512"/>
-    <material name="grid" texture="grid" texrepeat="8 8" reflectance="0.1"/>
+    <material name="grid" texture="grid" texrepeat="24 24" reflectance="0.1"/>
   </asset>
 
   <worldbody>
     <light name="sun" pos="0 0 3" dir="0 0 -1" type="directional"/>
-    <geom name="floor" type="plane" size="5 5 0.05" material="grid"/>
+    <geom name="floor" type="plane" size="15 15 0.05" material="grid"/>
     <geom name="platform" type="box" pos="0 0 0.01" size="0.1 0.1 0.01" rgba="0.6 0.55 0.45 1"/>
   </worldbody>
 </mujoco>
