@@ -49,6 +49,7 @@ class FlightConfig:
     model_params: dict = field(default_factory=dict)  # overrides of the model's parameters
     plant_options: dict = field(default_factory=dict)  # extra keyword arguments for Plant
     sensor_options: dict = field(default_factory=dict)  # extra keyword arguments for Sensors
+    wind_sigma_m_s: float = 0.0  # Dryden gust intensity (horizontal std, drone.wind), m/s; 0: still air
 
     def validate(self) -> None:
         if not (0.0 < self.power_gain <= 1.0):
@@ -106,6 +107,7 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
     events: list[tuple[float, str]] = []
     wall0 = time.perf_counter()
     truth = plant.truth()
+    wind = rig.wind
     t = 0.0
     k = 0
     next_progress = 0
@@ -122,6 +124,8 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
             cmds = fsw.step(readings, sp, truth.x_m, truth.y_m)
             c = cmds.as_tuple()
             armed = fsw.armed
+            if wind is not None:
+                plant.set_wind(*vec_from_frd(*wind.step()))
             plant.set_commands(c, armed, dt)
             plant.advance(n_sub)
             # --- log what this cycle saw and did (time = the cycle's start) ---------------

@@ -30,6 +30,7 @@ class FlightRig:
     model: DroneModel
     alt0_m: float  # CoG height at rest before takeoff, m
     motor_scale: tuple[float, float, float, float]
+    wind: object = None  # drone.wind.DrydenWind, or None in still air
 
     def after_step(self, t_s: float) -> None:
         """Per-cycle hook for implementations that log more (firmware-in-the-loop)."""
@@ -86,7 +87,14 @@ def build_flight(cfg) -> FlightRig:
     recorder = FlightRecorder(cfg.log_path, metadata, attachments,
                               topics=[doubles_topic("/control/internals", fsw.internal_fields,
                                                     f"{cfg.controller} controller terms")])
-    return FlightRig(plant, sensors, fsw, mission, recorder, model, rest.alt_m, motor_scale)
+    wind = None
+    if cfg.wind_sigma_m_s:  # a third child seed: the first two streams stay as they were
+        from drone.wind import DrydenConfig, DrydenWind
+
+        wind_rng = np.random.default_rng(np.random.SeedSequence(cfg.seed).spawn(3)[2])
+        wind = DrydenWind(DrydenConfig.low_altitude(cfg.wind_sigma_m_s, dt_s=cfg.control_dt_s),
+                          wind_rng)
+    return FlightRig(plant, sensors, fsw, mission, recorder, model, rest.alt_m, motor_scale, wind)
 
 
 def _make_fsw(cfg, fsw_cfg: FswConfig):

@@ -70,11 +70,15 @@ SENSOR_PARAMS = ParamSet("sensors", [
           "no in-range rest data; ultrasonic rangers of that class", "sonar noise std in range"),
     Param("sonar_dropout_prob", "1", 0.0, 0.0, 1.0, "assumed", "off by default",
           "probability per sample that the sonar reads 0 (no echo)"),
+    Param("sonar_stuck_s", "s", -1.0, -1.0, 1e6, "assumed", "fault injection, off by default",
+          "from this time on the sonar repeats its last reading (a hung driver); < 0: never"),
     Param("ground_pressure_pa", "Pa", 101325.0, 50000.0, 110000.0, "published",
           "standard atmosphere at sea level", "static pressure at the floor"),
     Param("pressure_gradient_pa_m", "Pa/m", 12.01725, 10.0, 14.0, "published",
           "data README: g * 1.225 kg/m^3", "pressure drop per metre of altitude"),
     Param("pressure_noise_pa", "Pa", 5.7, 0.0, 50.0, "measured", QUIET, "pressure noise std"),
+    Param("pressure_dead", "1", 0.0, 0.0, 1.0, "assumed", "fault injection, off by default",
+          "1: the pressure sensor never reads (reports 0 Pa), as a dead MS5607 would"),
 ])
 
 BLOCK = 1024  # samples of noise drawn at a time
@@ -104,6 +108,7 @@ class Sensors:
         self._block = np.zeros((0, _N))
         self._i = 0
         self._prev: SensorReadings | None = None
+        self._sonar_held: float | None = None  # last sonar reading before sonar_stuck_s, m
 
     # --- noise -----------------------------------------------------------------------------
     def _draw(self) -> list[float]:
@@ -139,8 +144,14 @@ class Sensors:
             sonar = r + p.sonar_noise_m * n[6] * self.noise
         if n[9] < p.sonar_dropout_prob:
             sonar = 0.0
+        if 0.0 <= p.sonar_stuck_s <= truth.t_s and self._sonar_held is not None:
+            sonar = self._sonar_held
+        else:
+            self._sonar_held = sonar
         pressure = (p.ground_pressure_pa - p.pressure_gradient_pa_m * truth.alt_m
                     + p.pressure_noise_pa * n[8] * self.noise)
+        if p.pressure_dead >= 0.5:
+            pressure = 0.0
         return SensorReadings(
             acc_x=q(truth.fx_m_s2 + b[0] + s[0] * n[0], alsb, ar),
             acc_y=q(truth.fy_m_s2 + b[1] + s[1] * n[1], alsb, ar),

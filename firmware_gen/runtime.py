@@ -52,6 +52,7 @@ class FirmwareFlightSoftware:
         self._float = FlightSoftware(config)
         self.graph = fsw_spec.trace_fsw(self._float)
         self.internal_fields = self._float.internal_fields
+        self.controller = self._float.controller  # its config (gains) for the flight metadata
         self.reference = None
         if impl == "fixed":
             self.engine = IntInterpreter(self.graph)

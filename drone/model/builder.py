@@ -199,8 +199,9 @@ FLOOR_HALF_M = 15.0  # floor half-size: beyond the supervisor's 10 m limit, so t
 
 def scene_elements(model: DroneModel) -> dict:
     p = model.params
-    h = p.platform_height_m
-    return {"platform_pos": [0.0, 0.0, h / 2], "platform_size": [p.platform_half_m, p.platform_half_m, h / 2]}
+    h, a = p.platform_height_m, p.platform_tilt_rad
+    return {"platform_pos": [0.0, 0.0, h / 2], "platform_size": [p.platform_half_m, p.platform_half_m, h / 2],
+            "platform_quat": [math.cos(a / 2), math.sin(a / 2), 0.0, 0.0]}
 
 
 def add_scene(spec: mujoco.MjSpec, model: DroneModel) -> None:
@@ -216,7 +217,13 @@ def add_scene(spec: mujoco.MjSpec, model: DroneModel) -> None:
     spec.worldbody.add_geom(name="floor", type=G.mjGEOM_PLANE, size=[FLOOR_HALF_M, FLOOR_HALF_M, 0.05],
                             material="grid")
     spec.worldbody.add_geom(name="platform", type=G.mjGEOM_BOX, pos=e["platform_pos"],
-                            size=e["platform_size"], rgba=[0.6, 0.55, 0.45, 1.0])
+                            quat=e["platform_quat"], size=e["platform_size"],
+                            rgba=[0.6, 0.55, 0.45, 1.0])
+
+
+def _quat_attr(q) -> str:
+    """` quat="..."` for a rotated geom, nothing for the identity (keeps the default XML plain)."""
+    return "" if q[1] == 0.0 else ' quat="' + " ".join(f"{x:.9g}" for x in q) + '"'
 
 
 def scene_xml(model: DroneModel) -> str:
@@ -236,7 +243,7 @@ def scene_xml(model: DroneModel) -> str:
   <worldbody>
     <light name="sun" pos="0 0 3" dir="0 0 -1" type="directional"/>
     <geom name="floor" type="plane" size="{FLOOR_HALF_M:g} {FLOOR_HALF_M:g} 0.05" material="grid"/>
-    <geom name="platform" type="box" pos="{f(e['platform_pos'])}" size="{f(e['platform_size'])}" rgba="0.6 0.55 0.45 1"/>
+    <geom name="platform" type="box" pos="{f(e['platform_pos'])}" size="{f(e['platform_size'])}"{_quat_attr(e['platform_quat'])} rgba="0.6 0.55 0.45 1"/>
   </worldbody>
 </mujoco>
 """

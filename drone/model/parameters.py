@@ -75,4 +75,6 @@ MODEL_PARAMS = ParamSet("model", [
           "half side of the square takeoff platform"),
     Param("platform_height_m", "m", 0.02, 0.005, 0.5, "assumed", "scene",
           "height of the takeoff platform's top above the floor"),
+    Param("platform_tilt_rad", "rad", 0.0, 0.0, 0.6, "assumed", "scene",
+          "tilt of the takeoff platform about x (a sloped takeoff surface, for the level rule)"),
 ])

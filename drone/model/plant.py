@@ -41,7 +41,8 @@ _NO_GROUND_GROUPS = np.array([1, 1, 0, 0, 0, 0], dtype=np.uint8)  # world geoms;
 class Plant:
     def __init__(self, model: DroneModel, *, physics_dt_s: float = 0.001, ground_effect: bool = True,
                  drag: bool = True, battery_soc: float = 1.0, thrust_scale: float = 1.0,
-                 motor_scale=(1.0, 1.0, 1.0, 1.0), start: str = "platform") -> None:
+                 motor_scale=(1.0, 1.0, 1.0, 1.0), start: str = "platform",
+                 mass_scale: float = 1.0, inertia_scale: float = 1.0) -> None:
         if not (isinstance(physics_dt_s, (int, float)) and 1e-5 <= physics_dt_s <= 0.01):
             raise ConfigError("plant.physics_dt_s", f"{physics_dt_s!r} s is outside [1e-5, 0.01]",
                               "use e.g. 0.001")
@@ -68,7 +69,41 @@ class Plant:
                                p.battery_r_ohm, p.hover_current_a, p.electronics_current_a,
                                model.weight_n / 4.0)
         self._resolve_names()
+        self._scale_airframe(mass_scale, inertia_scale)
+        self.wind_m_s = (0.0, 0.0, 0.0)  # air velocity, MuJoCo world axes (z up), m/s
         self.reset(battery_soc)
+
+    def _scale_airframe(self, mass_scale: float, inertia_scale: float) -> None:
+        """The true drone differs from the model the flight software was given (robustness
+        campaigns): the total mass times `mass_scale` (mass added or removed at the main body's
+        CoM) and the total inertia about the CoG times `inertia_scale` (the difference added to the
+        main body's inertia tensor, re-diagonalized). The flight software keeps the nominal."""
+        for name, v in (("plant.mass_scale", mass_scale), ("plant.inertia_scale", inertia_scale)):
+            if not (math.isfinite(v) and 0.5 <= v <= 2.0):
+                raise ConfigError(name, f"{v!r} is outside [0.5, 2]", "e.g. 1.1 for +10 %")
+        if mass_scale == 1.0 and inertia_scale == 1.0:
+            return
+        m, b = self.mj_model, self._body
+        m.body_mass[b] += (mass_scale - 1.0) * self.model.mass_kg
+        if inertia_scale != 1.0:
+            rot = np.zeros(9)
+            mujoco.mju_quat2Mat(rot, m.body_iquat[b])
+            r = rot.reshape(3, 3)
+            full = r @ np.diag(m.body_inertia[b]) @ r.T
+            full += (inertia_scale - 1.0) * np.asarray(self.model.total_props.inertia_kgm2)
+            vals, vecs = np.linalg.eigh(full)
+            if np.linalg.det(vecs) < 0:
+                vecs[:, 0] = -vecs[:, 0]
+            quat = np.zeros(4)
+            mujoco.mju_mat2Quat(quat, vecs.reshape(9))
+            m.body_inertia[b] = vals
+            m.body_iquat[b] = quat
+        mujoco.mj_setConst(m, self.mj_data)
+
+    def set_wind(self, vx: float, vy: float, vz: float) -> None:
+        """Air velocity (gusts) in MuJoCo world axes (z up), m/s: the drag model then acts on
+        the air-relative velocity from the next `set_commands` on."""
+        self.wind_m_s = (float(vx), float(vy), float(vz))
 
     # --- names resolved once -----------------------------------------------------------------
     def _resolve_names(self) -> None:
@@ -116,7 +151,10 @@ class Plant:
         p = self.model.params
         q = self._qadr
         if self.start == "platform":
-            d.qpos[q + 2] = p.platform_height_m + rest_height_m(self.model)
+            # on a sloped platform start high enough to clear its uphill side; it settles in
+            # the first calibration cycles
+            slope = math.tan(p.platform_tilt_rad) * (p.rotor_y_m + p.prop_radius_m)
+            d.qpos[q + 2] = p.platform_height_m + rest_height_m(self.model) + slope
         elif self.start == "floor":
             d.qpos[q] = p.platform_half_m + 0.3  # beside the platform
             d.qpos[q + 2] = rest_height_m(self.model)
@@ -162,7 +200,9 @@ class Plant:
         self.thrust_n = applied
         if self.drag:
             a = self._dadr
-            fx, fy, fz = linear_drag(d.qvel[a], d.qvel[a + 1], d.qvel[a + 2], p.drag_xy_n_s_m, p.drag_z_n_s_m)
+            wx, wy, wz = self.wind_m_s
+            fx, fy, fz = linear_drag(d.qvel[a] - wx, d.qvel[a + 1] - wy, d.qvel[a + 2] - wz,
+                                     p.drag_xy_n_s_m, p.drag_z_n_s_m)
             # xfrc acts at the body's own CoM; add the moment that moves it to the drone's CoG
             # (propellers included), so drag alone never pitches the drone
             b = self._body

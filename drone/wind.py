@@ -1,0 +1,156 @@
+"""Dryden gusts: the MIL-F-8785C turbulence model as three filters stepped at the control rate.
+
+Spectra (Omega in rad/s of time, V the speed at which the turbulence field passes the drone):
+    longitudinal  H_u(s) = sigma_u * K_u / (1 + T_u s)                         T_u = L_u / V
+    lateral       H_v(s) = sigma_v * K_v (1 + sqrt(3) T_v s) / (1 + T_v s)^2  T_v = L_v / V
+    vertical      H_w(s) = sigma_w * K_w (1 + sqrt(3) T_w s) / (1 + T_w s)^2  T_w = L_w / V
+with K chosen so each output's stationary standard deviation is exactly its sigma. Their
+autocorrelations are the Dryden ones: R_u(tau) = sigma^2 exp(-tau/T), R_v(tau) = R_w(tau) =
+sigma^2 (1 - tau / (2 T)) exp(-tau/T).
+
+Each filter is discretized exactly for white-noise input (matrix exponential and the Van Loan
+integral of the noise covariance, computed once at construction), so the samples have the
+continuous process's statistics at any step; the state starts drawn from the stationary
+distribution, so the gust is stationary from t = 0. `step()` uses plain floats and a block of
+pre-drawn normals: cheap enough for the 200 Hz loop.
+
+Axes: the turbulence axes are the world's, in firmware convention (x north/forward, y east/right,
+z down): u along x, v along y, w along z. No mean wind (gusts only).
+
+`DrydenConfig.low_altitude(sigma)`: MIL-F-8785C low-altitude scales (h in ft, valid 10-1000 ft;
+a drone at 1.1 m flies below that range, so h is clamped to 10 ft, stated as assumed):
+    L_w = h, L_u = L_v = h / (0.177 + 0.000823 h)^1.2, sigma_w = sigma_u (0.177 + 0.000823 h)^0.4
+`sigma_m_s` is the horizontal intensity sigma_u = sigma_v.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm, solve_continuous_lyapunov
+
+from drone.errors import ConfigError
+
+FT_M = 0.3048  # m per ft
+MIN_ALT_FT = 10.0  # lower end of MIL-F-8785C's low-altitude model, ft
+BLOCK = 1024  # steps of noise drawn at a time
+
+
+@dataclass(frozen=True)
+class DrydenConfig:
+    sigma_u_m_s: float  # longitudinal (world x) gust std, m/s
+    sigma_v_m_s: float  # lateral (world y) gust std, m/s
+    sigma_w_m_s: float  # vertical (world z, down) gust std, m/s
+    length_u_m: float  # scale length L_u, m
+    length_v_m: float  # scale length L_v, m
+    length_w_m: float  # scale length L_w, m
+    # Speed at which the frozen turbulence field is carried past the drone (mean wind plus flight
+    # speed), m/s. A hovering drone in light air: 1 m/s, assumed.
+    airspeed_m_s: float = 1.0
+    dt_s: float = 0.005  # step period, s
+
+    @classmethod
+    def low_altitude(cls, sigma_m_s: float, altitude_m: float = 1.1, airspeed_m_s: float = 1.0,
+                     dt_s: float = 0.005) -> "DrydenConfig":
+        h = max(altitude_m / FT_M, MIN_ALT_FT)  # ft
+        f = 0.177 + 0.000823 * h
+        lu = h / f ** 1.2 * FT_M
+        return cls(sigma_m_s, sigma_m_s, sigma_m_s * f ** 0.4, lu, lu, h * FT_M, airspeed_m_s, dt_s)
+
+    def validate(self) -> None:
+        for name in ("sigma_u_m_s", "sigma_v_m_s", "sigma_w_m_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ConfigError(f"wind.{name}", f"{v!r} m/s must be >= 0", "e.g. 0.3")
+        for name in ("length_u_m", "length_v_m", "length_w_m", "airspeed_m_s", "dt_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ConfigError(f"wind.{name}", f"{v!r} must be > 0", "give a positive value")
+
+
+def _filter(order: int, t_s: float, sigma: float, dt_s: float):
+    """(Ad, L, C, P0 chol): x+ = Ad x + L n, y = C x, n ~ N(0, I); stationary std of y = sigma."""
+    if order == 1:
+        a = np.array([[-1.0 / t_s]])
+        b = np.array([[1.0]])
+        c = np.array([[1.0]])
+    else:  # (1 + sqrt(3) T s) / (1 + T s)^2, controllable canonical form
+        a = np.array([[0.0, 1.0], [-1.0 / t_s ** 2, -2.0 / t_s]])
+        b = np.array([[0.0], [1.0]])
+        c = np.array([[1.0 / t_s ** 2, math.sqrt(3.0) / t_s]])
+    n = a.shape[0]
+    p = solve_continuous_lyapunov(a, -b @ b.T)  # stationary state covariance, unit input PSD
+    c = c * (sigma / math.sqrt(float((c @ p @ c.T)[0, 0])) if sigma > 0 else 0.0)
+    # Van Loan: exact discrete transition and noise covariance over one step
+    m = np.zeros((2 * n, 2 * n))
+    m[:n, :n], m[:n, n:], m[n:, n:] = -a, b @ b.T, a.T
+    e = expm(m * dt_s)
+    ad = e[n:, n:].T
+    qd = ad @ e[:n, n:]
+    lq = np.linalg.cholesky(qd + 1e-300 * np.eye(n)) if n > 1 else np.sqrt(qd)
+    return ad, lq, c[0], np.linalg.cholesky(p) if n > 1 else np.sqrt(p)
+
+
+class DrydenWind:
+    """`step() -> (wx, wy, wz)`: the gust velocity of the air in world axes (x forward/north,
+    y right/east, z down), m/s, one call per period `dt_s`. Deterministic for a given generator."""
+
+    def __init__(self, config: DrydenConfig, rng: np.random.Generator) -> None:
+        config.validate()
+        self.cfg = config
+        self.rng = rng
+        v = config.airspeed_m_s
+        u = _filter(1, config.length_u_m / v, config.sigma_u_m_s, config.dt_s)
+        lat = _filter(2, config.length_v_m / v, config.sigma_v_m_s, config.dt_s)
+        ver = _filter(2, config.length_w_m / v, config.sigma_w_m_s, config.dt_s)
+        # plain-float coefficients for the loop
+        self._ua = float(u[0][0, 0])
+        self._ul = float(u[1][0, 0])
+        self._uc = float(u[2][0])
+        self._lat = self._coeffs(lat)
+        self._ver = self._coeffs(ver)
+        n0 = rng.standard_normal(5)
+        self._xu = float(u[3][0, 0] * n0[0])
+        self._xv = self._state0(lat[3], n0[1], n0[2])
+        self._xw = self._state0(ver[3], n0[3], n0[4])
+        self._block = np.zeros((0, 5))
+        self._i = 0
+        self.wind = self._output()
+
+    @staticmethod
+    def _coeffs(f) -> tuple[float, ...]:
+        ad, lq, c, _ = f
+        return (float(ad[0, 0]), float(ad[0, 1]), float(ad[1, 0]), float(ad[1, 1]),
+                float(lq[0, 0]), float(lq[1, 0]), float(lq[1, 1]), float(c[0]), float(c[1]))
+
+    @staticmethod
+    def _state0(chol, n1: float, n2: float) -> list[float]:
+        return [float(chol[0, 0] * n1), float(chol[1, 0] * n1 + chol[1, 1] * n2)]
+
+    def _output(self) -> tuple[float, float, float]:
+        lat, ver = self._lat, self._ver
+        return (self._uc * self._xu,
+                lat[7] * self._xv[0] + lat[8] * self._xv[1],
+                ver[7] * self._xw[0] + ver[8] * self._xw[1])
+
+    @staticmethod
+    def _advance(x: list[float], k: tuple[float, ...], n1: float, n2: float) -> None:
+        x0, x1 = x
+        x[0] = k[0] * x0 + k[1] * x1 + k[4] * n1
+        x[1] = k[2] * x0 + k[3] * x1 + k[5] * n1 + k[6] * n2
+
+    def step(self) -> tuple[float, float, float]:
+        """The gust for this period; advances the filters by one step."""
+        if self._i >= len(self._block):
+            self._block = self.rng.standard_normal((BLOCK, 5))
+            self._i = 0
+        n = self._block[self._i].tolist()
+        self._i += 1
+        out = self.wind
+        self._xu = self._ua * self._xu + self._ul * n[0]
+        self._advance(self._xv, self._lat, n[1], n[2])
+        self._advance(self._xw, self._ver, n[3], n[4])
+        self.wind = self._output()
+        return out
