@@ -260,9 +260,15 @@ class CEmitter:
             bq, _, _, fs = fixed.interp_tables(n, x)
             T, xr = f"{self.U}_T{n.id}", self.ref(x.id)
             e = conv(f"(((int64_t){xr} - {T}_BP[k]) * {T}_SL[k])", x.fmt.frac + fs, fr)
-            return (f"int32_t {v};\n    {{\n        int32_t k = 0;\n"
-                    f"        while (k < {len(bq) - 2} && {xr} >= {T}_BP[k + 1]) k++;\n"
-                    f"        {v} = (int32_t)({T}_Y0[k] + {e});\n    }}")
+            m = len(bq) - 2  # last segment index: k = number of interior breakpoints <= x
+            step = 1 << (m.bit_length() - 1) if m > 0 else 0
+            search = []
+            while step:  # binary search; the same k as fixed.eval_int's linear scan
+                guard = f"k + {step} <= {m} && " if step * 2 <= m or search else ""
+                search.append(f"        if ({guard}{xr} >= {T}_BP[k + {step}]) k += {step};")
+                step >>= 1
+            return (f"int32_t {v};\n    {{\n        int32_t k = 0;\n" + "\n".join(search)
+                    + ("\n" if search else "") + f"        {v} = (int32_t)({T}_Y0[k] + {e});\n    }}")
         if op == "atan2":
             y, x = nodes[a[0]], nodes[a[1]]
             gf = fixed.atan2_frac(y, x)
@@ -277,51 +283,17 @@ class CEmitter:
             return f"const int32_t {v} = fx_isqrt((uint64_t){e});"
         raise ValueError(f"no C for op {op}")
 
-    def hook(self) -> str:
-        N, U, g = self.N, self.U, self.g
-        out = [self.banner(), f'#include "{N}_hook.h"', "",
-               "/* SI float -> fixed: floor(x * 2^frac + 0.5) in double, saturated to the "
-               "declared range;\n   non-finite readings read as 0. */",
-               "static int32_t fx_from_si(float x, double scale, int32_t lo, int32_t hi)", "{",
-               "    double v;", "    int32_t t;",
-               "    if (!(x - x == 0.0f)) x = 0.0f;",
-               "    v = (double)x * scale + 0.5;",
-               "    if (v < (double)lo) return lo;",
-               "    if (v >= (double)hi + 1.0) return hi;",
-               "    t = (int32_t)v;", "    if ((double)t > v) t -= 1;",
-               "    return t < lo ? lo : (t > hi ? hi : t);", "}", "",
-               f"/* Called at 200 Hz by the custom-firmware hook: readings in SI units (see "
-               f"{U}_IN_*),\n   commands out. */",
-               f"void {N}_hook(const float in_si[{U}_N_INPUTS], int16_t cmd[{U}_N_MOTORS], "
-               f"{N}_state *s)", "{", f"    {N}_inputs in;", f"    {N}_outputs out;"]
-        for k, (nm, i) in enumerate(g.inputs):
-            n = g.nodes[i]
-            f = n.fmt.frac
-            lo, hi = fixed.input_bounds(n)
-            out.append(f"    in.{c_ident(nm)} = fx_from_si(in_si[{k}], {float(2.0**f)!r}, "
-                       f"INT32_C({lo}), INT32_C({hi}));")
-        out.append(f"    {N}_step(&in, &out, s);")
-        for k, nm in enumerate(motor_outputs(g)):
-            out.append(f"    cmd[{k}] = out.{c_ident(nm)};")
-        out += ["}", ""]
-        return "\n".join(out)
-
-    def hook_header(self) -> str:
-        N, U = self.N, self.U
-        return "\n".join([self.banner(), f"#ifndef {U}_HOOK_H", f"#define {U}_HOOK_H",
-                          f'#include "{N}.h"', "",
-                          f"void {N}_hook(const float in_si[{U}_N_INPUTS], "
-                          f"int16_t cmd[{U}_N_MOTORS], {N}_state *s);", "", "#endif", ""])
-
     def write(self, out_dir: Path) -> dict[str, Path]:
         """Write the five files; returns {kind: path}."""
+        from firmware_gen.emit_hook import hook_header, hook_source
+
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
         files = {"params": (f"{self.N}_params.h", self.params_h()),
                  "header": (f"{self.N}.h", self.header()),
                  "source": (f"{self.N}.c", self.source()),
-                 "hook_header": (f"{self.N}_hook.h", self.hook_header()),
-                 "hook": (f"{self.N}_hook.c", self.hook())}
+                 "hook_header": (f"{self.N}_hook.h", hook_header(self)),
+                 "hook": (f"{self.N}_hook.c", hook_source(self))}
         paths = {}
         for kind, (fname, text) in files.items():
             p = out_dir / fname

@@ -241,7 +241,11 @@ def test_health_reports_a_non_finite_state(model, tmp_path, monkeypatch):
 def test_health_reports_new_mujoco_warnings(model):
     plant = Plant(model)
     plant.mj_data.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number += 1
-    assert "mjWARN_BADQACC" in plant.health()
+    assert "mjWARN_BADQACC" in plant.warnings()
+    from drone.model.plant import WARNING_CHECK_EVERY
+
+    reports = [plant.health() for _ in range(WARNING_CHECK_EVERY)]  # read every N calls
+    assert any(r and "mjWARN_BADQACC" in r for r in reports)
 
 
 def test_control_period_must_be_a_whole_number_of_physics_steps(model):

@@ -2,7 +2,8 @@
 
 Writes <name>.c/.h, <name>_params.h, <name>_hook.c/.h (C99, <stdint.h> only), the strict-warning
 host library (SIL), the ARM926 object and linked image (PIL), and prints where they are with the
-IR hash, .text/.rodata bytes, state struct bytes and stack bytes.
+IR hash, .text/.rodata bytes, state struct bytes, stack bytes and (emulated) the worst
+instruction count of one step against the budgets.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ def add_arguments(p) -> None:
     p.add_argument("--out", default="firmware/build", help="output folder (default firmware/build)")
     p.add_argument("--controller", default="pid", help="controller to trace: open_loop | p | pid")
     p.add_argument("--no-arm", action="store_true", help="skip the ARM926 build")
+    p.add_argument("--pil-steps", type=int, default=500,
+                   help="emulated steps for the worst-case instruction count (0: skip)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
@@ -41,6 +44,10 @@ def run(args) -> int:
         summary.update(arm_object=str(a.obj), arm_image=str(a.elf), text_bytes=a.text_bytes,
                        rodata_bytes=a.rodata_bytes,
                        stack_bytes=a.stack_bytes.get(f"{graph.name}_step"))
+        if args.pil_steps > 0:
+            from firmware_gen.budget import measure
+
+            summary["budgets"] = measure(graph, a, steps=args.pil_steps)
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0
@@ -51,4 +58,9 @@ def run(args) -> int:
         print(f"  ARM926    : {summary['arm_object']} (.text {summary['text_bytes']} B, "
               f".rodata {summary['rodata_bytes']} B, stack {summary['stack_bytes']} B)")
     print(f"  state     : {summary['state_bytes']} B")
+    if "budgets" in summary:
+        b = summary["budgets"]
+        for k, v in b["measured"].items():
+            mark = "ok" if b["within"][k] else "OVER"
+            print(f"  {k:<22}: {v} (budget {b['budget'][k]}, {mark})")
     return 0

@@ -41,9 +41,16 @@ class Battery:
 
     @property
     def voltage_v(self) -> float:
-        """Terminal voltage under the last period's current."""
-        v = self.ocv() - self.current_a * self.r_ohm
-        return v if v > 0.0 else 0.0
+        """Terminal voltage under the last period's current (cached per (soc, current))."""
+        key = (self.soc, self.current_a)
+        if key != self._v_key:
+            v = self.ocv() - self.current_a * self.r_ohm
+            self._v = v if v > 0.0 else 0.0
+            self._v_key = key
+        return self._v
+
+    _v_key: tuple = (None, None)
+    _v: float = 0.0
 
     @property
     def percent(self) -> float:
@@ -59,6 +66,13 @@ class Battery:
 
     def discharge(self, thrusts_n, h_s: float) -> None:
         """Draw the current of these four motor thrusts for h_s seconds."""
-        self.current_a = self.electronics_current_a + sum(self.motor_current_a(t) for t in thrusts_n)
+        per_motor = (self.hover_current_a - self.electronics_current_a) / 4.0
+        inv = 1.0 / self.hover_thrust_n
+        i = self.electronics_current_a
+        for t in thrusts_n:
+            if t > 0.0:
+                x = t * inv
+                i += per_motor * x * x ** 0.5  # (T / T_hover)^1.5, as motor_current_a
+        self.current_a = i
         soc = self.soc - self.current_a * h_s / (3600.0 * self.capacity_ah)
         self.soc = soc if soc > 0.0 else 0.0

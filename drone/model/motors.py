@@ -5,9 +5,12 @@ Rotor speed w follows a first-order lag toward its steady speed w_ss with time c
 Commands are held for the whole period, so this closed form is exact. The steady speed is the
 table's rotor speed at the command, scaled by V / V_table (a DC motor's speed is proportional to
 its voltage; thrust then follows the table's thrust-speed pairs, ~ (V / V_table)^2). The thrust
-MuJoCo applies over the period is the *mean* thrust, the integral of thrust(w(t)) / h by
-3-point Gauss-Legendre quadrature (exact for quadratics in t; error far below the table's own), so
-the impulse is right. At steady state it reproduces the table exactly.
+MuJoCo applies over the period is the *mean* thrust, the integral of thrust(w(t)) / h. The table's
+thrust is piecewise linear in rotor speed, so while w(t) stays inside one segment of the table the
+mean thrust is exactly thrust(mean w), with mean w = w_ss + (w0 - w_ss) (tau / h) (1 - exp(-h/tau))
+in closed form; a period that crosses a table row (or runs below the first row, where thrust
+~ w^2) is off by a second-order term, far below the table's own error. So the impulse is right
+and one table look-up per motor suffices. At steady state it reproduces the table exactly.
 """
 
 from __future__ import annotations
@@ -17,9 +20,6 @@ from dataclasses import dataclass, field
 
 from drone.model.thrust_table import ThrustTable
 
-# Gauss-Legendre nodes and weights on [0, 1]
-_GL_X = (0.5 - math.sqrt(15.0) / 10.0, 0.5, 0.5 + math.sqrt(15.0) / 10.0)
-_GL_W = (5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0)
 
 
 @dataclass
@@ -32,6 +32,9 @@ class MotorBank:
     command_min: float = 10.0  # units, when armed
     command_max: float = 500.0  # units
     omega: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])  # rad/s, unsigned
+    _h: float = field(default=-1.0, repr=False)  # period of the cached decay factors, s
+    _a: float = field(default=0.0, repr=False)  # exp(-h / tau)
+    _m: float = field(default=0.0, repr=False)  # (tau / h) (1 - exp(-h / tau))
 
     def clamp(self, command: float, armed: bool) -> float:
         """Firmware rule: [command_min, command_max] when armed, 0 when disarmed."""
@@ -51,15 +54,27 @@ class MotorBank:
     def advance(self, commands, armed: bool, voltage_v: float, h_s: float) -> list[float]:
         """Hold `commands` for h_s seconds: update `omega` to the end of the period and return
         the four mean thrusts (N) over it."""
-        a = math.exp(-h_s / self.tau_s)
+        if h_s != self._h:  # decay over the period and the mean of the decay, once per period length
+            self._h = h_s
+            self._a = math.exp(-h_s / self.tau_s)
+            self._m = self.tau_s / h_s * (1.0 - self._a)
+        a, m = self._a, self._m
         thrust_of = self.table.thrust_for_rotor_speed
-        ex = [math.exp(-h_s * x / self.tau_s) for x in _GL_X]
-        means = []
+        speed = self.table.rotor_speed
+        vscale = voltage_v / self.table_voltage_v if voltage_v > 0.0 else 0.0
+        lo, hi = self.command_min, self.command_max
+        omega = self.omega
+        means = [0.0, 0.0, 0.0, 0.0]
         for i in range(4):
-            w_ss = self.steady_speed(self.clamp(commands[i], armed), voltage_v)
-            d = self.omega[i] - w_ss
-            means.append(sum(wt * thrust_of(w_ss + d * e) for wt, e in zip(_GL_W, ex)))
-            self.omega[i] = w_ss + d * a
+            if armed:
+                c = commands[i]
+                c = lo if not c >= lo else hi if c > hi else c  # NaN -> the lowest command
+                w_ss = speed(c) * vscale
+            else:
+                w_ss = 0.0
+            d = omega[i] - w_ss
+            means[i] = thrust_of(w_ss + d * m)
+            omega[i] = w_ss + d * a
         return means
 
     def settle(self, command: float, voltage_v: float) -> None:

@@ -35,6 +35,8 @@ from drone.signals import Truth
 
 STARTS = ("platform", "floor", "air")
 AIR_START_HEIGHT_M = 1.0  # CoG height of start="air"
+GROUND_EFFECT_CEILING_M = 1.0  # CoG height above which ground effect is < 1e-4 and skipped
+WARNING_CHECK_EVERY = 10  # health() calls between reads of MuJoCo's warning counters
 _NO_GROUND_GROUPS = np.array([1, 1, 0, 0, 0, 0], dtype=np.uint8)  # world geoms; not the drone's
 
 
@@ -167,6 +169,15 @@ class Plant:
         mujoco.mj_forward(m, d)
         self._warn0 = [d.warning[i].number for i in range(int(mujoco.mjtWarning.mjNWARNING))]
         self.thrust_n = [0.0, 0.0, 0.0, 0.0]  # mean thrust applied over the last period, N
+        self._motor_gain = tuple(self.thrust_scale * k for k in self.motor_scale)
+        self._period = None  # control period last checked by set_commands, s
+        self._health_calls = 0
+        # body CoM -> whole-drone (subtree) CoM, in the body frame: constant, since each
+        # propeller's CoM lies on its hinge axis
+        b = self._body
+        off = d.subtree_com[b] - d.xipos[b]
+        self._sub_off = tuple(float(v) for v in d.xmat[b].reshape(3, 3).T @ off)
+        self._finite = True
 
     @property
     def hover_command(self) -> float:
@@ -179,38 +190,38 @@ class Plant:
     # --- per control period ------------------------------------------------------------------
     def set_commands(self, commands, armed: bool, period_s: float) -> None:
         """Hold four motor commands (firmware units) for the next `period_s` seconds."""
-        n = round(period_s / self.physics_dt_s)
-        if n < 1 or abs(n * self.physics_dt_s - period_s) > 1e-9:
-            raise ConfigError("plant.period_s", f"{period_s!r} s is not a whole multiple of the "
-                              f"physics step {self.physics_dt_s} s", "choose matching rates")
+        if period_s != self._period:
+            n = round(period_s / self.physics_dt_s)
+            if n < 1 or abs(n * self.physics_dt_s - period_s) > 1e-9:
+                raise ConfigError("plant.period_s", f"{period_s!r} s is not a whole multiple of "
+                                  f"the physics step {self.physics_dt_s} s", "choose matching rates")
+            self._period = period_s
         d = self.mj_data
-        volts = self.battery.voltage_v
-        thrust = self.motors.advance(commands, armed, volts, period_s)
+        vx, vy, vz = self._kinematics()[3]  # fresh CoG height, velocity and drag arm
+        thrust = self.motors.advance(commands, armed, self.battery.voltage_v, period_s)
         self.battery.discharge(thrust, period_s)
-        p = self.model.params
-        gains = self._ground_gains() if self.ground_effect else (1.0, 1.0, 1.0, 1.0)
-        spin = self.model.spin_dirs
-        applied = []
-        for i in range(4):
-            t = thrust[i] * self.thrust_scale * self.motor_scale[i] * gains[i]
-            applied.append(t)
-            d.ctrl[self._thrust[i]] = t
-            w_end = spin[i] * self.motors.omega[i]
-            d.ctrl[self._spin[i]] = self._prop_izz * (w_end - d.qvel[self._prop_dof[i]]) / period_s
+        if self.ground_effect and self._alt < GROUND_EFFECT_CEILING_M:
+            gains = self._ground_gains()
+        else:
+            gains = (1.0, 1.0, 1.0, 1.0)
+        k = self._motor_gain  # thrust_scale * motor_scale_i
+        applied = [thrust[0] * k[0] * gains[0], thrust[1] * k[1] * gains[1],
+                   thrust[2] * k[2] * gains[2], thrust[3] * k[3] * gains[3]]
         self.thrust_n = applied
+        # prop spin torques: accelerate each propeller to the motor model's end-of-period speed
+        om, spin, qv = self.motors.omega, self.model.spin_dirs, d.qvel
+        c = self._prop_izz / period_s
+        dof = self._prop_dof
+        d.ctrl[:] = applied + [c * (spin[0] * om[0] - qv[dof[0]]), c * (spin[1] * om[1] - qv[dof[1]]),
+                               c * (spin[2] * om[2] - qv[dof[2]]), c * (spin[3] * om[3] - qv[dof[3]])]
         if self.drag:
-            a = self._dadr
-            wx, wy, wz = self.wind_m_s
-            fx, fy, fz = linear_drag(d.qvel[a] - wx, d.qvel[a + 1] - wy, d.qvel[a + 2] - wz,
-                                     p.drag_xy_n_s_m, p.drag_z_n_s_m)
+            p = self.model.params
+            fx, fy, fz = linear_drag(vx, vy, vz, p.drag_xy_n_s_m, p.drag_z_n_s_m)
             # xfrc acts at the body's own CoM; add the moment that moves it to the drone's CoG
             # (propellers included), so drag alone never pitches the drone
-            b = self._body
-            c, xi = d.subtree_com[b], d.xipos[b]
-            rx, ry, rz = c[0] - xi[0], c[1] - xi[1], c[2] - xi[2]
-            f = d.xfrc_applied[b]
-            f[0], f[1], f[2] = fx, fy, fz
-            f[3], f[4], f[5] = ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx
+            rx, ry, rz = self._r_sub
+            d.xfrc_applied[self._body] = (fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz,
+                                          rx * fy - ry * fx)
 
     def _ground_gains(self) -> list[float]:
         m, d, p = self.mj_model, self.mj_data, self.model.params
@@ -226,50 +237,76 @@ class Plant:
         mujoco.mj_step(self.mj_model, self.mj_data, nstep=int(n_substeps))
 
     # --- outputs -----------------------------------------------------------------------------
+    def _kinematics(self):
+        """Root pose and twist as lists, the CoG offset r and CoG velocity in the world, the
+        body-frame angular velocity; also the CoG height and the drag moment arm (plain floats)."""
+        d = self.mj_data
+        q, a = self._qadr, self._dadr
+        qp = d.qpos[q:q + 7].tolist()
+        qv = d.qvel[a:a + 6].tolist()
+        w, x, y, z = qp[3], qp[4], qp[5], qp[6]
+        # rotation matrix R(q) of the body in the world
+        r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+        r10, r11, r12 = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+        r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+        cx, cy, cz = self._com_body  # CoG in the body frame
+        rx, ry, rz = r00 * cx + r01 * cy + r02 * cz, r10 * cx + r11 * cy + r12 * cz, r20 * cx + r21 * cy + r22 * cz
+        sx, sy, sz = self._sub_off  # body CoM -> subtree CoM, body frame (drag moment arm)
+        self._r_sub = (r00 * sx + r01 * sy + r02 * sz, r10 * sx + r11 * sy + r12 * sz,
+                       r20 * sx + r21 * sy + r22 * sz)
+        wl0, wl1, wl2 = qv[3], qv[4], qv[5]  # body-frame angular velocity
+        ox = r00 * wl0 + r01 * wl1 + r02 * wl2  # in the world, for v_cog = v_origin + omega x r
+        oy = r10 * wl0 + r11 * wl1 + r12 * wl2
+        oz = r20 * wl0 + r21 * wl1 + r22 * wl2
+        v = (qv[0] + oy * rz - oz * ry, qv[1] + oz * rx - ox * rz, qv[2] + ox * ry - oy * rx)
+        self._alt = qp[2] + rz
+        return qp, qv, (rx, ry, rz), v, wl0, wl1, wl2
+
     def truth(self) -> Truth:
         """Ground truth in firmware axes (via drone.frames). Pose and velocities are exact at
         the present time; the accelerometer and sonar come from MuJoCo's sensors, evaluated at
-        the start of the last physics step."""
+        the start of the last physics step. Plain floats: one list copy per MuJoCo array."""
         d = self.mj_data
-        qp, qv, sd = d.qpos, d.qvel, d.sensordata
-        q, a = self._qadr, self._dadr
-        w, x, y, z = float(qp[q + 3]), float(qp[q + 4]), float(qp[q + 5]), float(qp[q + 6])
-        cx, cy, cz = self._com_body
-        # rotate the body-frame CoG offset into the world: r = R(q) c
-        rx = (1 - 2 * (y * y + z * z)) * cx + 2 * (x * y - w * z) * cy + 2 * (x * z + w * y) * cz
-        ry = 2 * (x * y + w * z) * cx + (1 - 2 * (x * x + z * z)) * cy + 2 * (y * z - w * x) * cz
-        rz = 2 * (x * z - w * y) * cx + 2 * (y * z + w * x) * cy + (1 - 2 * (x * x + y * y)) * cz
-        wl = (float(qv[a + 3]), float(qv[a + 4]), float(qv[a + 5]))  # body-frame angular velocity
-        # world angular velocity R wl, for v_cog = v_origin + omega x r
-        ox = (1 - 2 * (y * y + z * z)) * wl[0] + 2 * (x * y - w * z) * wl[1] + 2 * (x * z + w * y) * wl[2]
-        oy = 2 * (x * y + w * z) * wl[0] + (1 - 2 * (x * x + z * z)) * wl[1] + 2 * (y * z - w * x) * wl[2]
-        oz = 2 * (x * z - w * y) * wl[0] + 2 * (y * z + w * x) * wl[1] + (1 - 2 * (x * x + y * y)) * wl[2]
-        px, py, pz = frames.vec_to_frd(qp[q] + rx, qp[q + 1] + ry, qp[q + 2] + rz)
-        vx, vy, vz = frames.vec_to_frd(qv[a] + oy * rz - oz * ry, qv[a + 1] + oz * rx - ox * rz,
-                                       qv[a + 2] + ox * ry - oy * rx)
+        qp, qv, (rx, ry, rz), (vwx, vwy, vwz), wl0, wl1, wl2 = self._kinematics()
+        sd = d.sensordata.tolist()
+        self._finite = math.isfinite(sum(qp) + sum(qv))
+        w, x, y, z = qp[3], qp[4], qp[5], qp[6]
+        px, py, pz = frames.vec_to_frd(qp[0] + rx, qp[1] + ry, qp[2] + rz)
+        vx, vy, vz = frames.vec_to_frd(vwx, vwy, vwz)
         roll, pitch, yaw = frames.quat_to_euler_frd(w, x, y, z)
-        p_, q_, r_ = frames.vec_to_frd(*wl)
-        fx, fy, fz = frames.vec_to_frd(sd[self._acc], sd[self._acc + 1], sd[self._acc + 2])
-        sonar = float(sd[self._sonar])
+        p_, q_, r_ = frames.vec_to_frd(wl0, wl1, wl2)
+        i = self._acc
+        fx, fy, fz = frames.vec_to_frd(sd[i], sd[i + 1], sd[i + 2])
+        sonar = sd[self._sonar]
         spin = self.model.spin_dirs
         om = self.motors.omega
+        bat = self.battery
         return Truth(
-            t_s=float(d.time), x_m=float(px), y_m=float(py), alt_m=float(-pz),
-            vx_m_s=float(vx), vy_m_s=float(vy), vz_m_s=float(vz),
+            t_s=d.time, x_m=px, y_m=py, alt_m=-pz, vx_m_s=vx, vy_m_s=vy, vz_m_s=vz,
             roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw, qw=w, qx=x, qy=y, qz=z,
-            p_rad_s=p_, q_rad_s=q_, r_rad_s=r_,
-            fx_m_s2=float(fx), fy_m_s2=float(fy), fz_m_s2=float(fz),
+            p_rad_s=p_, q_rad_s=q_, r_rad_s=r_, fx_m_s2=fx, fy_m_s2=fy, fz_m_s2=fz,
             sonar_range_m=sonar if sonar >= 0.0 else math.inf,
-            battery_v=self.battery.voltage_v, battery_soc=self.battery.soc,
+            battery_v=bat.voltage_v, battery_soc=bat.soc,
             rotor_speed_rad_s=(spin[0] * om[0], spin[1] * om[1], spin[2] * om[2], spin[3] * om[3]),
             tilt_rad=frames.tilt_from_quat(w, x, y, z),
         )
 
     def health(self) -> str | None:
-        """None while the simulation is sound; otherwise why it diverged."""
+        """None while the simulation is sound; otherwise why it diverged. The state is checked
+        on every call (from the last `truth()`, or read here), MuJoCo's warning counters every
+        `WARNING_CHECK_EVERY` calls (a warning without a non-finite state is rare and not urgent)."""
         d = self.mj_data
-        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+        if not self._finite or not math.isfinite(sum(d.qpos.tolist()) + sum(d.qvel.tolist())):
             return f"non-finite MuJoCo state at t = {d.time:.3f} s"
+        self._health_calls += 1
+        if self._health_calls >= WARNING_CHECK_EVERY:
+            self._health_calls = 0
+            return self.warnings()
+        return None
+
+    def warnings(self) -> str | None:
+        """The first MuJoCo warning raised since `reset()`, or None."""
+        d = self.mj_data
         for i, n0 in enumerate(self._warn0):
             n = d.warning[i].number
             if n > n0:

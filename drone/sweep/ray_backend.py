@@ -1,0 +1,51 @@
+"""`--backend ray`: the same flights as tasks on a Ray cluster (optional extra: `pip install ray`).
+
+Connects to the cluster named by `RAY_ADDRESS` (or `address`) when given, otherwise starts a
+local Ray instance with `jobs` CPUs and stops it afterwards. Each task is `run_flight(cfg, i)`,
+the function the process backend runs, so the records are identical.
+"""
+
+from __future__ import annotations
+
+import os
+
+from drone.errors import ConfigError
+
+LOCAL_OBJECT_STORE_BYTES = 100 * 1024 * 1024  # records are small; keep /dev/shm use low
+
+
+def _ray():
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("--backend ray", "Ray is not installed",
+                          "pip install 'drone[ray]' (or pip install ray), or use --backend process"
+                          ) from None
+    return ray
+
+
+def run_on_ray(cfg, jobs: int, tick, address: str | None = None) -> list[dict]:
+    ray = _ray()
+    from drone.sweep.campaign import run_flight
+
+    address = address or os.environ.get("RAY_ADDRESS")
+    started = not ray.is_initialized()
+    if started:
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False,
+                     object_store_memory=LOCAL_OBJECT_STORE_BYTES,
+                     logging_level="warning", configure_logging=True)
+    try:
+        task = ray.remote(num_cpus=1)(run_flight)
+        pending = [task.remote(cfg, i) for i in range(cfg.flights)]
+        records: list[dict] = []
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            records.extend(ray.get(done))
+            tick(len(records), cfg.flights)
+        return records
+    finally:
+        if started:
+            ray.shutdown()

@@ -1,0 +1,57 @@
+"""The custom-firmware adapter: the only generated C with float.
+
+`N_hook(in_si, cmd, state)` is what the drone's custom-firmware hook calls at 200 Hz: float SI
+sensor readings in (order: N_IN_* in N.h), four int16 motor commands out. Each reading is
+converted once, exactly like `IntInterpreter.quantize_inputs`: floor(x * 2^frac + 0.5) in
+double, saturated to the declared range, non-finite readings read as 0.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from firmware_gen import fixed
+from firmware_gen.emit_c import c_ident, motor_outputs
+
+if TYPE_CHECKING:
+    from firmware_gen.emit_c import CEmitter
+
+
+def hook_source(em: CEmitter) -> str:
+    """N_hook.c: the 200 Hz adapter, float SI readings in, int16 motor commands out."""
+    N, U, g = em.N, em.U, em.g
+    out = [em.banner(), f'#include "{N}_hook.h"', "",
+           "/* SI float -> fixed: floor(x * 2^frac + 0.5) in double, saturated to the "
+           "declared range;\n   non-finite readings read as 0. */",
+           "static int32_t fx_from_si(float x, double scale, int32_t lo, int32_t hi)", "{",
+           "    double v;", "    int32_t t;",
+           "    if (!(x - x == 0.0f)) x = 0.0f;",
+           "    v = (double)x * scale + 0.5;",
+           "    if (v < (double)lo) return lo;",
+           "    if (v >= (double)hi + 1.0) return hi;",
+           "    t = (int32_t)v;", "    if ((double)t > v) t -= 1;",
+           "    return t < lo ? lo : (t > hi ? hi : t);", "}", "",
+           f"/* Called at 200 Hz by the custom-firmware hook: readings in SI units (see "
+           f"{U}_IN_*),\n   commands out. */",
+           f"void {N}_hook(const float in_si[{U}_N_INPUTS], int16_t cmd[{U}_N_MOTORS], "
+           f"{N}_state *s)", "{", f"    {N}_inputs in;", f"    {N}_outputs out;"]
+    for k, (nm, i) in enumerate(g.inputs):
+        n = g.nodes[i]
+        f = n.fmt.frac
+        lo, hi = fixed.input_bounds(n)
+        out.append(f"    in.{c_ident(nm)} = fx_from_si(in_si[{k}], {float(2.0**f)!r}, "
+                   f"INT32_C({lo}), INT32_C({hi}));")
+    out.append(f"    {N}_step(&in, &out, s);")
+    for k, nm in enumerate(motor_outputs(g)):
+        out.append(f"    cmd[{k}] = out.{c_ident(nm)};")
+    out += ["}", ""]
+    return "\n".join(out)
+
+
+def hook_header(em: CEmitter) -> str:
+    """N_hook.h: the adapter's prototype (the only header with float)."""
+    N, U = em.N, em.U
+    return "\n".join([em.banner(), f"#ifndef {U}_HOOK_H", f"#define {U}_HOOK_H",
+                      f'#include "{N}.h"', "",
+                      f"void {N}_hook(const float in_si[{U}_N_INPUTS], "
+                      f"int16_t cmd[{U}_N_MOTORS], {N}_state *s);", "", "#endif", ""])
