@@ -7,6 +7,7 @@ import dataclasses
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -31,9 +32,7 @@ class FlightRig:
     alt0_m: float  # CoG height at rest before takeoff, m
     motor_scale: tuple[float, float, float, float]
     wind: object = None  # drone.wind.DrydenWind, or None in still air
-
-    def after_step(self, t_s: float) -> None:
-        """Per-cycle hook for implementations that log more (firmware-in-the-loop)."""
+    after_step: Callable[[float], None] = lambda t_s: None  # per-cycle hook (PIL logs its count)
 
 
 def model_hash(folder: str | Path) -> str:
@@ -83,10 +82,15 @@ def build_flight(cfg) -> FlightRig:
         "motor_scale": list(motor_scale),
         "sensor_bias": list(sensors.bias),
     }
+    if cfg.controller_impl != "float":
+        metadata["firmware_ir_hash"] = fsw.graph.hash()
     attachments = model_attachments(cfg.model_dir) if cfg.log_path else ()
-    recorder = FlightRecorder(cfg.log_path, metadata, attachments,
-                              topics=[doubles_topic("/control/internals", fsw.internal_fields,
-                                                    f"{cfg.controller} controller terms")])
+    topics = [doubles_topic("/control/internals", fsw.internal_fields,
+                            f"{cfg.controller} controller terms")]
+    if cfg.controller_impl == "pil":
+        topics.append(doubles_topic("/firmware/pil", [("instr_count", "1")],
+                                    "instructions the emulated ARM926 executed in each step"))
+    recorder = FlightRecorder(cfg.log_path, metadata, attachments, topics=topics)
     wind = None
     if cfg.wind_sigma_m_s:  # a third child seed: the first two streams stay as they were
         from drone.wind import DrydenConfig, DrydenWind
@@ -94,16 +98,22 @@ def build_flight(cfg) -> FlightRig:
         wind_rng = np.random.default_rng(np.random.SeedSequence(cfg.seed).spawn(3)[2])
         wind = DrydenWind(DrydenConfig.low_altitude(cfg.wind_sigma_m_s, dt_s=cfg.control_dt_s),
                           wind_rng)
-    return FlightRig(plant, sensors, fsw, mission, recorder, model, rest.alt_m, motor_scale, wind)
+    rig = FlightRig(plant, sensors, fsw, mission, recorder, model, rest.alt_m, motor_scale, wind)
+    if cfg.controller_impl == "pil":
+        write = recorder.write
+        rig.after_step = lambda t_s: write("/firmware/pil", t_s, (fsw.last_instructions,))
+    return rig
 
 
 def _make_fsw(cfg, fsw_cfg: FswConfig):
+    """The flight software in the chosen implementation: `float` (Python floats), `fixed`
+    (the traced IR in bit-exact integers), `sil` (the generated C on the host), `pil` (the
+    generated C for the ARM926 on an emulated core)."""
     if cfg.controller_impl == "float":
         return FlightSoftware(fsw_cfg)
-    from drone.errors import ConfigError
+    from firmware_gen.runtime import FirmwareFlightSoftware
 
-    raise ConfigError("--controller-impl", f"{cfg.controller_impl!r} is not available yet",
-                      "use --controller-impl float")
+    return FirmwareFlightSoftware(fsw_cfg, impl=cfg.controller_impl)
 
 
 def _gains(fsw) -> dict:

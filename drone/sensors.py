@@ -109,6 +109,7 @@ class Sensors:
         self._i = 0
         self._prev: SensorReadings | None = None
         self._sonar_held: float | None = None  # last sonar reading before sonar_stuck_s, m
+        self._stuck_s = float(self.p.sonar_stuck_s)  # s; < 0: never
 
     # --- noise -----------------------------------------------------------------------------
     def _draw(self) -> list[float]:
@@ -144,7 +145,7 @@ class Sensors:
             sonar = r + p.sonar_noise_m * n[6] * self.noise
         if n[9] < p.sonar_dropout_prob:
             sonar = 0.0
-        if 0.0 <= p.sonar_stuck_s <= truth.t_s and self._sonar_held is not None:
+        if 0.0 <= self._stuck_s <= truth.t_s and self._sonar_held is not None:
             sonar = self._sonar_held
         else:
             self._sonar_held = sonar

@@ -149,9 +149,12 @@ def trace_controller(name: str, step: Callable[[dict[str, Signal]], dict[str, An
             o = t.clamp(result[nm], decl.lo, decl.hi, fmt=fmt)
             o.node.src = o.node.src if o.node.src.startswith("store") else f"output {nm}"
             outs.append((nm, o.id))
-    finally:
+    finally:  # no signal may stay behind in a component
         for _, comp, fld, _, init, _ in reads:
             setattr(comp, fld, init)
+        for comp in components.values():
+            if hasattr(comp, "reset"):
+                comp.reset()
     keep = {s.next for s in states} | {i for _, i in outs}
     nodes, m = prune(t.nodes, keep)
     states = [StateVar(s.name, m[s.read], m[s.next], s.init) for s in states]

@@ -1,22 +1,22 @@
-"""Integer semantics of every IR op, and the integer interpreter (Python ints model the C exactly).
+"""Integer semantics of every IR op (`node_fn`): Python ints that model the emitted C exactly.
 
-The emitted C computes every node in `int64_t` from `int32_t` arguments and narrows the result to
-`int32_t`; range analysis guarantees the narrowing never truncates and no intermediate exceeds
-int64 (the interpreter checks both and raises `FirmwareError` on a generator bug: nothing wraps).
-Rounding: `conv` to fewer fraction bits adds half an LSB and shifts right arithmetically (round
-to nearest, ties toward +inf); to more fraction bits it multiplies by 2**k. Saturation happens
-only in `clamp` nodes (explicit clamps, state stores, outputs).
+C computes a node from `int32_t` arguments in `int32_t` where `align`/`fits32` show every
+intermediate fits, else in `int64_t`, and narrows to `int32_t`; range analysis guarantees the
+narrowing never truncates (`intinterp.IntInterpreter` checks every value against its range and
+raises `FirmwareError` on a generator bug: nothing wraps). Rounding: `conv` to fewer fraction
+bits adds half an LSB and shifts right arithmetically (round to nearest, ties toward +inf); to
+more fraction bits it multiplies by 2**k. Saturation happens only in `clamp` nodes (explicit
+clamps, state stores, outputs), and is left out where the argument's range is inside the limits.
 """
 
 from __future__ import annotations
 
 import math
+import operator
+from typing import Callable
 
 from drone.errors import FirmwareError
-from firmware_gen.ir import INT32_MAX, INT32_MIN, Graph, Node
-
-INT64_MAX = 2**63 - 1
-INT64_MIN = -(2**63)
+from firmware_gen.ir import INT32_MAX, Node
 
 CORDIC_ITERS = 20
 CORDIC_FRAC = 29  # angle accumulator format: pi/2 + sum(atan 2^-i) < 4 fits s2.29
@@ -38,12 +38,35 @@ def quantize(v: float, frac: int) -> int:
     return math.floor(math.ldexp(v, frac) + 0.5)
 
 
-def common_frac(a: Node, b: Node) -> int:
-    """Fraction length both operands of add/sub/cmp are aligned to, kept inside int64."""
-    g = max(a.fmt.frac, b.fmt.frac)
-    m = max(abs(a.lo), abs(a.hi)) + max(abs(b.lo), abs(b.hi)) + 1.0
-    cap = math.floor(61 - math.log2(m))
-    return min(g, cap)
+def _mag(n: Node) -> float:
+    return max(abs(n.lo), abs(n.hi))
+
+
+def fits32(n: Node, f_to: int) -> bool:
+    """Whether n converted to fraction f_to (rounding included) stays inside int32."""
+    k = n.fmt.frac - f_to
+    peak = _mag(n) * 2.0 ** max(n.fmt.frac, f_to) + (2 ** (k - 1) if k > 0 else 0)
+    return k < 31 and peak + 2 < INT32_MAX
+
+
+def _sum_fits32(a: Node, b: Node, g: int, fr: int) -> bool:
+    k = g - fr
+    return (_mag(a) + _mag(b)) * 2.0**g + (2 ** (k - 1) if k > 0 else 0) + 2 < INT32_MAX
+
+
+def align(a: Node, b: Node, node: Node) -> tuple[int, bool]:
+    """(fraction length the operands of add/sub/cmp `node` are aligned to, whether every
+    intermediate fits int32). Preferred: the finer operand's fraction (exact alignment); if that
+    overflows int32, the result's (add/sub) or the coarser operand's (cmp) fraction, rounding the
+    operands first; else the exact alignment in int64 (kept below 2^62)."""
+    m = _mag(a) + _mag(b) + 1.0
+    g = min(max(a.fmt.frac, b.fmt.frac), math.floor(61 - math.log2(m)))
+    cmp = node.op == "cmp"
+    fr = node.fmt.frac
+    for f in (g, min(a.fmt.frac, b.fmt.frac) if cmp else fr):
+        if fits32(a, f) and fits32(b, f) and (cmp or _sum_fits32(a, b, f, fr)):
+            return f, True
+    return g, False
 
 
 def atan2_frac(y: Node, x: Node) -> int:
@@ -79,6 +102,11 @@ def clamp_limits(node: Node, arg: Node) -> tuple[int | None, int | None]:
     if (arg.lo - margin) * 2.0**fr > lo and (arg.hi + margin) * 2.0**fr < hi:
         return None, None
     return lo, hi
+
+
+def state_init(value: float, node: Node) -> int:
+    """A state's initial value in its format (what `<name>_initialize` stores)."""
+    return min(max(quantize(value, node.fmt.frac), node.fmt.int_min), node.fmt.int_max)
 
 
 def input_bounds(node: Node) -> tuple[int, int]:
@@ -124,116 +152,62 @@ def sqrt_shift(a: Node, node: Node) -> int:
     return 2 * node.fmt.frac
 
 
-def eval_int(node: Node, nodes: list[Node], v: list[int]) -> int:
-    """Integer value of `node` from the integer values `v` of earlier nodes."""
-    op = node.op
-    a = nodes[node.args[0]] if node.args else None
-    fr = node.fmt.frac
-    if op == "add" or op == "sub" or op == "cmp":
-        b = nodes[node.args[1]]
-        g = common_frac(a, b)
-        x, y = conv(v[a.id], a.fmt.frac, g), conv(v[b.id], b.fmt.frac, g)
+def node_fn(node: Node, nodes: list[Node]) -> Callable[[list[int]], int]:
+    """The integer semantics of `node`: a function of the integer values `v` of earlier nodes
+    (constants of the op — alignment, limits, tables — are worked out once, here)."""
+    op, fr, args = node.op, node.fmt.frac, node.args
+    a = nodes[args[0]] if args else None
+    i = args[0] if args else 0
+    if op in ("add", "sub", "cmp"):
+        b, j = nodes[args[1]], args[1]
+        g, _ = align(a, b, node)
+        fa, fb = a.fmt.frac, b.fmt.frac
         if op == "add":
-            return conv(x + y, g, fr)
+            return lambda v: conv(conv(v[i], fa, g) + conv(v[j], fb, g), g, fr)
         if op == "sub":
-            return conv(x - y, g, fr)
-        c = node.cmp
-        return int(x < y if c == "lt" else x <= y if c == "le" else x > y if c == "gt" else
-                   x >= y if c == "ge" else x == y if c == "eq" else x != y)
+            return lambda v: conv(conv(v[i], fa, g) - conv(v[j], fb, g), g, fr)
+        test = {"lt": operator.lt, "le": operator.le, "gt": operator.gt, "ge": operator.ge,
+                "eq": operator.eq, "ne": operator.ne}[node.cmp]
+        return lambda v: int(test(conv(v[i], fa, g), conv(v[j], fb, g)))
     if op == "mul":
-        b = nodes[node.args[1]]
-        return conv(v[a.id] * v[b.id], a.fmt.frac + b.fmt.frac, fr)
+        j, fp = args[1], a.fmt.frac + nodes[args[1]].fmt.frac
+        return lambda v: conv(v[i] * v[j], fp, fr)
     if op == "neg":
-        return -v[a.id]
+        return lambda v: -v[i]
     if op == "and":
-        return v[a.id] & v[node.args[1]]
+        return lambda v: v[i] & v[args[1]]
     if op == "or":
-        return v[a.id] | v[node.args[1]]
+        return lambda v: v[i] | v[args[1]]
     if op == "not":
-        return v[a.id] ^ 1
+        return lambda v: v[i] ^ 1
     if op == "select":
-        t, f = nodes[node.args[1]], nodes[node.args[2]]
-        return conv(v[t.id], t.fmt.frac, fr) if v[a.id] else conv(v[f.id], f.fmt.frac, fr)
+        t, f = args[1], args[2]
+        ft, ff = nodes[t].fmt.frac, nodes[f].fmt.frac
+        return lambda v: conv(v[t], ft, fr) if v[i] else conv(v[f], ff, fr)
     if op == "clamp":
         lo, hi = clamp_limits(node, a)
-        x = conv(v[a.id], a.fmt.frac, fr)
-        return x if lo is None else min(max(x, lo), hi)
+        fa = a.fmt.frac
+        if lo is None:
+            return lambda v: conv(v[i], fa, fr)
+        return lambda v: min(max(conv(v[i], fa, fr), lo), hi)
     if op == "interp":
         bq, yq, sq, fs = interp_tables(node, a)
-        x = v[a.id]
-        k = 0
-        while k < len(bq) - 2 and x >= bq[k + 1]:
-            k += 1
-        return yq[k] + conv((x - bq[k]) * sq[k], a.fmt.frac + fs, fr)
+        fp, last = a.fmt.frac + fs, len(bq) - 2
+
+        def lookup(v: list[int]) -> int:
+            x, k = v[i], 0
+            while k < last and x >= bq[k + 1]:  # segment: interior breakpoints <= x
+                k += 1
+            return yq[k] + conv((x - bq[k]) * sq[k], fp, fr)
+        return lookup
     if op == "atan2":
-        xn = nodes[node.args[1]]
-        g = atan2_frac(a, xn)
-        z = cordic_atan2(conv(v[a.id], a.fmt.frac, g), conv(v[xn.id], xn.fmt.frac, g))
-        return conv(z, CORDIC_FRAC, fr)
+        j = args[1]
+        g = atan2_frac(a, nodes[j])
+        fy, fx = a.fmt.frac, nodes[j].fmt.frac
+        return lambda v: conv(cordic_atan2(conv(v[i], fy, g), conv(v[j], fx, g)), CORDIC_FRAC, fr)
     if op == "sqrt":
-        x = max(v[a.id], 0)
-        return isqrt_16bit(conv(x, a.fmt.frac, sqrt_shift(a, node)))
+        fa, f2 = a.fmt.frac, sqrt_shift(a, node)
+        return lambda v: isqrt_16bit(conv(max(v[i], 0), fa, f2))
     raise FirmwareError(f"node {node.id}", f"op {op!r} has no integer semantics", "generator bug")
 
 
-class IntInterpreter:
-    """Runs a `Graph` on Python ints exactly as the emitted C does; checks every node's range."""
-
-    def __init__(self, graph: Graph, record_saturation: bool = False) -> None:
-        self.graph = graph
-        self.state: dict[str, int] = {}
-        # clamp node id -> {"lo", "hi"}: which saturation paths have been taken (if recording)
-        self.saturated: dict[int, set[str]] | None = {} if record_saturation else None
-        # integer limits every node's value is checked against: its range +- 1 LSB, in int32
-        self._limits = [(max(math.floor(n.lo * 2.0**n.fmt.frac) - 1, INT32_MIN),
-                         min(math.ceil(n.hi * 2.0**n.fmt.frac) + 1, INT32_MAX))
-                        for n in graph.nodes]
-        self.initialize()
-
-    def initialize(self) -> None:
-        g = self.graph
-        self.state = {s.name: _q_checked(s.init, g.nodes[s.read]) for s in g.states}
-
-    def quantize_inputs(self, inputs: dict[str, float]) -> dict[str, int]:
-        """Input values in their formats, saturated to the declared ranges (as the adapter does)."""
-        out = {}
-        for name, i in self.graph.inputs:
-            n = self.graph.nodes[i]
-            q = quantize(float(inputs[name]), n.fmt.frac) if math.isfinite(inputs[name]) else 0
-            lo, hi = input_bounds(n)
-            out[name] = min(max(q, lo), hi)
-        return out
-
-    def step(self, inputs_q: dict[str, int]) -> dict[str, int]:
-        """One step on integer inputs; updates `state`; returns integer outputs."""
-        g = self.graph
-        v = [0] * len(g.nodes)
-        limits = self._limits
-        for n in g.nodes:
-            if n.op == "const":
-                r = quantize(n.value, n.fmt.frac)
-            elif n.op == "input":
-                r = inputs_q[n.name]
-            elif n.op == "state":
-                r = self.state[n.name]
-            else:
-                r = eval_int(n, g.nodes, v)
-                if self.saturated is not None and n.op == "clamp":
-                    raw = conv(v[n.args[0]], g.nodes[n.args[0]].fmt.frac, n.fmt.frac)
-                    if raw != r:
-                        self.saturated.setdefault(n.id, set()).add("lo" if raw < r else "hi")
-            lo, hi = limits[n.id]
-            if not (lo <= r <= hi):
-                raise FirmwareError(f"node {n.id} ({n.op} {n.src or n.name or ''})",
-                                    f"integer value {r} (x 2^-{n.fmt.frac}) leaves the node's "
-                                    f"range [{n.lo}, {n.hi}]",
-                                    "generator bug: range analysis is unsound here")
-            v[n.id] = r
-        for s in g.states:
-            self.state[s.name] = v[s.next]
-        return {name: v[i] for name, i in g.outputs}
-
-
-def _q_checked(value: float, node: Node) -> int:
-    q = quantize(value, node.fmt.frac)
-    return min(max(q, node.fmt.int_min), node.fmt.int_max)

@@ -21,7 +21,7 @@ from drone.fsw.flight_software import FlightSoftware, FswConfig
 from drone.fsw.supervisor import TRIP_STATUSES
 from drone.signals import ControlOutput, Estimate, ExitStatus, MotorCommands, SensorReadings, Setpoint
 from firmware_gen import fsw_spec
-from firmware_gen.fixed import IntInterpreter
+from firmware_gen.intinterp import IntInterpreter
 from firmware_gen.ir import Graph
 
 IMPLS = ("fixed", "sil", "pil")

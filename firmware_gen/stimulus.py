@@ -26,7 +26,7 @@ def hover_states(graph: Graph, rng: random.Random, steps: int = 700) -> list[dic
     """States visited by the integer interpreter fed noisy level-hover readings (disarmed for
     the first 450 steps, then armed), from step 460 on: realistic starting points for the
     random cases."""
-    from firmware_gen.fixed import IntInterpreter
+    from firmware_gen.intinterp import IntInterpreter
 
     ii = IntInterpreter(graph)
     out = []

@@ -78,3 +78,9 @@ def test_firmware_command_emits_builds_and_reports_sizes(fw, tmp_path, capsys):
         assert (tmp_path / "fw" / s["files"][key].rsplit("/", 1)[-1]).is_file()
     assert s["text_bytes"] > 0 and s["state_bytes"] == 4 * len(graph.states) and s["stack_bytes"] > 0
     assert s["ir_hash"] == graph.hash()
+
+
+def test_firmware_command_reports_a_bad_option_on_one_line_and_exits_2(tmp_path, capsys):
+    assert main(["firmware", "--out", str(tmp_path / "fw"), "--controller", "bogus"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("drone: error: --controller") and "\n" not in err

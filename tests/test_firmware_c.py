@@ -11,7 +11,8 @@ import pytest
 
 from firmware_gen import build
 from firmware_gen.emit_c import CEmitter
-from firmware_gen.fixed import IntInterpreter, input_bounds
+from firmware_gen.fixed import input_bounds
+from firmware_gen.intinterp import IntInterpreter
 from firmware_gen.fsw_spec import MOTORS, default_fsw, trace_fsw
 from firmware_gen.ir import GENERATOR_VERSION
 from firmware_gen.sil import SilLibrary

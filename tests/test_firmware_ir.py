@@ -13,7 +13,7 @@ from drone.signals import SensorReadings
 from firmware_gen import fixed
 from firmware_gen.capture import OutputDecl, trace_controller
 from firmware_gen.demo import DemoController, trace_demo
-from firmware_gen.fixed import IntInterpreter
+from firmware_gen.intinterp import IntInterpreter
 from firmware_gen.floatinterp import FloatInterpreter
 from firmware_gen.fsw_spec import MOTORS, SENSOR_RANGES, default_fsw, trace_fsw
 from firmware_gen.stimulus import HOVER_SI, random_case

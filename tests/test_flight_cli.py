@@ -105,3 +105,17 @@ def test_sigkilled_flight_loses_at_most_the_last_second_after_recover(tmp_path):
     due = max(sim for sim, mono in beats if mono <= t_kill - 1.0)
     assert kept_until >= due - 0.005, (kept_until, due)
     assert kept_until <= beats[-1][0] + 2.0  # and nothing from after the kill is invented
+
+
+def test_fly_pil_hovers_with_the_firmware_on_the_emulated_arm926_and_logs_instructions(tmp_path):
+    log = tmp_path / "pil.mcap"
+    r = drone("fly", "--controller-impl", "pil", "--duration", "8", "--seed", "2",
+              "--log", str(log), "--json")
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    assert s["exit_status"] == "completed" and s["controller_impl"] == "pil"
+    assert s["altitude_rms_error_m"] <= 0.03 and s["max_tilt_hover_rad"] <= 0.0524
+    pil = read(log)["/firmware/pil"]
+    n = len(read(log)["/motors"]["t_s"])
+    assert len(pil["t_s"]) == n
+    assert 0 < pil["instr_count"].min() and pil["instr_count"].max() <= 3000

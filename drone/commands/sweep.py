@@ -19,10 +19,14 @@ def add_arguments(p) -> None:
     p.add_argument("--jobs", type=int, default=None, metavar="J",
                    help="parallel workers (default: all cores; 1: in this process)")
     p.add_argument("--backend", default="process", help="process | ray (default process)")
+    p.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="Ray cluster to join (default: $RAY_ADDRESS, else a local instance)")
     p.add_argument("--out", default="sweeps", metavar="DIR",
                    help="folder for sweep.json and sweep.png (default sweeps)")
     p.add_argument("--vary", default="all", metavar="LIST",
                    help=f"all, none, or a comma list of: {', '.join(NAMES)} (default all)")
+    p.add_argument("--amplitude", type=float, default=1.0, metavar="A",
+                   help="fraction of every variation's range, 0..1 (default 1: full envelope)")
     p.add_argument("--controller", default="pid", help="open_loop | p | pid (default pid)")
     p.add_argument("--mission", default="hover", help="hover | step | FILE.csv (default hover)")
     p.add_argument("--duration", type=float, default=10.0, metavar="S",
@@ -41,6 +45,7 @@ def run(args) -> int:
                              table, write_json)
 
     cfg = SweepConfig(flights=args.flights, seed=args.seed, vary=parse_vary(args.vary),
+                      amplitude=args.amplitude,
                       controller=args.controller, mission=args.mission, duration_s=args.duration,
                       alt_rms_limit_m=args.alt_rms_limit,
                       tilt_limit_rad=math.radians(args.tilt_limit))
@@ -48,7 +53,8 @@ def run(args) -> int:
     progress, stop = _progress(cfg.flights)
     t0 = time.perf_counter()
     try:
-        records = run_campaign(cfg, jobs=args.jobs, backend=args.backend, progress=progress)
+        records = run_campaign(cfg, jobs=args.jobs, backend=args.backend, progress=progress,
+                               ray_address=args.ray_address)
     finally:
         stop()
     wall = time.perf_counter() - t0
@@ -57,7 +63,8 @@ def run(args) -> int:
     from drone.sweep.envelope import NAMES
 
     vary = "all" if cfg.vary == NAMES else ",".join(cfg.vary) or "none"
-    title = f"sweep: {cfg.flights} flights, seed {cfg.seed}, vary {vary}"
+    amp = "" if cfg.amplitude == 1.0 else f" at {cfg.amplitude:g} of the ranges"
+    title = f"sweep: {cfg.flights} flights, seed {cfg.seed}, vary {vary}{amp}"
     console.print(table(summary, title))
     out = Path(args.out)
     timing = {"wall_s": wall, "backend": args.backend, "jobs": args.jobs,

@@ -216,7 +216,8 @@ class Plant:
                                c * (spin[2] * om[2] - qv[dof[2]]), c * (spin[3] * om[3] - qv[dof[3]])]
         if self.drag:
             p = self.model.params
-            fx, fy, fz = linear_drag(vx, vy, vz, p.drag_xy_n_s_m, p.drag_z_n_s_m)
+            wx, wy, wz = self.wind_m_s  # drag acts on the air-relative velocity
+            fx, fy, fz = linear_drag(vx - wx, vy - wy, vz - wz, p.drag_xy_n_s_m, p.drag_z_n_s_m)
             # xfrc acts at the body's own CoM; add the moment that moves it to the drone's CoG
             # (propellers included), so drag alone never pitches the drone
             rx, ry, rz = self._r_sub

@@ -10,7 +10,8 @@ Outcome of a flight ("success"): the flight software did the right thing for the
   * expected exit status: `battery_low_at_takeoff` if the battery read below 50 % at the takeoff
     cycle (the firmware's battery rule: a correct refusal is a correct outcome), else `completed`;
   * success = the exit status is the expected one and, for a flight that flew, the hover-window
-    altitude RMS error <= `alt_rms_limit_m` and the whole flight's max tilt <= `tilt_limit_rad`.
+    altitude RMS error <= `alt_rms_limit_m` and the max tilt while flying (from takeoff to the
+    start of the landing; touchdown, e.g. on the platform's edge, is left out) <= `tilt_limit_rad`.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ class SweepConfig:
     flights: int = 200  # number of flights
     seed: int = 0  # campaign seed: flight i's draws depend only on (seed, i)
     vary: tuple[str, ...] = NAMES  # enabled variations (drone.sweep.envelope.NAMES)
+    amplitude: float = 1.0  # fraction of every variation's range (1: the full envelope)
     controller: str = "pid"
     mission: str = "hover"
     duration_s: float = 10.0  # hover phase, s (the flight is 8.5 s longer: calibrate, takeoff, land)
@@ -47,19 +49,35 @@ class SweepConfig:
         bad = [v for v in self.vary if v not in NAMES]
         if bad:
             raise ConfigError("--vary", f"unknown variation(s) {bad}", f"choose from {NAMES}")
+        # here, not in a worker: flight 0's settings raise what every flight would
+        flight_config(self, 0)[0].validate()
 
 
-def flight_config(cfg: SweepConfig, index: int):
-    """The FlightConfig of flight `index`, and its draws."""
+def flight_config(cfg: SweepConfig, index: int, draws: dict | None = None):
+    """The FlightConfig of flight `index` and its draws (given, e.g. an envelope corner, or
+    drawn from (cfg.seed, index))."""
     from drone.flight import FlightConfig
 
-    draws = draw(cfg.seed, index, cfg.vary)
+    draws = draw(cfg.seed, index, cfg.vary, cfg.amplitude) if draws is None else dict(draws)
     kw = dict(controller=cfg.controller, mission=cfg.mission, duration_s=cfg.duration_s,
               seed=flight_seed(cfg.seed, index), log_path=None)
     kw.update(cfg.base)
     for key, value in flight_kwargs(draws).items():
         kw[key] = {**kw.get(key, {}), **value} if isinstance(value, dict) else value
     return FlightConfig(**kw), draws
+
+
+def _max_tilt_flying(result, mission) -> float:
+    """Max tilt (rad) from the first armed cycle to the first landing cycle."""
+    import numpy as np
+
+    tw = result.arrays["/truth/twist"]
+    sel = np.array([mission.setpoint(float(x)).phase not in ("calibrate", "land", "idle")
+                    for x in tw["t_s"]], dtype=bool)
+    if not sel.any():
+        return math.nan
+    tilt = np.arccos(np.clip(np.cos(tw["roll_rad"][sel]) * np.cos(tw["pitch_rad"][sel]), -1, 1))
+    return float(tilt.max())
 
 
 def _battery_at_takeoff(result, mission) -> float:
@@ -70,12 +88,13 @@ def _battery_at_takeoff(result, mission) -> float:
     return math.nan  # never reached takeoff
 
 
-def run_flight(cfg: SweepConfig, index: int) -> dict:
-    """Fly flight `index` of the campaign; a JSON-friendly record of its draws and outcome."""
+def run_flight(cfg: SweepConfig, index: int, draws: dict | None = None) -> dict:
+    """Fly flight `index` of the campaign (with `draws` instead of its own, if given); a
+    JSON-friendly record of its draws and outcome."""
     from drone.flight import fly
     from drone.missions import make_mission
 
-    fc, draws = flight_config(cfg, index)
+    fc, draws = flight_config(cfg, index, draws)
     rec = {"index": index, "seed": fc.seed, "draws": draws}
     t0 = time.perf_counter()
     try:
@@ -85,18 +104,20 @@ def run_flight(cfg: SweepConfig, index: int) -> dict:
                    flew=False, error=str(e), wall_time_s=time.perf_counter() - t0)
         return rec
     s = res.summary
-    pct = _battery_at_takeoff(res, make_mission(fc.mission, fc.duration_s))
+    mission = make_mission(fc.mission, fc.duration_s)
+    pct = _battery_at_takeoff(res, mission)
+    tilt_flying = _max_tilt_flying(res, mission)
     expected = (ExitStatus.BATTERY_LOW_AT_TAKEOFF if pct < BATTERY_TAKEOFF_PCT
                 else ExitStatus.COMPLETED)
     flew = expected is ExitStatus.COMPLETED
     ok = s["exit_status"] == expected.value
     if ok and flew:
         ok = (s["altitude_rms_error_m"] <= cfg.alt_rms_limit_m
-              and s["max_tilt_rad"] <= cfg.tilt_limit_rad)
+              and tilt_flying <= cfg.tilt_limit_rad)
     rec.update(exit_status=s["exit_status"], expected_status=expected.value, success=bool(ok),
                flew=flew, battery_pct_at_takeoff=pct,
                altitude_rms_error_m=_num(s["altitude_rms_error_m"]),
-               max_tilt_rad=_num(s["max_tilt_rad"]),
+               max_tilt_rad=_num(s["max_tilt_rad"]), max_tilt_flying_rad=_num(tilt_flying),
                max_tilt_hover_rad=_num(s["max_tilt_hover_rad"]),
                max_altitude_m=_num(s["max_altitude_m"]), sim_time_s=s["sim_time_s"],
                wall_time_s=time.perf_counter() - t0)
@@ -108,9 +129,11 @@ def _num(x) -> float | None:
 
 
 def run_campaign(cfg: SweepConfig, jobs: int | None = None, backend: str = "process",
-                 progress: Callable[[int, int], None] | None = None) -> list[dict]:
+                 progress: Callable[[int, int], None] | None = None,
+                 ray_address: str | None = None) -> list[dict]:
     """All flights' records, sorted by index. `jobs`: worker processes (None: all cores;
-    1 with the process backend: in this process). `progress(done, total)` after each flight."""
+    1 with the process backend: in this process; with Ray: the local instance's CPUs).
+    `progress(done, total)` after each flight. `ray_address`: a Ray cluster to join."""
     cfg.validate()
     jobs = jobs or os.cpu_count() or 1
     if jobs < 1:
@@ -122,7 +145,7 @@ def run_campaign(cfg: SweepConfig, jobs: int | None = None, backend: str = "proc
     if backend == "ray":
         from drone.sweep.ray_backend import run_on_ray
 
-        records = run_on_ray(cfg, jobs, tick)
+        records = run_on_ray(cfg, jobs, tick, ray_address)
     elif jobs == 1:
         records = []
         for i in range(n):

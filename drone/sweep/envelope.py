@@ -28,37 +28,47 @@ IMU_BIAS = ("acc_bias_std", "gyro_bias_std")
 @dataclass(frozen=True)
 class Variation:
     name: str  # the --vary name
-    doc: str  # what is drawn, with its range and unit
-    draw: Callable[[np.random.Generator], dict]  # -> {key: value}, JSON-friendly
+    doc: str  # what is drawn, with its range and unit (at amplitude 1)
+    # (rng, amplitude) -> {key: value}, JSON-friendly. Amplitude a in [0, 1] shrinks the range
+    # towards the nominal value: value = nominal + a (full-range draw - nominal); the generator
+    # is consumed alike at every amplitude, so a smaller envelope is an exact contraction.
+    draw: Callable[[np.random.Generator, float], dict]
 
 
-def _u(lo: float, hi: float):
-    return lambda rng: float(rng.uniform(lo, hi))
+def _u(key: str, nominal: float, lo: float, hi: float):
+    return lambda rng, a: {key: float(nominal + a * (rng.uniform(lo, hi) - nominal))}
 
 
-def _weak_motor(rng: np.random.Generator) -> dict:
+def _motor_tau(rng: np.random.Generator, a: float) -> dict:
+    return {"motor_tau_factor": float(2.0 ** (a * rng.uniform(-1.0, 1.0)))}
+
+
+def _imu(rng: np.random.Generator, a: float) -> dict:
+    return {**_u("imu_noise_factor", 1.0, 1.0, 2.0)(rng, a),
+            **_u("imu_bias_factor", 1.0, 1.0, 2.0)(rng, a)}
+
+
+def _weak_motor(rng: np.random.Generator, a: float) -> dict:
     return {"weak_motor_index": int(rng.integers(0, 4)),
-            "weak_motor_factor": float(rng.uniform(0.8, 1.0))}
+            **_u("weak_motor_factor", 1.0, 0.8, 1.0)(rng, a)}
 
 
 # Order matters only for the streams' keys: append new variations at the end.
 VARIATIONS: tuple[Variation, ...] = (
-    Variation("mass", "total mass x U[0.9, 1.1]", lambda r: {"mass_scale": _u(0.9, 1.1)(r)}),
+    Variation("mass", "total mass x U[0.9, 1.1]", _u("mass_scale", 1.0, 0.9, 1.1)),
     Variation("inertia", "inertia about the CoG x U[0.8, 1.2]",
-              lambda r: {"inertia_scale": _u(0.8, 1.2)(r)}),
+              _u("inertia_scale", 1.0, 0.8, 1.2)),
     Variation("thrust", "thrust of every rotor x U[0.85, 1.15]",
-              lambda r: {"thrust_scale": _u(0.85, 1.15)(r)}),
-    Variation("motor_tau", "motor time constant x 2^U[-1, 1] (0.5x .. 2x)",
-              lambda r: {"motor_tau_factor": float(2.0 ** r.uniform(-1.0, 1.0))}),
-    Variation("imu", "IMU noise std x U[1, 2] and bias std x U[1, 2]",
-              lambda r: {"imu_noise_factor": _u(1.0, 2.0)(r), "imu_bias_factor": _u(1.0, 2.0)(r)}),
+              _u("thrust_scale", 1.0, 0.85, 1.15)),
+    Variation("motor_tau", "motor time constant x 2^U[-1, 1] (0.5x .. 2x)", _motor_tau),
+    Variation("imu", "IMU noise std x U[1, 2] and bias std x U[1, 2]", _imu),
     Variation("battery", "battery charge at start U[0.4, 1.0] (below 50 %: takeoff refused)",
-              lambda r: {"battery_soc": _u(0.4, 1.0)(r)}),
+              _u("battery_soc", 1.0, 0.4, 1.0)),
     Variation("wind", "Dryden gusts, horizontal sigma U[0, 0.5] m/s",
-              lambda r: {"wind_sigma_m_s": _u(0.0, 0.5)(r)}),
+              _u("wind_sigma_m_s", 0.0, 0.0, 0.5)),
     Variation("weak_motor", "one motor (random) at U[0.8, 1.0] of its thrust", _weak_motor),
     Variation("sonar_dropout", "sonar dropout probability per sample U[0, 0.3]",
-              lambda r: {"sonar_dropout_prob": _u(0.0, 0.3)(r)}),
+              _u("sonar_dropout_prob", 0.0, 0.0, 0.3)),
 )
 NAMES = tuple(v.name for v in VARIATIONS)
 
@@ -82,13 +92,17 @@ def flight_seed(seed: int, index: int) -> int:
     return int(np.random.SeedSequence(seed, spawn_key=(index,)).generate_state(1)[0])
 
 
-def draw(seed: int, index: int, vary: tuple[str, ...]) -> dict:
-    """All draws of flight `index` for the enabled variations."""
+def draw(seed: int, index: int, vary: tuple[str, ...], amplitude: float = 1.0) -> dict:
+    """All draws of flight `index` for the enabled variations, at `amplitude` (0..1) of the
+    envelope."""
+    if not (0.0 <= amplitude <= 1.0):
+        raise ConfigError("--amplitude", f"{amplitude!r} is outside [0, 1]",
+                          "1 is the full envelope, 0.5 half of every range")
     out: dict = {}
     for k, v in enumerate(VARIATIONS):
         if v.name in vary:
             rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index, k + 1)))
-            out.update(v.draw(rng))
+            out.update(v.draw(rng, amplitude))
     return out
 
 

@@ -40,8 +40,8 @@ def summarize(records: list[dict]) -> dict:
         "expected_refusals": len(refused),
         "exit_statuses": dict(sorted(Counter(r["exit_status"] for r in records).items())),
         "altitude_rms_error_m": _stats([r.get("altitude_rms_error_m") for r in flown]),
-        "max_tilt_deg": _stats([None if r.get("max_tilt_rad") is None
-                                else math.degrees(r["max_tilt_rad"]) for r in flown]),
+        "max_tilt_deg": _stats([None if r.get("max_tilt_flying_rad") is None
+                                else math.degrees(r["max_tilt_flying_rad"]) for r in flown]),
         "failures": [{"index": r["index"], "exit_status": r["exit_status"],
                       "expected_status": r["expected_status"], "draws": r["draws"]}
                      for r in records if not r["success"]],
@@ -62,10 +62,11 @@ def table(summary: dict, title: str = "sweep"):
               f"{s['correct_refusals']}/{s['expected_refusals']}")
     for status, count in s["exit_statuses"].items():
         t.add_row(f"exit {status}", str(count))
-    for key, unit, scale in (("altitude_rms_error_m", "mm", 1000.0), ("max_tilt_deg", "deg", 1.0)):
+    for key, label, unit, scale in (("altitude_rms_error_m", "hover altitude RMS error", "mm", 1000.0),
+                                    ("max_tilt_deg", "max tilt flying", "deg", 1.0)):
         st = s[key]
         if st["n"]:
-            t.add_row(f"{key.rsplit('_', 1)[0].replace('_', ' ')} median / p95 / max ({unit})",
+            t.add_row(f"{label} median / p95 / max ({unit})",
                       " / ".join(f"{st[k] * scale:.2f}" for k in ("median", "p95", "max")))
     t.add_row("failed flights", ", ".join(str(f["index"]) for f in s["failures"][:20]) or "none")
     return t

@@ -1,0 +1,223 @@
+"""`drone bench`: every speed and size figure of issue 6, measured in one run on the same model.
+
+    figures = run_bench(quick=False)   # dict: FIGURES keys (value or None) + "notes" + "machine"
+
+Each figure is measured by its own function; one that cannot be measured here (an implementation
+not wired into the flight loop yet, a missing toolchain) is None with the reason in
+`notes[key]` -- never a made-up number. Ratios come from figures of this same run.
+  bare_physics_rtf   MuJoCo stepping alone (the loop's physics calls, n substeps per control
+                     period, hover thrust held): simulated s / wall s
+  flight_rtf         the whole loop (sensors, estimator, float controller, mixer, supervisor,
+                     logging to an MCAP file): the flight's own real_time_factor (loop only)
+  loop_cost_ratio    bare_physics_rtf / flight_rtf (1.0 = the loop costs nothing over physics)
+  fixed/sil/pil_rtf  the same flight with --controller-impl fixed | sil | pil
+  batch_*            N nominal flights in one process vs across all cores (warm workers)
+  log_write_msgs_per_s   messages / (write calls + bulk encoding + close), synthetic flight
+  replay_s_per_flight_min  read + Rerun conversion of the flight_rtf log, per simulated minute
+  startup_s          `drone fly --duration 1 --json` as a subprocess, end to end
+  firmware_*         `drone firmware --json` (ARM926 image on the emulator: worst step)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+FIGURES = ("bare_physics_rtf", "flight_rtf", "loop_cost_ratio", "fixed_rtf", "sil_rtf", "pil_rtf",
+           "batch_flights_per_s", "batch_speedup", "log_write_msgs_per_s",
+           "replay_s_per_flight_min", "startup_s", "firmware_instr_per_step_max",
+           "firmware_text_bytes", "firmware_state_bytes", "firmware_stack_bytes")
+# Peers at 1 kHz physics, 200 Hz control, one drone, this kind of machine (issue 6)
+PEERS_RTF = {"gym-pybullet-drones": 8.4, "RotorPy": 2.4}
+
+
+def bare_physics_rtf(sim_s: float = 20.0) -> float:
+    from drone.flight import FlightConfig
+    from drone.model import DroneModel, Plant
+
+    cfg = FlightConfig()
+    plant = Plant(DroneModel.load(cfg.model_dir), physics_dt_s=cfg.physics_dt_s, start="air")
+    n_sub = int(round(cfg.control_dt_s / cfg.physics_dt_s))
+    hover = plant.hover_command
+    plant.set_commands((hover,) * 4, True, cfg.control_dt_s)
+    periods = int(round(sim_s / cfg.control_dt_s))
+    advance = plant.advance
+    for _ in range(50):  # warm-up
+        advance(n_sub)
+    plant.reset()
+    plant.set_commands((hover,) * 4, True, cfg.control_dt_s)
+    t0 = time.perf_counter()
+    for _ in range(periods):
+        advance(n_sub)
+    wall = time.perf_counter() - t0
+    return periods * cfg.control_dt_s / wall
+
+
+def flight(duration_s: float, folder: Path, impl: str = "float", log: bool = True) -> dict:
+    from drone.flight import fly
+
+    path = str(folder / f"bench_{impl}.mcap") if log else None
+    return fly(mission="hover", duration_s=duration_s, controller_impl=impl, log_path=path,
+               seed=0).summary
+
+
+def batch(n_flights: int, jobs: int, duration_s: float) -> dict:
+    """Wall time of the same nominal flights serially in this process and on `jobs` workers."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from functools import partial
+
+    from drone.sweep import SweepConfig, run_flight
+
+    cfg = SweepConfig(flights=n_flights, vary=(), duration_s=duration_s)
+    run_flight(cfg, 0)  # warm this process
+    t0 = time.perf_counter()
+    for i in range(n_flights):
+        run_flight(cfg, i)
+    serial = time.perf_counter() - t0
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_warm_worker) as pool:
+        list(pool.map(_ready, range(jobs)))
+        t0 = time.perf_counter()
+        list(pool.map(partial(run_flight, cfg), range(n_flights)))
+        parallel = time.perf_counter() - t0
+    return {"batch_flights": n_flights, "batch_jobs": jobs, "batch_serial_s": serial,
+            "batch_parallel_s": parallel, "batch_flights_per_s": n_flights / parallel,
+            "batch_speedup": serial / parallel}
+
+
+def _warm_worker() -> None:
+    from drone.sweep import SweepConfig, run_flight
+
+    run_flight(SweepConfig(flights=1, vary=(), duration_s=0.0), 0)
+
+
+def _ready(_: int) -> int:
+    time.sleep(0.2)  # every worker takes one, so all have started and warmed
+    return os.getpid()
+
+
+def logging_rate(duration_s: float) -> dict:
+    from drone.log.bench import bench_logging
+
+    d = bench_logging(duration_s)
+    wall = d["log_write_loop_s"] + d["log_encode_close_s"]
+    return {"log_write_msgs_per_s": d["log_messages"] / wall, "logging_detail": d}
+
+
+def replay_cost(log_path: str, sim_s: float, folder: Path) -> float:
+    from drone.replay import replay
+
+    t0 = time.perf_counter()
+    replay(log_path, rrd=folder / "bench.rrd")
+    return (time.perf_counter() - t0) / (sim_s / 60.0)
+
+
+def _drone_cmd() -> list[str]:
+    exe = Path(sys.executable).parent / "drone"
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "drone"]
+
+
+def startup(folder: Path) -> float:
+    cmd = _drone_cmd() + ["fly", "--duration", "1", "--log", str(folder / "startup.mcap"), "--json"]
+    t0 = time.perf_counter()
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    wall = time.perf_counter() - t0
+    if out.returncode != 0:
+        raise RuntimeError(f"drone fly exited {out.returncode}: {out.stderr.strip()[-300:]}")
+    return wall
+
+
+def firmware_figures(folder: Path) -> dict:
+    out = subprocess.run(_drone_cmd() + ["firmware", "--out", str(folder / "fw"), "--json"],
+                         capture_output=True, text=True, timeout=170)
+    if out.returncode != 0:
+        raise RuntimeError(f"drone firmware exited {out.returncode}: {out.stderr.strip()[-300:]}")
+    d = json.loads(out.stdout[out.stdout.index("{"):])
+    m = d.get("budgets", {}).get("measured", {})
+    return {"firmware_instr_per_step_max": m.get("instructions_per_step"),
+            "firmware_text_bytes": m.get("text_bytes", d.get("text_bytes")),
+            "firmware_state_bytes": m.get("state_bytes", d.get("state_bytes")),
+            "firmware_stack_bytes": m.get("stack_bytes", d.get("stack_bytes")),
+            "firmware_budgets": d.get("budgets")}
+
+
+def _attempt(out: dict, notes: dict, keys, fn, *args):
+    """Run one measurement; on failure set its keys to None and note why."""
+    try:
+        return fn(*args)
+    except Exception as e:  # a figure that cannot be measured is reported, not faked
+        for k in keys:
+            out[k] = None
+            notes[k] = f"{type(e).__name__}: {e}"[:300]
+        return None
+
+
+def run_bench(quick: bool = False, jobs: int | None = None,
+              progress=lambda what: None) -> dict:
+    """All FIGURES in one run (None + notes[key] where unavailable), plus machine facts."""
+    t_start = time.perf_counter()
+    jobs = jobs or os.cpu_count() or 1
+    out: dict = {k: None for k in FIGURES}
+    notes: dict = {}
+    dur = 10.0 if quick else 30.0  # hover phase of the measured flight, s (+8.5 s)
+    with tempfile.TemporaryDirectory(prefix="drone-bench-") as tmp:
+        folder = Path(tmp)
+        progress("bare physics")
+        out["bare_physics_rtf"] = _attempt(out, notes, ["bare_physics_rtf"], bare_physics_rtf,
+                                           10.0 if quick else 30.0)
+        progress("flight (float, logging on)")
+        s = _attempt(out, notes, ["flight_rtf", "replay_s_per_flight_min"], flight, dur, folder)
+        if s is not None:
+            out["flight_rtf"] = s["real_time_factor"]
+            if s["exit_status"] != "completed":
+                notes["flight_rtf"] = f"the measured flight ended {s['exit_status']}"
+            progress("replay")
+            out["replay_s_per_flight_min"] = _attempt(
+                out, notes, ["replay_s_per_flight_min"], replay_cost, s["log_path"],
+                s["sim_time_s"], folder)
+        if out["bare_physics_rtf"] and out["flight_rtf"]:
+            out["loop_cost_ratio"] = out["bare_physics_rtf"] / out["flight_rtf"]
+        else:
+            notes["loop_cost_ratio"] = "needs bare_physics_rtf and flight_rtf"
+        for impl, d in (("fixed", dur), ("sil", dur), ("pil", 0.0 if quick else dur)):
+            progress(f"flight ({impl})")
+            r = _attempt(out, notes, [f"{impl}_rtf"], flight, d, folder, impl)
+            if r is not None:
+                out[f"{impl}_rtf"] = r["real_time_factor"]
+        progress(f"batch ({jobs} workers)")
+        b = _attempt(out, notes, ["batch_flights_per_s", "batch_speedup"], batch,
+                     jobs if quick else 4 * jobs, jobs, 2.0 if quick else 10.0)
+        if b:
+            out.update(b)
+        progress("logging")
+        lg = _attempt(out, notes, ["log_write_msgs_per_s"], logging_rate, 20.0 if quick else 60.0)
+        if lg:
+            out.update(lg)
+        progress("startup")
+        out["startup_s"] = _attempt(out, notes, ["startup_s"], startup, folder)
+        progress("firmware")
+        fw = _attempt(out, notes, [k for k in FIGURES if k.startswith("firmware_")],
+                      firmware_figures, folder)
+        if fw:
+            out.update(fw)
+            for k in FIGURES:
+                if k.startswith("firmware_") and out[k] is None:
+                    notes.setdefault(k, "not reported by `drone firmware --json`")
+    import mujoco
+
+    out["notes"] = notes
+    out["peers_rtf"] = dict(PEERS_RTF)
+    out["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(),
+                      "processor": platform.processor() or platform.machine(),
+                      "python": platform.python_version(), "mujoco": mujoco.__version__,
+                      "load_avg_1min": os.getloadavg()[0]}
+    out["quick"] = quick
+    out["bench_wall_s"] = time.perf_counter() - t_start
+    return out

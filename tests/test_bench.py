@@ -1,0 +1,58 @@
+"""`drone bench`: one run reports every figure of issue 6 (a number, or null with the reason),
+and its ratios come from figures of the same run. Speed itself is never asserted."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from drone.bench import FIGURES, _attempt
+from drone.cli import main
+
+
+@pytest.fixture(scope="module")
+def bench_json(tmp_path_factory):
+    path = tmp_path_factory.mktemp("bench") / "bench.json"
+    assert main(["bench", "--quick", "--json", str(path)]) == 0
+    return json.loads(path.read_text())
+
+
+def test_every_figure_is_a_positive_number_or_null_with_a_reason(bench_json):
+    for key in FIGURES:
+        assert key in bench_json, key
+        v = bench_json[key]
+        if v is None:
+            assert isinstance(bench_json["notes"].get(key), str) and bench_json["notes"][key]
+        else:
+            assert isinstance(v, (int, float)) and not isinstance(v, bool), key
+            assert math.isfinite(v) and v > 0, (key, v)
+
+
+def test_the_core_figures_are_measured_not_null(bench_json):
+    for key in ("bare_physics_rtf", "flight_rtf", "loop_cost_ratio", "batch_flights_per_s",
+                "batch_speedup", "log_write_msgs_per_s", "replay_s_per_flight_min", "startup_s"):
+        assert bench_json[key] is not None, bench_json["notes"].get(key)
+
+
+def test_ratios_are_computed_from_figures_of_the_same_run(bench_json):
+    b = bench_json
+    assert b["loop_cost_ratio"] == pytest.approx(b["bare_physics_rtf"] / b["flight_rtf"])
+    assert b["batch_speedup"] == pytest.approx(b["batch_serial_s"] / b["batch_parallel_s"])
+    assert b["batch_flights_per_s"] == pytest.approx(b["batch_flights"] / b["batch_parallel_s"])
+
+
+def test_report_names_the_machine_and_the_peers(bench_json):
+    assert bench_json["machine"]["cpus"] >= 1 and bench_json["machine"]["mujoco"]
+    assert bench_json["peers_rtf"] == {"gym-pybullet-drones": 8.4, "RotorPy": 2.4}
+
+
+def test_a_figure_that_cannot_be_measured_is_null_with_the_error_not_a_number():
+    out, notes = {}, {}
+
+    def broken():
+        raise RuntimeError("toolchain missing")
+
+    assert _attempt(out, notes, ["pil_rtf"], broken) is None
+    assert out == {"pil_rtf": None} and "toolchain missing" in notes["pil_rtf"]
