@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 
 from drone.errors import FirmwareError
-from drone.fsw.flight_software import FlightSoftware, FswConfig
+from drone.fsw.flight_software import NEAR_GROUND_PHASES, FlightSoftware, FswConfig
 from drone.fsw.supervisor import TRIP_STATUSES
 from drone.signals import ControlOutput, Estimate, ExitStatus, MotorCommands, SensorReadings, Setpoint
 from firmware_gen import fsw_spec
@@ -91,7 +91,7 @@ class FirmwareFlightSoftware:
         si.update(alt_sp_m=setpoint.alt_m, roll_sp_rad=setpoint.roll_rad,
                   pitch_sp_rad=setpoint.pitch_rad, yaw_sp_rad=setpoint.yaw_rad,
                   armed=1.0 if setpoint.armed else 0.0,
-                  takeoff=1.0 if setpoint.phase == "takeoff" else 0.0, x_m=x_m, y_m=y_m)
+                  takeoff=1.0 if setpoint.phase in NEAR_GROUND_PHASES else 0.0, x_m=x_m, y_m=y_m)
         q = self._quant.quantize_inputs(si)
         out = self.engine.step(q)
         if self.reference is not None:
