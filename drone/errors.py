@@ -20,6 +20,9 @@ class DroneError(Exception):
             msg += f" ({fix})"
         super().__init__(msg)
 
+    def __reduce__(self):  # picklable, so errors cross process pools (drone sweep)
+        return (type(self), (self.where, self.problem, self.fix))
+
 
 class ModelError(DroneError):
     """Bad model input: STL part, thrust table, parameter value or name."""
