@@ -8,9 +8,11 @@ symbol at all (so no `__aeabi_` float/divide/64-bit-divide helper, no allocator,
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,7 +21,7 @@ from drone.errors import FirmwareError
 WARNINGS = ["-std=c99", "-Wall", "-Wextra", "-Wconversion", "-Wsign-conversion", "-Wshadow",
             "-Wpedantic", "-Werror"]
 ARM_FLAGS = ["-target", "arm-freestanding-eabi", "-mcpu=arm926ej_s", "-marm", "-mfloat-abi=soft",
-             "-O2", "-ffreestanding", "-fno-builtin", "-fno-common", "-ffunction-sections",
+             "-Os", "-ffreestanding", "-fno-builtin", "-fno-common", "-ffunction-sections",
              "-fdata-sections", "-fno-unwind-tables",
              "-fno-asynchronous-unwind-tables", "-fno-exceptions"]
 FORBIDDEN_PREFIXES = ("__aeabi_", "__div", "__udiv", "__mod", "__umod", "malloc", "free",
@@ -57,8 +59,9 @@ def host_cc() -> list[str]:
     return zig() + ["cc"]
 
 
-def run(cmd: list[str], what: str, cwd: Path | None = None) -> str:
-    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+def run(cmd: list[str], what: str, cwd: Path | None = None, env: dict | None = None) -> str:
+    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True,
+                          env=None if env is None else {**os.environ, **env})
     if proc.returncode != 0:
         raise FirmwareError(what, f"build failed: {' '.join(map(str, cmd))}\n"
                             f"{proc.stdout}{proc.stderr}", "see the compiler message above")
@@ -119,8 +122,13 @@ class ArmBuild:
 def build_arm(name: str, src: Path, out_dir: Path) -> ArmBuild:
     obj = out_dir / f"{name}_arm926.o"
     su = out_dir / f"{name}_arm926.su"  # -fstack-usage, spelled out so zig writes it here
-    run(zig() + ["cc", *ARM_FLAGS, *WARNINGS, "-Xclang", "-stack-usage-file", "-Xclang", str(su),
-                 "-c", str(src), "-o", str(obj)], "ARM926 build", cwd=out_dir)
+    su.unlink(missing_ok=True)
+    # zig's compile cache would skip clang on a repeated build, and clang is what writes the
+    # stack-usage file: a private, throw-away cache makes every build a real compile (~0.4 s)
+    with tempfile.TemporaryDirectory(prefix="drone-zig-") as cache:
+        run(zig() + ["cc", *ARM_FLAGS, *WARNINGS, "-Xclang", "-stack-usage-file", "-Xclang",
+                     str(su), "-c", str(src), "-o", str(obj)], "ARM926 build", cwd=out_dir,
+            env={"ZIG_LOCAL_CACHE_DIR": cache, "ZIG_GLOBAL_CACHE_DIR": cache})
     script = out_dir / "pil.ld"
     script.write_text(LINKER_SCRIPT)
     elf = out_dir / f"{name}_arm926.elf"

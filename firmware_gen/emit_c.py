@@ -53,6 +53,28 @@ class CEmitter:
         self.ihash = graph.hash()
 
     # -- naming ---------------------------------------------------------------------------
+    def tables(self) -> dict[int, tuple]:
+        """Distinct interp tables (identical breakpoints, values, slopes and formats share one,
+        and one lookup function): first node id -> (node, bq, yq, sq, fs)."""
+        if not hasattr(self, "_tables"):
+            self._tables: dict[int, tuple] = {}
+            self._table_of: dict[int, int] = {}
+            seen: dict[tuple, int] = {}
+            for n in self.g.nodes:
+                if n.op == "interp":
+                    x = self.g.nodes[n.args[0]]
+                    bq, yq, sq, fs = fixed.interp_tables(n, x)
+                    key = (tuple(bq), tuple(yq), tuple(sq), fs, x.fmt.frac, n.fmt.frac)
+                    tid = seen.setdefault(key, n.id)
+                    self._table_of[n.id] = tid
+                    if tid == n.id:
+                        self._tables[tid] = (n, bq, yq, sq, fs)
+        return self._tables
+
+    def table_of(self, node_id: int) -> int:
+        self.tables()
+        return self._table_of[node_id]
+
     def ref(self, i: int) -> str:
         n = self.g.nodes[i]
         if n.op == "const":
@@ -85,13 +107,11 @@ class CEmitter:
                 q = fixed.quantize(n.value, n.fmt.frac)
                 out.append(f"#define {U}_C{n.id} INT32_C({q}) /* {n.value!r} {n.fmt.label()} */")
         out.append("")
-        for n in self.g.nodes:
-            if n.op == "interp":
-                bq, yq, sq, fs = fixed.interp_tables(n, self.g.nodes[n.args[0]])
-                for tag, vals in (("BP", bq), ("Y0", yq), ("SL", sq)):
-                    body = ", ".join(f"INT32_C({v})" for v in vals)
-                    out.append(f"static const int32_t {U}_T{n.id}_{tag}[{len(vals)}] = {{{body}}};")
-                out.append(f"/* table {n.id}: xs={n.table[0]} ys={n.table[1]}, slope frac {fs} */")
+        for tid, (n, bq, yq, sq, fs) in self.tables().items():
+            for tag, vals in (("BP", bq), ("Y0", yq), ("SL", sq)):
+                body = ", ".join(f"INT32_C({v})" for v in vals)
+                out.append(f"static const int32_t {U}_T{tid}_{tag}[{len(vals)}] = {{{body}}};")
+            out.append(f"/* table {tid}: xs={n.table[0]} ys={n.table[1]}, slope frac {fs} */")
         body = ", ".join(f"INT32_C({v})" for v in fixed.ATAN_TABLE)
         out += ["", f"#define {U}_CORDIC_ITERS {fixed.CORDIC_ITERS}",
                 f"#define {U}_HALF_PI_Q INT32_C({fixed.HALF_PI_Q}) /* pi/2 sQ2.29 */",

@@ -60,6 +60,8 @@ def state_ranges(fsw: FlightSoftware) -> dict[str, tuple[float, float]]:
         "estimator.alt": (-20.0, 100.0),  # m
         "estimator.vz": (-30.0, 30.0),  # m/s
         "estimator.sonar_rejects": (0.0, est.sonar_reacquire + 1.0),
+        "estimator.sonar_last": SENSOR_RANGES["sonar_m"],
+        "estimator.sonar_same": (0.0, float(est.sonar_stuck_cycles)),
         "supervisor.n": (0.0, n_sup),
         "supervisor.sum_az": (-(acc + 10.0) * n_sup, (acc + 10.0) * n_sup),
         "supervisor.pressure_seen": (0.0, 1.0), "supervisor.flown": (0.0, 1.0),

@@ -113,11 +113,22 @@ def test_a_single_sonar_outlier_is_rejected_by_the_gate():
 
 def test_sonar_is_trusted_again_after_a_persistent_offset():
     e = calibrated()
-    for _ in range(600):
-        e.step(reading(alt=1.0))
-    for _ in range(600):  # the floor rose by 0.5 m (a table): sonar says 0.5 m, pressure 1 m
-        est = e.step(reading(alt=1.0, sonar=0.5))
+    wobble = lambda i: 0.001 * (i % 3 - 1)  # a live sonar's readings differ (a stuck one is dropped)
+    for i in range(600):
+        e.step(reading(alt=1.0, sonar=1.0 + wobble(i)))
+    for i in range(600):  # the floor rose by 0.5 m (a table): sonar says 0.5 m, pressure 1 m
+        est = e.step(reading(alt=1.0, sonar=0.5 + wobble(i)))
     assert est.alt_m == pytest.approx(0.5, abs=0.03)
+
+
+def test_a_sonar_repeating_one_reading_for_a_second_is_dropped_as_stuck():
+    e = calibrated()
+    for i in range(400):
+        e.step(reading(alt=1.0, sonar=1.0 + 0.001 * (i % 3 - 1)))
+    for _ in range(400):  # the drone climbs to 2 m by pressure, the sonar hangs at 1.0 m
+        est = e.step(reading(alt=2.0, sonar=1.0))
+    assert est.alt_m == pytest.approx(2.0, abs=0.05)
+    assert e.sonar_same >= e.cfg.sonar_stuck_cycles
 
 
 def test_steady_state_gains_equal_the_limit_of_the_time_varying_filter():

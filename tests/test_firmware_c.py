@@ -20,10 +20,11 @@ from firmware_gen.stimulus import hover_states, missed_paths, random_case, satur
 
 # Saturation paths no valid state sequence reaches (range analysis cannot see the invariant):
 # the calibration counters stop at cal_cycles (the increment is selected off there), the sonar
-# reject counter is reset once it passes the re-acquire count, and cos_approx's argument
-# pi - |roll| is never negative.
+# reject counter is reset once it passes the re-acquire count, the stuck-sonar counter is capped
+# at its range's top by a minimum(), and cos_approx's argument pi - |roll| is never negative.
 UNREACHABLE = {("store estimator.n", "hi"), ("store supervisor.n", "hi"),
-               ("store estimator.sonar_rejects", "hi"), ("(cos_approx)", "lo")}
+               ("store estimator.sonar_rejects", "hi"), ("store estimator.sonar_same", "hi"),
+               ("(cos_approx)", "lo")}
 
 
 @pytest.fixture(scope="module")

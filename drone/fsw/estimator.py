@@ -11,7 +11,8 @@
    vertical acceleration, corrected by pressure altitude and by sonar altitude
    (range * cos(tilt) + `sonar_offset_m`). Sonar is used only when its reading is >= `sonar_min_m`,
    the tilt is small and the innovation passes a gate (`sonar_gate_m`); after `sonar_reacquire`
-   consecutive gated readings it is trusted again (so a drifted estimate can re-lock). The gains
+   consecutive gated readings it is trusted again (so a drifted estimate can re-lock); a reading
+   repeated unchanged for `sonar_stuck_cycles` (1 s) is a stuck sensor and not used. The gains
    are the steady-state gains of the two measurement sets (pressure + sonar, pressure alone),
    computed once at construction from the noise figures: no covariance runs in the loop.
    Altitude means the CoG height above the floor, like the setpoints: it starts at
@@ -54,6 +55,11 @@ class EstimatorConfig:
     sonar_max_tilt_rad: float = 0.26  # sonar not used beyond this |roll| or |pitch|, rad
     sonar_gate_m: float = 0.3  # innovation gate on sonar altitude, m
     sonar_reacquire: int = 40  # consecutive gated sonar readings after which sonar is trusted, cycles
+    # A sonar repeating the very same reading this long is taken as stuck (a hung driver) and not
+    # used until it changes, cycles. The real one updates at ~25 Hz: in imu_at_rest.csv a reading
+    # repeats for 8 cycles on average and 91 (0.45 s) at most; 200 cycles = 1 s.
+    sonar_stuck_cycles: int = 200
+    sonar_stuck_eps_m: float = 1e-6  # readings closer than this count as the same, m
     acc_sigma_m_s2: float = 0.5  # process noise: vertical-acceleration error std, m/s^2
     sonar_sigma_m: float = 0.01  # sonar altitude noise std used in the gains, m
     pressure_sigma_pa: float = 5.7  # pressure noise std used in the gains, Pa
@@ -78,7 +84,7 @@ def steady_state_gains(cfg: EstimatorConfig) -> tuple[np.ndarray, np.ndarray]:
 class Estimator:
     STATE_FIELDS: tuple[str, ...] = (
         "n", "sum_gx", "sum_gy", "sum_gz", "sum_ax", "sum_ay", "sum_az", "sum_p",
-        "roll", "pitch", "yaw", "alt", "vz", "sonar_rejects")
+        "roll", "pitch", "yaw", "alt", "vz", "sonar_rejects", "sonar_last", "sonar_same")
 
     def __init__(self, config: EstimatorConfig = EstimatorConfig()) -> None:
         self.cfg = config
@@ -145,7 +151,12 @@ class Estimator:
         in_range = ops.logical_and(r.sonar_m >= c.sonar_min_m, r.sonar_m <= c.sonar_max_m)
         level = ops.logical_and(ops.absolute(self.roll) < c.sonar_max_tilt_rad,
                                 ops.absolute(self.pitch) < c.sonar_max_tilt_rad)
-        usable = ops.logical_and(in_range, level)
+        same = ops.absolute(r.sonar_m - self.sonar_last) < c.sonar_stuck_eps_m
+        self.sonar_same = ops.select(same, ops.minimum(self.sonar_same + 1.0,
+                                                       float(c.sonar_stuck_cycles)), 0.0)
+        self.sonar_last = r.sonar_m
+        stuck = self.sonar_same >= c.sonar_stuck_cycles - 0.5
+        usable = ops.logical_and(ops.logical_and(in_range, level), ops.logical_not(stuck))
         passes = ops.logical_or(ops.absolute(e_s) < c.sonar_gate_m,
                                 self.sonar_rejects >= c.sonar_reacquire)
         use = ops.logical_and(usable, passes)

@@ -47,9 +47,14 @@ class PidConfig:
     ki_alt_n_m_s: float  # N per (m s)
     kd_alt_n_s_m: float  # N per m/s (on the estimated vertical speed)
     i_limit_att_nm: float = 0.002  # |roll/pitch integral| limit, N m
-    i_limit_alt_n: float = 0.15  # |altitude integral| limit, N
+    # |altitude integral| limit, N: 45 % of the weight, enough for the sweep's worst thrust deficit
+    # (thrust x0.85, mass x1.1, a sagging battery: ~0.22 N)
+    i_limit_alt_n: float = 0.3
     i_band_att_rad: float = 0.2  # integrate attitude only within this error, rad
-    i_band_alt_m: float = 0.15  # integrate altitude only within this error, m
+    # integrate altitude only within this error, m: wider than the P-only error of that deficit
+    # (0.22 N / kp_alt ~ 0.2 m), or the integrator would never engage; the |vz| band below keeps
+    # it off during climbs and steps
+    i_band_alt_m: float = 0.5
     i_band_vz_m_s: float = 0.15  # ... and while the estimated |vertical speed| is below this, m/s
     torque_limit_nm: float = 0.012  # |tau_x|, |tau_y| limit, N m
     yaw_torque_limit_nm: float = 0.001  # |tau_z| limit, N m
