@@ -100,8 +100,7 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
     n_sub = int(round(dt / cfg.physics_dt_s))
     duration = mission.duration_s  # the mission fits its phases to cfg.duration_s
     n_steps = int(round(duration / dt))
-    write = rec.write
-    internals_topic = "/control/internals"
+    frame = rec.frame(FRAME_TOPICS).write  # the order of the values written below
 
     status = ExitStatus.COMPLETED
     events: list[tuple[float, str]] = []
@@ -128,24 +127,22 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
                 plant.set_wind(*vec_from_frd(*wind.step()))
             plant.set_commands(c, armed, dt)
             plant.advance(n_sub)
-            # --- log what this cycle saw and did (time = the cycle's start) ---------------
-            write("/sensors/imu", t, (readings.acc_x, readings.acc_y, readings.acc_z,
-                                      readings.gyro_x, readings.gyro_y, readings.gyro_z))
-            write("/sensors/sonar", t, (readings.sonar_m,))
-            write("/sensors/pressure", t, (readings.pressure_pa,))
-            write("/sensors/battery", t, (readings.battery_v, readings.battery_pct))
-            e = fsw.estimate
-            write("/estimate", t, (e.roll_rad, e.pitch_rad, e.yaw_rad, e.p_rad_s, e.q_rad_s,
-                                   e.r_rad_s, e.alt_m, e.vz_up_m_s))
-            sp_eff = fsw.setpoint
-            write("/setpoint", t, (sp_eff.alt_m, sp_eff.roll_rad, sp_eff.pitch_rad,
-                                   sp_eff.yaw_rad, 1.0 if sp_eff.armed else 0.0))
-            u = fsw.control
-            write("/control", t, (u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm))
-            write(internals_topic, t, fsw.internals())
-            w = truth.rotor_speed_rad_s
-            write("/motors", t, (c[0], c[1], c[2], c[3], w[0], w[1], w[2], w[3]))
-            _write_truth(write, t, truth)
+            # --- log what this cycle saw and did (time = the cycle's start): one frame ------
+            r, e, sp_eff, u, w = readings, fsw.estimate, fsw.setpoint, fsw.control, truth
+            px, py, pz = vec_from_frd(w.x_m, w.y_m, -w.alt_m)  # MuJoCo world, for Foxglove/Rerun
+            om = w.rotor_speed_rad_s
+            frame(t, (r.acc_x, r.acc_y, r.acc_z, r.gyro_x, r.gyro_y, r.gyro_z, r.sonar_m,
+                        r.pressure_pa, r.battery_v, r.battery_pct,
+                        e.roll_rad, e.pitch_rad, e.yaw_rad, e.p_rad_s, e.q_rad_s, e.r_rad_s,
+                        e.alt_m, e.vz_up_m_s,
+                        sp_eff.alt_m, sp_eff.roll_rad, sp_eff.pitch_rad, sp_eff.yaw_rad,
+                        1.0 if sp_eff.armed else 0.0,
+                        u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm,
+                        c[0], c[1], c[2], c[3], om[0], om[1], om[2], om[3],
+                        px, py, pz, w.qw, w.qx, w.qy, w.qz,
+                        w.x_m, w.y_m, w.alt_m, w.vx_m_s, w.vy_m_s, w.vz_m_s, w.roll_rad,
+                        w.pitch_rad, w.yaw_rad, w.p_rad_s, w.q_rad_s, w.r_rad_s)
+                  + fsw.internals())
             rig.after_step(t)
             # --- next state, health, supervisor --------------------------------------------
             truth = plant.truth()
@@ -178,11 +175,10 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
     return FlightResult(summary=summary, arrays=arrays, events=events)
 
 
-def _write_truth(write, t: float, s) -> None:
-    x, y, z = vec_from_frd(s.x_m, s.y_m, -s.alt_m)  # MuJoCo world (z up) for Foxglove/Rerun
-    write("/truth/pose", t, (x, y, z, s.qw, s.qx, s.qy, s.qz))
-    write("/truth/twist", t, (s.x_m, s.y_m, s.alt_m, s.vx_m_s, s.vy_m_s, s.vz_m_s, s.roll_rad,
-                              s.pitch_rad, s.yaw_rad, s.p_rad_s, s.q_rad_s, s.r_rad_s))
+# Topics logged every cycle, in the order of the frame's values in `fly`.
+FRAME_TOPICS = ("/sensors/imu", "/sensors/sonar", "/sensors/pressure", "/sensors/battery",
+                "/estimate", "/setpoint", "/control", "/motors", "/truth/pose", "/truth/twist",
+                "/control/internals")
 
 
 HOVER_SETTLE_S = 3.0  # hover-phase figures start this long after the hover phase begins

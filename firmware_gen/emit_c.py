@@ -149,8 +149,15 @@ class CEmitter:
 
     def source(self) -> str:
         N, U, g = self.N, self.U, self.g
+        from firmware_gen.outline import outline
+
+        self.shared = outline(g, lambda i: self.node(g.nodes[i]), "fx_f")
         body = self.step_body()
-        out = [self.banner(), f'#include "{N}.h"', f'#include "{N}_params.h"', ""]
+        out = [self.banner(), f'#include "{N}.h"', f'#include "{N}_params.h"', "",
+               "/* Helpers used more than once stay out of line: smaller code on the ARM926. */",
+               "#if defined(__GNUC__) || defined(__clang__)",
+               "#define FX_NOINLINE __attribute__((noinline))", "#else",
+               "#define FX_NOINLINE", "#endif", ""]
         if "fx_sat(" in body:
             out += ["static int32_t fx_sat(int64_t x, int32_t lo, int32_t hi)",
                     "{", "    return (int32_t)(x < lo ? lo : (x > hi ? hi : x));", "}", ""]
@@ -162,7 +169,7 @@ class CEmitter:
             out += [
                 "/* CORDIC vectoring; |x|, |y| < 2^28, normalized to [2^27, 2^28); angle in sQ2.29;"
                 " 0 for (0, 0). */",
-                "static int32_t fx_atan2(int32_t y, int32_t x)", "{",
+                "static FX_NOINLINE int32_t fx_atan2(int32_t y, int32_t x)", "{",
                 "    int32_t z = 0, t, i, sh = 0, k;",
                 "    int32_t m;",
                 "    if (x == 0 && y == 0) return 0;",
@@ -185,7 +192,7 @@ class CEmitter:
             out += [
                 "/* floor(sqrt(v >> 2s)) << s, s the fewest 2-bit shifts bringing v below 2^32:",
                 "   bit by bit on 32 bits, no division; 16 significant bits. */",
-                "static int32_t fx_isqrt(uint64_t v)", "{",
+                "static FX_NOINLINE int32_t fx_isqrt(uint64_t v)", "{",
                 "    uint32_t hi = (uint32_t)(v >> 32), n, r = 0, b = (uint32_t)1 << 30;",
                 "    int32_t sh = 0;",
                 "    while (hi != 0) { hi >>= 2; sh += 1; }",
@@ -195,6 +202,13 @@ class CEmitter:
                 "        if (n >= r + b) { n -= r + b; r = (r >> 1) + b; }",
                 "        else { r >>= 1; }",
                 "        b >>= 2;", "    }", "    return (int32_t)(r << sh);", "}", ""]
+        for tid, (n, bq, _, _, fs) in self.tables().items():
+            out += self.lookup_fn(tid, n, bq, fs)
+        for f in self.shared.functions:
+            params = ", ".join(f"int32_t p{k}" for k in range(f.nparams)) or "void"
+            out += [f"/* shared by {f.calls} identical expression trees */",
+                    f"static FX_NOINLINE int32_t {f.name}({params})", "{"]
+            out += [f"    {x}" for x in f.body] + ["}", ""]
         out += [f"void {N}_initialize({N}_state *s)", "{"]
         for st in g.states:
             q = fixed.state_init(st.init, g.nodes[st.read])
@@ -208,10 +222,13 @@ class CEmitter:
         computed, a state stored once its new value exists and its old one is last read (short
         live ranges: less spilling on the ARM926)."""
         g, out = self.g, []
+        shared = getattr(self, "shared", None)
+        inside = shared.inside if shared else {}
+        call = shared.call if shared else {}
         last_use: dict[int, int] = {}
         for n in g.nodes:
             for i in n.args:
-                last_use[i] = n.id
+                last_use[i] = inside.get(n.id, n.id)  # a shared tree is evaluated at its root
         store_at: dict[int, list[str]] = {}
         for st in g.states:
             at = max(st.next, last_use.get(st.read, -1))
@@ -221,13 +238,17 @@ class CEmitter:
             store_at.setdefault(i, []).append(f"out->{c_ident(nm)} = (int{w}_t){self.ref(i)};")
         loaded: set[int] = set()
         for n in g.nodes:
-            if n.op in ("input", "state"):
+            if n.op in ("input", "state") or n.id in inside:
                 continue
-            for i in n.args:
+            for i in (call[n.id][1] if n.id in call else n.args):
                 if g.nodes[i].op in ("input", "state") and i not in loaded:
                     loaded.add(i)
                     out.append(f"    {self.node(g.nodes[i])}")
-            line = self.node(n)
+            if n.id in call:
+                fn, params = call[n.id]
+                line = f"const int32_t n{n.id} = {fn}({', '.join(self.ref(p) for p in params)});"
+            else:
+                line = self.node(n)
             if line:
                 src = n.src.rsplit("/", 1)[-1] if n.src else ""
                 out.append(f"    {line} /* {n.fmt.label()} {src} */".replace("*/ */", "*/"))
@@ -270,26 +291,20 @@ class CEmitter:
             return f"const int32_t {v} = (int32_t)({self.ref(a[0])} ? {et} : {ef});"
         if op == "clamp":
             x = nodes[a[0]]
-            lo, hi = fixed.clamp_limits(n, x)
+            lo, hi = fixed.clamp_limits(n, x, nodes)
             w32 = fixed.fits32(x, fr)
             if lo is None:  # the argument's range is inside the limits: no saturation
                 return f"const int32_t {v} = (int32_t){self.arg(x, fr, w32)};"
+            k = x.fmt.frac - fr
+            if not w32 and k < 0:  # x * 2^-k saturated: compare x first, shift only in range
+                hip, lop = hi >> -k, -((-lo) >> -k)  # floor(hi / 2^-k), ceil(lo / 2^-k)
+                xr = self.ref(x.id)
+                return (f"const int32_t {v} = {xr} > INT32_C({hip}) ? INT32_C({hi}) : ({xr} < "
+                        f"INT32_C({lop}) ? INT32_C({lo}) : {xr} * INT32_C({1 << -k}));")
             fn = "fx_sat32" if w32 else "fx_sat"
             return f"const int32_t {v} = {fn}({self.arg(x, fr, w32)}, INT32_C({lo}), INT32_C({hi}));"
         if op == "interp":
-            x = nodes[a[0]]
-            bq, _, _, fs = fixed.interp_tables(n, x)
-            T, xr = f"{self.U}_T{n.id}", self.ref(x.id)
-            e = conv(f"(((int64_t){xr} - {T}_BP[k]) * {T}_SL[k])", x.fmt.frac + fs, fr)
-            m = len(bq) - 2  # last segment index: k = number of interior breakpoints <= x
-            step = 1 << (m.bit_length() - 1) if m > 0 else 0
-            search = []
-            while step:  # binary search; the same k as the interpreter's linear scan
-                guard = f"k + {step} <= {m} && " if step * 2 <= m or search else ""
-                search.append(f"        if ({guard}{xr} >= {T}_BP[k + {step}]) k += {step};")
-                step >>= 1
-            return (f"int32_t {v};\n    {{\n        int32_t k = 0;\n" + "\n".join(search)
-                    + ("\n" if search else "") + f"        {v} = (int32_t)({T}_Y0[k] + {e});\n    }}")
+            return f"const int32_t {v} = fx_lookup{self.table_of(n.id)}({self.ref(a[0])});"
         if op == "atan2":
             y, x = nodes[a[0]], nodes[a[1]]
             gf = fixed.atan2_frac(y, x)
@@ -303,6 +318,23 @@ class CEmitter:
             e = conv(f"(int64_t)({xr} > 0 ? {xr} : 0)", x.fmt.frac, fixed.sqrt_shift(x, n))
             return f"const int32_t {v} = fx_isqrt((uint64_t){e});"
         raise ValueError(f"no C for op {op}")
+
+    def lookup_fn(self, tid: int, n: Node, bq: list[int], fs: int) -> list[str]:
+        """The table lookup shared by every interp node on table `tid`: binary segment search
+        (the same segment as the interpreter's linear scan), then one rounded product."""
+        T, x = f"{self.U}_T{tid}", self.g.nodes[n.args[0]]
+        e = conv(f"(((int64_t)x - {T}_BP[k]) * {T}_SL[k])", x.fmt.frac + fs, n.fmt.frac)
+        m = len(bq) - 2  # last segment index: k = number of interior breakpoints <= x
+        step = 1 << (m.bit_length() - 1) if m > 0 else 0
+        out = [f"/* table {tid}: piecewise-linear lookup, {x.fmt.label()} -> {n.fmt.label()} */",
+               f"static FX_NOINLINE int32_t fx_lookup{tid}(int32_t x)", "{", "    int32_t k = 0;"]
+        first = True
+        while step:
+            guard = f"k + {step} <= {m} && " if step * 2 <= m or not first else ""
+            out.append(f"    if ({guard}x >= {T}_BP[k + {step}]) k += {step};")
+            step >>= 1
+            first = False
+        return out + [f"    return (int32_t)({T}_Y0[k] + {e});", "}", ""]
 
     def write(self, out_dir: Path) -> dict[str, Path]:
         """Write the five files; returns {kind: path}."""

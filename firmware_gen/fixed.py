@@ -16,7 +16,7 @@ import operator
 from typing import Callable
 
 from drone.errors import FirmwareError
-from firmware_gen.ir import INT32_MAX, Node
+from firmware_gen.ir import INT32_MAX, INT32_MIN, Node
 
 CORDIC_ITERS = 20
 CORDIC_FRAC = 29  # angle accumulator format: pi/2 + sum(atan 2^-i) < 4 fits s2.29
@@ -92,16 +92,78 @@ def interp_tables(node: Node, x: Node) -> tuple[list[int], list[int], list[int],
     return bq, yq, sq, fs
 
 
-def clamp_limits(node: Node, arg: Node) -> tuple[int | None, int | None]:
-    """Integer saturation limits of a clamp node, or (None, None) when the argument's range
-    lies inside them with a margin (the saturation is then left out, in C too)."""
+def checked_limits(n: Node) -> tuple[int, int]:
+    """The integer interval `IntInterpreter` checks n's value against on every step: its range
+    +- 1 LSB, in int32 (the soundness gate every int32 narrowing relies on)."""
+    return (max(math.floor(n.lo * 2.0**n.fmt.frac) - 1, INT32_MIN),
+            min(math.ceil(n.hi * 2.0**n.fmt.frac) + 1, INT32_MAX))
+
+
+def _raw_limits(node: Node) -> tuple[int, int]:
     fr = node.fmt.frac
     lo, hi = (quantize(b, fr) for b in node.bounds)
-    lo, hi = max(lo, node.fmt.int_min), min(hi, node.fmt.int_max)
+    return max(lo, node.fmt.int_min), min(hi, node.fmt.int_max)
+
+
+def int_bounds(i: int, nodes: list[Node], memo: dict[int, tuple[int, int]]) -> tuple[int, int]:
+    """Integer interval of node i's value, exact through clamps, selects, constants, booleans and
+    negation (conversions are monotone), else the checked range: tighter than the real-valued
+    range, whose padding makes a clamp of a clamped value look necessary."""
+    if i in memo:
+        return memo[i]
+    n = nodes[i]
+    out = checked_limits(n)
+    if n.op == "const":
+        q = quantize(n.value, n.fmt.frac)
+        out = (q, q)
+    elif n.op in ("cmp", "and", "or", "not"):
+        out = (0, 1)
+    elif n.op == "neg":
+        lo, hi = int_bounds(n.args[0], nodes, memo)
+        out = (-hi, -lo)
+    elif n.op == "select":
+        (tl, th), (fl, fh) = (_conv_bounds(j, n.fmt.frac, nodes, memo) for j in n.args[1:])
+        out = (min(tl, fl), max(th, fh))
+    elif n.op == "clamp":
+        al, ah = _conv_bounds(n.args[0], n.fmt.frac, nodes, memo)
+        lo, hi = _raw_limits(n)
+        out = (min(max(al, lo), hi), max(min(ah, hi), lo))
+    memo[i] = (max(out[0], checked_limits(n)[0]), min(out[1], checked_limits(n)[1]))
+    return memo[i]
+
+
+def _conv_bounds(i: int, f_to: int, nodes: list[Node], memo: dict) -> tuple[int, int]:
+    lo, hi = int_bounds(i, nodes, memo)
+    f = nodes[i].fmt.frac
+    return conv(lo, f, f_to), conv(hi, f, f_to)
+
+
+def clamp_limits(node: Node, arg: Node, nodes: list[Node] | None = None
+                 ) -> tuple[int | None, int | None]:
+    """Integer saturation limits of a clamp node, or (None, None) when the argument's range
+    lies inside them with a margin, or (given the graph's `nodes`) its integer interval
+    (`int_bounds`) does: the saturation is then left out, in C too."""
+    fr = node.fmt.frac
+    lo, hi = _raw_limits(node)
     margin = 8 * node.fmt.lsb
     if (arg.lo - margin) * 2.0**fr > lo and (arg.hi + margin) * 2.0**fr < hi:
         return None, None
+    if nodes is not None:
+        al, ah = _conv_bounds(arg.id, fr, nodes, _memo(nodes))
+        if lo <= al and ah <= hi:
+            return None, None
     return lo, hi
+
+
+_MEMOS: dict[int, tuple[list[Node], dict]] = {}
+
+
+def _memo(nodes: list[Node]) -> dict:
+    """One int_bounds memo per node list (graphs are not changed after tracing)."""
+    key = id(nodes)
+    if key not in _MEMOS or _MEMOS[key][0] is not nodes or len(_MEMOS[key][1]) > len(nodes):
+        _MEMOS[key] = (nodes, {})
+    return _MEMOS[key][1]
 
 
 def state_init(value: float, node: Node) -> int:
@@ -185,7 +247,7 @@ def node_fn(node: Node, nodes: list[Node]) -> Callable[[list[int]], int]:
         ft, ff = nodes[t].fmt.frac, nodes[f].fmt.frac
         return lambda v: conv(v[t], ft, fr) if v[i] else conv(v[f], ff, fr)
     if op == "clamp":
-        lo, hi = clamp_limits(node, a)
+        lo, hi = clamp_limits(node, a, nodes)
         fa = a.fmt.frac
         if lo is None:
             return lambda v: conv(v[i], fa, fr)

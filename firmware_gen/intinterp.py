@@ -10,8 +10,8 @@ from __future__ import annotations
 import math
 
 from drone.errors import FirmwareError
-from firmware_gen.fixed import conv, input_bounds, node_fn, quantize, state_init
-from firmware_gen.ir import INT32_MAX, INT32_MIN, Graph
+from firmware_gen.fixed import checked_limits, conv, input_bounds, node_fn, quantize, state_init
+from firmware_gen.ir import Graph
 
 
 class IntInterpreter:
@@ -23,9 +23,7 @@ class IntInterpreter:
         # clamp node id -> {"lo", "hi"}: which saturation paths have been taken (if recording)
         self.saturated: dict[int, set[str]] | None = {} if record_saturation else None
         # integer limits every node's value is checked against: its range +- 1 LSB, in int32
-        self._limits = [(max(math.floor(n.lo * 2.0**n.fmt.frac) - 1, INT32_MIN),
-                         min(math.ceil(n.hi * 2.0**n.fmt.frac) + 1, INT32_MAX))
-                        for n in graph.nodes]
+        self._limits = [checked_limits(n) for n in graph.nodes]
         leaves = ("const", "input", "state")
         self._fns = [None if n.op in leaves else node_fn(n, graph.nodes) for n in graph.nodes]
         self._consts = {n.id: quantize(n.value, n.fmt.frac) for n in graph.nodes

@@ -48,7 +48,7 @@ def test_step_source_has_no_float_division_heap_libc_or_mutable_statics(fw):
         assert not re.search(r"[^/]/[^/*]|%", code.replace("#include", "")), kind
         includes = set(re.findall(r"#include\s*[<\"]([^>\"]+)", code))
         assert includes <= {"stdint.h", f"{graph.name}.h", f"{graph.name}_params.h"}, includes
-        for m in re.finditer(r"\bstatic\s+(\w+)", code):
+        for m in re.finditer(r"\bstatic\s+(?:FX_NOINLINE\s+)?(\w+)", code):
             assert m.group(1) == "const" or re.match(r"\s*fx_\w+\(",
                                                      code[m.end():m.end() + 40]), kind
 

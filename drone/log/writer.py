@@ -37,6 +37,53 @@ class _Channel:
         self.buf = array("d")  # pending rows, flat: t_s, field 1, ..., field n, t_s, ...
 
 
+class Frame:
+    """Several topics written at one instant with one call: `frame.write(t_s, values)`, the
+    values of every topic concatenated in the declared order. The flight loop's 200 Hz path:
+    one append per cycle instead of one per topic; rows are split into the topics' channels at
+    the next flush (or `arrays()`). A topic in a frame is written only through it."""
+
+    __slots__ = ("rec", "channels", "n", "buf")
+
+    def __init__(self, rec: "FlightRecorder", channels: list[_Channel]) -> None:
+        self.rec = rec
+        self.channels = channels
+        self.n = sum(ch.n for ch in channels)
+        self.buf = array("d")
+
+    def write(self, t_s: float, values: tuple) -> None:
+        if len(values) != self.n:
+            raise LogError(f"frame {', '.join(ch.topic.name for ch in self.channels)}",
+                           f"{len(values)} values for {self.n} fields",
+                           "give every topic's fields in the declared order")
+        try:
+            self.buf.append(t_s)
+            self.buf.extend(values)
+        except TypeError:
+            del self.buf[len(self.buf) - (len(self.buf) % (self.n + 1)):]
+            raise LogError("frame", f"a value is not a number: {values!r}", "log floats") from None
+        rec = self.rec
+        rec._countdown -= 8
+        if rec._countdown <= 0:
+            rec._countdown = CHECK_EVERY
+            if time.monotonic() - rec._last_flush >= rec.flush_interval_s:
+                rec.flush()
+
+    def drain(self) -> None:
+        """Move the buffered rows into the channels' own buffers."""
+        if not self.buf:
+            return
+        buf, self.buf = self.buf, array("d")
+        arr = np.frombuffer(buf, dtype=np.float64).reshape(-1, self.n + 1)
+        col = 1
+        for ch in self.channels:
+            block = np.empty((len(arr), ch.n + 1))
+            block[:, 0] = arr[:, 0]
+            block[:, 1:] = arr[:, col:col + ch.n]
+            col += ch.n
+            ch.buf.frombytes(block.tobytes())
+
+
 class FlightRecorder:
     """Record a flight to `path` (MCAP) or, with `path=None`, in memory only.
 
@@ -57,6 +104,7 @@ class FlightRecorder:
         self._event_blocks: list[tuple[float, str, str]] = []
         self._events_chan: _Channel | None = None
         self._countdown = CHECK_EVERY
+        self._frames: list[Frame] = []
         self._last_flush = time.monotonic()
         self._closed = False
         self._out = None
@@ -175,8 +223,21 @@ class FlightRecorder:
         self._out.add_chunk(recs, np.full(n, ch.id, dtype=np.uint16), t_ns,
                             np.arange(n, dtype=np.int64) * size)
 
+    def frame(self, topics) -> Frame:
+        """A `Frame` writing these declared topics together (see `Frame`)."""
+        chans = []
+        for name in topics:
+            if name not in self._live:
+                raise self._unknown(name)
+            chans.append(self._live[name])
+        f = Frame(self, chans)
+        self._frames.append(f)
+        return f
+
     def flush(self) -> None:
         """Encode everything buffered and hand it to the OS (called about once a second)."""
+        for f in self._frames:
+            f.drain()
         for ch in self._live.values():
             if not ch.buf:
                 continue
@@ -236,6 +297,9 @@ class FlightRecorder:
     def arrays(self) -> dict[str, dict[str, np.ndarray]]:
         """Every topic written so far as arrays: "t_s" plus one array per field."""
         out: dict[str, dict[str, np.ndarray]] = {}
+        if not self._closed:
+            for f in self._frames:
+                f.drain()
         for name, ch in self._chan.items():
             if ch.topic.kind in ("tf", "events"):
                 continue
