@@ -42,30 +42,35 @@ class Param:
 
 
 class ParamValues:
-    """Resolved, read-only parameter values: `values.mass_kg`, `values["mass_kg"]`."""
+    """Resolved, read-only parameter values: `values.mass_kg`, `values["mass_kg"]`.
 
-    __slots__ = ("_d",)
+    Values live in the instance dict, so reading one is an ordinary (fast) attribute access:
+    these are read in the 200 Hz loop."""
 
     def __init__(self, d: Mapping[str, float]):
-        object.__setattr__(self, "_d", dict(d))
-
-    def __getattr__(self, name: str) -> float:
-        try:
-            return self._d[name]
-        except KeyError:
-            raise AttributeError(name) from None
+        for k, v in d.items():
+            object.__setattr__(self, k, v)
 
     def __getitem__(self, name: str) -> float:
-        return self._d[name]
+        return self.__dict__[name]
 
     def __setattr__(self, name, value):
         raise AttributeError("ParamValues are read-only; use ParamSet.resolve(overrides)")
 
+    def __delattr__(self, name):
+        raise AttributeError("ParamValues are read-only")
+
     def as_dict(self) -> dict[str, float]:
-        return dict(self._d)
+        return dict(self.__dict__)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, ParamValues) and self.__dict__ == other.__dict__
+
+    def __hash__(self) -> int:
+        return hash(tuple(sorted(self.__dict__.items())))
 
     def __repr__(self) -> str:
-        return f"ParamValues({self._d!r})"
+        return f"ParamValues({self.__dict__!r})"
 
 
 class ParamSet:

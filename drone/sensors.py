@@ -83,6 +83,7 @@ SENSOR_PARAMS = ParamSet("sensors", [
 
 BLOCK = 1024  # samples of noise drawn at a time
 _N = 10  # noise channels: acc xyz, gyro xyz, sonar, sonar junk, pressure, dropout (uniform)
+_IDEAL = [0.0] * (_N - 1) + [1.0]  # the noise row of ideal sensors (no dropout)
 
 
 class Sensors:
@@ -110,16 +111,32 @@ class Sensors:
         self._prev: SensorReadings | None = None
         self._sonar_held: float | None = None  # last sonar reading before sonar_stuck_s, m
         self._stuck_s = float(self.p.sonar_stuck_s)  # s; < 0: never
+        self._rows: list[list[float]] = []
+        self._cache()
 
     # --- noise -----------------------------------------------------------------------------
     def _draw(self) -> list[float]:
+        """This cycle's noise row: 10 channels (acc xyz, gyro xyz, sonar, sonar junk, pressure:
+        standard normal; dropout: uniform [0, 1)), drawn BLOCK rows at a time."""
         if self._i >= len(self._block):
             self._block = self.rng.standard_normal((BLOCK, _N))
             self._block[:, 9] = self.rng.random(BLOCK)
+            self._rows = self._block.tolist()
             self._i = 0
-        row = self._block[self._i].tolist()
+        row = self._rows[self._i]
         self._i += 1
         return row
+
+    def _cache(self) -> None:
+        """Parameters as plain floats for the 200 Hz path (ParamValues lookups are slow)."""
+        p, noisy = self.p, self.noise
+        self._k = dict(
+            alsb=p.acc_lsb if noisy else 0.0, glsb=p.gyro_lsb if noisy else 0.0,
+            ar=p.acc_range, gr=p.gyro_range, smin=p.sonar_min_m, smax=p.sonar_max_m,
+            junk=p.sonar_junk_m, junk_std=p.sonar_junk_std_m * noisy,
+            sonar_std=p.sonar_noise_m * noisy, drop=p.sonar_dropout_prob,
+            p0=p.ground_pressure_pa, grad=p.pressure_gradient_pa_m,
+            p_std=p.pressure_noise_pa * noisy, p_dead=p.pressure_dead >= 0.5)
 
     @staticmethod
     def _quant_sat(x: float, lsb: float, rng_: float) -> float:
@@ -129,42 +146,33 @@ class Sensors:
 
     def measure(self, truth: Truth) -> SensorReadings:
         """The readings of this instant (no delay)."""
-        p = self.p
-        n = self._draw() if self.noise else [0.0] * (_N - 1) + [1.0]
+        k = self._k
+        n = self._draw() if self.noise else _IDEAL
         s, b = self._std, self.bias
-        alsb = p.acc_lsb if self.noise else 0.0
-        glsb = p.gyro_lsb if self.noise else 0.0
-        ar, gr = p.acc_range, p.gyro_range
+        alsb, glsb, ar, gr = k["alsb"], k["glsb"], k["ar"], k["gr"]
         q = self._quant_sat
         r = truth.sonar_range_m
-        if r < p.sonar_min_m:
-            sonar = p.sonar_junk_m + p.sonar_junk_std_m * n[7] * self.noise
-        elif r > p.sonar_max_m or not math.isfinite(r):
+        if r < k["smin"]:
+            sonar = k["junk"] + k["junk_std"] * n[7]
+        elif r > k["smax"] or not math.isfinite(r):
             sonar = 0.0
         else:
-            sonar = r + p.sonar_noise_m * n[6] * self.noise
-        if n[9] < p.sonar_dropout_prob:
+            sonar = r + k["sonar_std"] * n[6]
+        if n[9] < k["drop"]:
             sonar = 0.0
         if 0.0 <= self._stuck_s <= truth.t_s and self._sonar_held is not None:
             sonar = self._sonar_held
         else:
             self._sonar_held = sonar
-        pressure = (p.ground_pressure_pa - p.pressure_gradient_pa_m * truth.alt_m
-                    + p.pressure_noise_pa * n[8] * self.noise)
-        if p.pressure_dead >= 0.5:
-            pressure = 0.0
+        pressure = 0.0 if k["p_dead"] else k["p0"] - k["grad"] * truth.alt_m + k["p_std"] * n[8]
         return SensorReadings(
-            acc_x=q(truth.fx_m_s2 + b[0] + s[0] * n[0], alsb, ar),
-            acc_y=q(truth.fy_m_s2 + b[1] + s[1] * n[1], alsb, ar),
-            acc_z=q(truth.fz_m_s2 + b[2] + s[2] * n[2], alsb, ar),
-            gyro_x=q(truth.p_rad_s + b[3] + s[3] * n[3], glsb, gr),
-            gyro_y=q(truth.q_rad_s + b[4] + s[4] * n[4], glsb, gr),
-            gyro_z=q(truth.r_rad_s + b[5] + s[5] * n[5], glsb, gr),
-            sonar_m=sonar,
-            pressure_pa=pressure,
-            battery_v=truth.battery_v,
-            battery_pct=100.0 * truth.battery_soc,
-        )
+            q(truth.fx_m_s2 + b[0] + s[0] * n[0], alsb, ar),
+            q(truth.fy_m_s2 + b[1] + s[1] * n[1], alsb, ar),
+            q(truth.fz_m_s2 + b[2] + s[2] * n[2], alsb, ar),
+            q(truth.p_rad_s + b[3] + s[3] * n[3], glsb, gr),
+            q(truth.q_rad_s + b[4] + s[4] * n[4], glsb, gr),
+            q(truth.r_rad_s + b[5] + s[5] * n[5], glsb, gr),
+            sonar, pressure, truth.battery_v, 100.0 * truth.battery_soc)
 
     def step(self, truth: Truth) -> SensorReadings:
         """Measure `truth` and return the previous cycle's readings (one sample of delay)."""

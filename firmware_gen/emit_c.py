@@ -217,42 +217,73 @@ class CEmitter:
                 f"{N}_state *restrict s)", "{", body, "}", ""]
         return "\n".join(out)
 
+    def order(self, inside: dict[int, int], call: dict) -> list[int]:
+        """Evaluation order of the step's statements: depth first from the sinks (outputs and
+        state stores, in graph order), so each value is computed just before its first use —
+        short live ranges, less spilling on the ARM926's 13 registers."""
+        g = self.g
+        sinks = sorted({i for _, i in g.outputs} | {s.next for s in g.states})
+        seen: set[int] = set()
+        out: list[int] = []
+        for root in sinks:
+            stack = [(root, False)]
+            while stack:
+                i, done = stack.pop()
+                if done:
+                    out.append(i)
+                    continue
+                if i in seen or g.nodes[i].op == "const":
+                    continue
+                seen.add(i)
+                stack.append((i, True))
+                deps = call[i][1] if i in call else g.nodes[i].args
+                for a in reversed(deps):
+                    if a not in seen:
+                        stack.append((a, False))
+        return [i for i in out if i not in inside]
+
     def step_body(self) -> str:
-        """Nodes in order; an input/state is read where first used, an output stored where
-        computed, a state stored once its new value exists and its old one is last read (short
-        live ranges: less spilling on the ARM926)."""
+        """Statements in `order`; an input/state is read where first used, an output stored
+        where computed, a state stored once its new value exists and its old one is last read."""
         g, out = self.g, []
         shared = getattr(self, "shared", None)
         inside = shared.inside if shared else {}
         call = shared.call if shared else {}
+        order = [i for i in self.order(inside, call) if g.nodes[i].op not in ("input", "state")]
+        pos = {i: k for k, i in enumerate(order)}
         last_use: dict[int, int] = {}
-        for n in g.nodes:
-            for i in n.args:
-                last_use[i] = inside.get(n.id, n.id)  # a shared tree is evaluated at its root
+        for i in order:
+            for a in (call[i][1] if i in call else g.nodes[i].args):
+                last_use[a] = max(last_use.get(a, -1), pos[i])
         store_at: dict[int, list[str]] = {}
         for st in g.states:
-            at = max(st.next, last_use.get(st.read, -1))
+            at = max(pos.get(st.next, -1), last_use.get(st.read, -1))
             store_at.setdefault(at, []).append(f"s->{c_ident(st.name)} = {self.ref(st.next)};")
         for nm, i in g.outputs:
             w = g.nodes[i].fmt.word
-            store_at.setdefault(i, []).append(f"out->{c_ident(nm)} = (int{w}_t){self.ref(i)};")
+            at = pos.get(i, -1)
+            store_at.setdefault(at, []).append(f"out->{c_ident(nm)} = (int{w}_t){self.ref(i)};")
         loaded: set[int] = set()
-        for n in g.nodes:
-            if n.op in ("input", "state") or n.id in inside:
-                continue
-            for i in (call[n.id][1] if n.id in call else n.args):
-                if g.nodes[i].op in ("input", "state") and i not in loaded:
-                    loaded.add(i)
-                    out.append(f"    {self.node(g.nodes[i])}")
-            if n.id in call:
-                fn, params = call[n.id]
-                line = f"const int32_t n{n.id} = {fn}({', '.join(self.ref(p) for p in params)});"
+        for i in sorted({i for _, i in g.outputs} | {s.next for s in g.states}):
+            if g.nodes[i].op in ("input", "state"):  # stored or output unchanged: read first
+                loaded.add(i)
+                out.append(f"    {self.node(g.nodes[i])}")
+        out += [f"    {x}" for x in store_at.get(-1, ())]
+        for k, i in enumerate(order):
+            n = g.nodes[i]
+            for a in (call[i][1] if i in call else n.args):
+                if g.nodes[a].op in ("input", "state") and a not in loaded:
+                    loaded.add(a)
+                    out.append(f"    {self.node(g.nodes[a])}")
+            if i in call:
+                fn, params = call[i]
+                line = f"const int32_t n{i} = {fn}({', '.join(self.ref(p) for p in params)});"
             else:
                 line = self.node(n)
             if line:
                 src = n.src.rsplit("/", 1)[-1] if n.src else ""
                 out.append(f"    {line} /* {n.fmt.label()} {src} */".replace("*/ */", "*/"))
-            out += [f"    {x}" for x in store_at.get(n.id, ())]
+            out += [f"    {x}" for x in store_at.get(k, ())]
         return "\n".join(out)
 
     def node(self, n: Node) -> str:
