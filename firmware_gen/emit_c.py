@@ -45,6 +45,16 @@ def _lit32(v: int) -> str:
     return f"INT32_C({v})"
 
 
+def arm_immediate(v: int) -> bool:
+    """Whether an ARM data-processing instruction encodes v (or -v, ~v: cmn, mvn, sub) as an
+    immediate: 8 bits rotated right by an even amount."""
+    for w in (v, -v, ~v):
+        w &= 0xFFFFFFFF
+        if any(((w << r | w >> (32 - r)) & 0xFFFFFFFF) < 256 for r in range(0, 32, 2)):
+            return True
+    return False
+
+
 class CEmitter:
     def __init__(self, graph: Graph) -> None:
         self.g = graph
@@ -85,8 +95,31 @@ class CEmitter:
         return f"(int64_t){self.ref(i)}"
 
     def arg(self, n: Node, f_to: int, w32: bool) -> str:
-        """n converted to fraction f_to, as int32_t or int64_t arithmetic."""
+        """n converted to fraction f_to, as int32_t or int64_t arithmetic (a constant is
+        converted here, to a literal)."""
+        if n.op == "const" and n.fmt.frac != f_to:
+            v = fixed.conv(fixed.quantize(n.value, n.fmt.frac), n.fmt.frac, f_to)
+            return _lit32(v) if w32 else _lit64(v)
         return conv(self.ref(n.id) if w32 else self.r64(n.id), n.fmt.frac, f_to, w32)
+
+    def tabulate(self, body: str) -> tuple[str, list[int]]:
+        """32-bit constants of the step that are no ARM immediate (nor their negation or
+        complement) read from one table through an opaque base pointer: one load each, as
+        from a literal pool, but the values sit once in .rodata instead of in pools in .text."""
+        consts = {f"{self.U}_C{n.id}": fixed.quantize(n.value, n.fmt.frac)
+                  for n in self.g.nodes if n.op == "const"}
+        table: list[int] = []
+
+        def sub(m: re.Match) -> str:
+            v = consts[m.group(1)] if m.group(1) else int(m.group(2))
+            if arm_immediate(v):
+                return m.group(0)
+            if v not in table:
+                table.append(v)
+            return f"k[{table.index(v)}]"
+
+        pat = re.compile(rf"\b({self.U}_C\d+)\b|\bINT32_C\((-?\d+)\)")
+        return pat.sub(sub, body), table
 
     # -- files ----------------------------------------------------------------------------
     def banner(self) -> str:
@@ -152,7 +185,7 @@ class CEmitter:
         from firmware_gen.outline import outline
 
         self.shared = outline(g, lambda i: self.node(g.nodes[i]), "fx_f")
-        body = self.step_body()
+        body, table = self.tabulate(self.step_body())
         out = [self.banner(), f'#include "{N}.h"', f'#include "{N}_params.h"', "",
                "/* Helpers used more than once stay out of line: smaller code on the ARM926. */",
                "#if defined(__GNUC__) || defined(__clang__)",
@@ -209,12 +242,25 @@ class CEmitter:
             out += [f"/* shared by {f.calls} identical expression trees */",
                     f"static FX_NOINLINE int32_t {f.name}({params})", "{"]
             out += [f"    {x}" for x in f.body] + ["}", ""]
+        if table:
+            vals = ",\n    ".join(", ".join(f"INT32_C({v})" for v in table[k:k + 6])
+                                  for k in range(0, len(table), 6))
+            out += ["/* the step's constants that no ARM instruction holds as an immediate "
+                    f"(values of {U}_C* and\n   saturation limits, see {N}_params.h) */",
+                    f"static const int32_t {U}_K[{len(table)}] = {{\n    {vals}\n}};", ""]
         out += [f"void {N}_initialize({N}_state *s)", "{"]
         for st in g.states:
             q = fixed.state_init(st.init, g.nodes[st.read])
             out.append(f"    s->{c_ident(st.name)} = INT32_C({q}); /* {st.init!r} */")
+        head = []
+        if table:
+            head = ["    /* read through a pointer the compiler cannot see through, so each "
+                    "constant is one load", "       off one base register (not a literal pool "
+                    "per use) */",
+                    f"    const int32_t *const volatile kp = {U}_K;",
+                    "    const int32_t *const k = kp;"]
         out += ["}", "", f"void {N}_step(const {N}_inputs *restrict in, {N}_outputs *restrict out, "
-                f"{N}_state *restrict s)", "{", body, "}", ""]
+                f"{N}_state *restrict s)", "{", *head, body, "}", ""]
         return "\n".join(out)
 
     def order(self, inside: dict[int, int], call: dict) -> list[int]:

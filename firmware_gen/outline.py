@@ -43,65 +43,94 @@ class Outlining:
     inside: dict[int, int] = field(default_factory=dict)  # tree node (not root) -> root
 
 
-def worth(size: int, count: int) -> bool:
-    """Whether sharing a tree of `size` nodes found `count` times saves code."""
-    return (count - 1) * size * NODE_COST > count * CALL_COST + 8
+def worth(size: int, count: int, nparams: int) -> bool:
+    """Whether sharing a tree of `size` nodes and `nparams` parameters found `count` times
+    saves code (a parameter beyond the four AAPCS argument registers goes via the stack)."""
+    per_call = CALL_COST + nparams + 3 * max(nparams - 4, 0)
+    return (count - 1) * size * NODE_COST > count * per_call + 8
 
 
 def outline(g: Graph, line: Callable[[int], str], prefix: str, min_size: int = 4) -> Outlining:
-    """Find the shared trees of `g`; `line(i)` is node i's C statement (`const int32_t nI = ...;`)."""
-    users: dict[int, int] = {}
+    """Find the shared trees of `g`; `line(i)` is node i's C statement (`const int32_t nI = ...;`).
+
+    Nodes whose C text is the same up to argument names are grouped; each group's trees are
+    grown in lockstep: an argument joins when, in every tree, it is computed (not a leaf), read
+    only inside the tree, not stored or output, and its text matches the others'."""
+    readers: dict[int, list[int]] = {}
     for n in g.nodes:
         for a in n.args:
-            users[a] = users.get(a, 0) + 1
-    for _, i in g.outputs:
-        users[i] = users.get(i, 0) + 1
-    for s in g.states:
-        users[s.next] = users.get(s.next, 0) + 1
+            readers.setdefault(a, []).append(n.id)
+    sinks = {i for _, i in g.outputs} | {s.next for s in g.states}
+    texts: dict[int, str] = {}
 
-    def internal(i: int) -> bool:
-        return g.nodes[i].op not in LEAVES and users.get(i, 0) == 1
+    def canon(i: int) -> str:
+        if i not in texts:
+            pos = {a: k for k, a in enumerate(g.nodes[i].args)}
+            texts[i] = REF.sub(lambda m: "@" if int(m.group(1)) == i else
+                               (f"#{pos[int(m.group(1))]}" if int(m.group(1)) in pos
+                                else m.group(0)), line(i))
+        return texts[i]
 
-    def tree(root: int) -> tuple[tuple, list[int], list[int]]:
-        """(structural key, tree nodes in evaluation order, parameter nodes in key order)."""
+    def joinable(a: int, members: set[int]) -> bool:
+        return (g.nodes[a].op not in LEAVES and a not in sinks and a not in members
+                and all(r in members for r in readers.get(a, ())))
+
+    def grow(roots: list[int]) -> list[list[int]]:
+        trees = [[r] for r in roots]
+        sets = [{r} for r in roots]
+        grew = True
+        while grew:
+            grew = False
+            for j in range(len(trees[0])):
+                for k in range(len(g.nodes[trees[0][j]].args)):
+                    cand = [g.nodes[t[j]].args[k] for t in trees]
+                    if (all(joinable(a, st) for a, st in zip(cand, sets))
+                            and len({canon(a) for a in cand}) == 1 and len(set(cand)) == len(cand)):
+                        for t, st, a in zip(trees, sets, cand):
+                            t.append(a)
+                            st.add(a)
+                        grew = True
+        return [sorted(t) for t in trees]
+
+    def key_of(nodes: list[int]) -> tuple[tuple, list[int]]:
+        local = {i: k for k, i in enumerate(nodes)}
         params: list[int] = []
-        nodes: list[int] = []
-
-        def walk(i: int) -> tuple:
-            n = g.nodes[i]
-            subs = []
-            for a in n.args:
+        key = []
+        for i in nodes:
+            refs = []
+            for a in g.nodes[i].args:
                 if g.nodes[a].op == "const":
-                    subs.append(("k",))
-                elif internal(a):
-                    subs.append(walk(a))
+                    refs.append(("k",))
+                elif a in local:
+                    refs.append(("t", local[a]))
                 else:
                     if a not in params:
                         params.append(a)
-                    subs.append(("p", params.index(a)))
-            nodes.append(i)
-            pos = {a: k for k, a in enumerate(n.args)}
-            text = REF.sub(lambda m: "@" if int(m.group(1)) == i else
-                           (f"#{pos[int(m.group(1))]}" if int(m.group(1)) in pos else m.group(0)),
-                           line(i))
-            return (text, tuple(subs))
+                    refs.append(("p", params.index(a)))
+            key.append((canon(i), tuple(refs)))
+        return tuple(key), params
 
-        key = walk(root)
-        return key, sorted(nodes), params
-
-    groups: dict[tuple, list[tuple[int, list[int], list[int]]]] = {}
+    by_text: dict[str, list[int]] = {}
     for n in g.nodes:
-        if n.op in LEAVES or n.op == "interp" and not n.args:
+        if n.op not in LEAVES:
+            by_text.setdefault(canon(n.id), []).append(n.id)
+    candidates = []  # (nodes saved, members [(root, nodes, params)])
+    for roots in by_text.values():
+        if len(roots) < 2:
             continue
-        key, nodes, params = tree(n.id)
-        if len(nodes) >= min_size:
-            groups.setdefault(key, []).append((n.id, nodes, params))
+        groups: dict[tuple, list] = {}
+        for r, nodes in zip(roots, grow(roots)):
+            key, params = key_of(nodes)
+            groups.setdefault(key, []).append((r, nodes, params))
+        for members in groups.values():
+            size = len(members[0][1])
+            if len(members) >= 2 and size >= min_size:
+                candidates.append(((len(members) - 1) * size, members))
     res = Outlining()
     taken: set[int] = set()
-    ranked = sorted(groups.values(), key=lambda v: -(len(v) - 1) * len(v[0][1]))
-    for members in ranked:
+    for _, members in sorted(candidates, key=lambda c: -c[0]):
         members = [m for m in members if not taken.intersection(m[1])]
-        if len(members) < 2 or not worth(len(members[0][1]), len(members)):
+        if len(members) < 2 or not worth(len(members[0][1]), len(members), len(members[0][2])):
             continue
         root, nodes, params = members[0]
         name = f"{prefix}{len(res.functions)}"

@@ -36,6 +36,7 @@ from drone.signals import Truth
 STARTS = ("platform", "floor", "air")
 AIR_START_HEIGHT_M = 1.0  # CoG height of start="air"
 GROUND_EFFECT_CEILING_M = 1.0  # CoG height above which ground effect is < 1e-4 and skipped
+SETTLE_STEPS = 200  # physics steps a resting start settles for before t = 0 (0.2 s at 1 kHz)
 WARNING_CHECK_EVERY = 10  # health() calls between reads of MuJoCo's warning counters
 _NO_GROUND_GROUPS = np.array([1, 1, 0, 0, 0, 0], dtype=np.uint8)  # world geoms; not the drone's
 
@@ -167,6 +168,12 @@ class Plant:
             for i, dof in enumerate(self._prop_dof):
                 d.qvel[dof] = self.model.spin_dirs[i] * self.motors.omega[i]
         mujoco.mj_forward(m, d)
+        if self.start != "air":  # let it settle onto its contacts, so t = 0 is truly at rest
+            for _ in range(SETTLE_STEPS):
+                mujoco.mj_step(m, d)
+            d.time = 0.0
+            d.qvel[:] = 0.0
+            mujoco.mj_forward(m, d)
         self._warn0 = [d.warning[i].number for i in range(int(mujoco.mjtWarning.mjNWARNING))]
         self.thrust_n = [0.0, 0.0, 0.0, 0.0]  # mean thrust applied over the last period, N
         self._motor_gain = tuple(self.thrust_scale * k for k in self.motor_scale)
