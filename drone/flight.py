@@ -132,17 +132,18 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
             px, py, pz = vec_from_frd(w.x_m, w.y_m, -w.alt_m)  # MuJoCo world, for Foxglove/Rerun
             om = w.rotor_speed_rad_s
             frame(t, (r.acc_x, r.acc_y, r.acc_z, r.gyro_x, r.gyro_y, r.gyro_z, r.sonar_m,
-                        r.pressure_pa, r.battery_v, r.battery_pct,
-                        e.roll_rad, e.pitch_rad, e.yaw_rad, e.p_rad_s, e.q_rad_s, e.r_rad_s,
-                        e.alt_m, e.vz_up_m_s,
-                        sp_eff.alt_m, sp_eff.roll_rad, sp_eff.pitch_rad, sp_eff.yaw_rad,
-                        1.0 if sp_eff.armed else 0.0,
-                        u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm,
-                        c[0], c[1], c[2], c[3], om[0], om[1], om[2], om[3],
-                        px, py, pz, w.qw, w.qx, w.qy, w.qz,
-                        w.x_m, w.y_m, w.alt_m, w.vx_m_s, w.vy_m_s, w.vz_m_s, w.roll_rad,
-                        w.pitch_rad, w.yaw_rad, w.p_rad_s, w.q_rad_s, w.r_rad_s)
-                  + fsw.internals())
+                      r.pressure_pa, r.battery_v, r.battery_pct,
+                      r.flow_vx_m_s, r.flow_vy_m_s, r.flow_valid,
+                      e.roll_rad, e.pitch_rad, e.yaw_rad, e.p_rad_s, e.q_rad_s, e.r_rad_s,
+                      e.alt_m, e.vz_up_m_s, e.vx_m_s, e.vy_m_s,
+                      sp_eff.alt_m, sp_eff.roll_rad, sp_eff.pitch_rad, sp_eff.yaw_rad,
+                      1.0 if sp_eff.armed else 0.0,
+                      u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm,
+                      c[0], c[1], c[2], c[3], om[0], om[1], om[2], om[3],
+                      px, py, pz, w.qw, w.qx, w.qy, w.qz,
+                      w.x_m, w.y_m, w.alt_m, w.vx_m_s, w.vy_m_s, w.vz_m_s, w.roll_rad,
+                      w.pitch_rad, w.yaw_rad, w.p_rad_s, w.q_rad_s, w.r_rad_s)
+                + fsw.internals())
             rig.after_step(t)
             # --- next state, health, supervisor --------------------------------------------
             truth = plant.truth()
@@ -177,7 +178,7 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
 
 # Topics logged every cycle, in the order of the frame's values in `fly`.
 FRAME_TOPICS = ("/sensors/imu", "/sensors/sonar", "/sensors/pressure", "/sensors/battery",
-                "/estimate", "/setpoint", "/control", "/motors", "/truth/pose", "/truth/twist",
+                "/sensors/flow", "/estimate", "/setpoint", "/control", "/motors", "/truth/pose", "/truth/twist",
                 "/control/internals")
 
 
@@ -223,6 +224,8 @@ def _summary(cfg, rig, status, sim_time, wall, arrays, phases, log_path) -> dict
         "max_tilt_rad": float(np.max(tilt)) if len(tilt) else nan,
         "max_tilt_hover_rad": float(np.max(tilt[sel])) if sel.any() else nan,
         "max_altitude_m": float(np.max(alt)) if len(t) else nan,
+        "max_drift_m": float(np.max(np.hypot(tw["x_m"] - tw["x_m"][0], tw["y_m"] - tw["y_m"][0])))
+        if len(t) else nan,  # horizontal distance from the takeoff point
         "hover_window_s": float(np.count_nonzero(sel) * cfg.control_dt_s),
         "log_path": str(log_path) if log_path else None,
     }

@@ -77,13 +77,33 @@ SENSOR_PARAMS = ParamSet("sensors", [
     Param("pressure_gradient_pa_m", "Pa/m", 12.01725, 10.0, 14.0, "published",
           "data README: g * 1.225 kg/m^3", "pressure drop per metre of altitude"),
     Param("pressure_noise_pa", "Pa", 5.7, 0.0, 50.0, "measured", QUIET, "pressure noise std"),
+    Param("flow_rate_hz", "Hz", 60.0, 1.0, 200.0, "published", "data README: optical flow at 60 Hz",
+          "update rate of the downward camera's optical-flow velocity"),
+    Param("flow_noise_m_s", "m/s", 0.05, 0.0, 1.0, "assumed", "no flow recording in the data",
+          "optical-flow velocity noise std per axis"),
+    Param("flow_min_m", "m", 0.2, 0.0, 2.0, "assumed", "camera focus / texture at short range",
+          "below this height above the surface there is no flow"),
+    Param("flow_max_m", "m", 4.0, 0.5, 10.0, "assumed", "the sonar's range: flow is scaled by it",
+          "above this height there is no flow"),
     Param("pressure_dead", "1", 0.0, 0.0, 1.0, "assumed", "fault injection, off by default",
           "1: the pressure sensor never reads (reports 0 Pa), as a dead MS5607 would"),
 ])
 
 BLOCK = 1024  # samples of noise drawn at a time
-_N = 10  # noise channels: acc xyz, gyro xyz, sonar, sonar junk, pressure, dropout (uniform)
-_IDEAL = [0.0] * (_N - 1) + [1.0]  # the noise row of ideal sensors (no dropout)
+_N = 12  # noise channels: acc xyz, gyro xyz, sonar, sonar junk, pressure, dropout (uniform),
+#          flow x y
+_IDEAL = [0.0] * 9 + [1.0, 0.0, 0.0]  # the noise row of ideal sensors (no dropout)
+
+
+def _body_horizontal(t: Truth) -> tuple[float, float]:
+    """World (NED-like) ground velocity in the body's x and y axes: R(roll, pitch, yaw)^T v."""
+    cr, sr = math.cos(t.roll_rad), math.sin(t.roll_rad)
+    cp, sp = math.cos(t.pitch_rad), math.sin(t.pitch_rad)
+    cy, sy = math.cos(t.yaw_rad), math.sin(t.yaw_rad)
+    vx, vy, vz = t.vx_m_s, t.vy_m_s, t.vz_m_s
+    bx = cp * cy * vx + cp * sy * vy - sp * vz
+    by = (sr * sp * cy - cr * sy) * vx + (sr * sp * sy + cr * cy) * vy + sr * cp * vz
+    return bx, by
 
 
 class Sensors:
@@ -112,6 +132,7 @@ class Sensors:
         self._sonar_held: float | None = None  # last sonar reading before sonar_stuck_s, m
         self._stuck_s = float(self.p.sonar_stuck_s)  # s; < 0: never
         self._rows: list[list[float]] = []
+        self._flow_next = 0.0  # sim time of the next optical-flow frame, s
         self._cache()
 
     # --- noise -----------------------------------------------------------------------------
@@ -134,6 +155,8 @@ class Sensors:
             alsb=p.acc_lsb if noisy else 0.0, glsb=p.gyro_lsb if noisy else 0.0,
             ar=p.acc_range, gr=p.gyro_range, smin=p.sonar_min_m, smax=p.sonar_max_m,
             junk=p.sonar_junk_m, junk_std=p.sonar_junk_std_m * noisy,
+            flow_dt=1.0 / p.flow_rate_hz, flow_std=p.flow_noise_m_s * noisy,
+            flow_min=p.flow_min_m, flow_max=p.flow_max_m,
             sonar_std=p.sonar_noise_m * noisy, drop=p.sonar_dropout_prob,
             p0=p.ground_pressure_pa, grad=p.pressure_gradient_pa_m,
             p_std=p.pressure_noise_pa * noisy, p_dead=p.pressure_dead >= 0.5)
@@ -165,6 +188,13 @@ class Sensors:
         else:
             self._sonar_held = sonar
         pressure = 0.0 if k["p_dead"] else k["p0"] - k["grad"] * truth.alt_m + k["p_std"] * n[8]
+        fvx = fvy = fvalid = 0.0
+        if truth.t_s + 1e-9 >= self._flow_next:  # a new camera frame
+            self._flow_next += k["flow_dt"]
+            height = truth.sonar_range_m * math.cos(truth.tilt_rad)
+            if k["flow_min"] <= height <= k["flow_max"]:
+                bx, by = _body_horizontal(truth)
+                fvx, fvy, fvalid = bx + k["flow_std"] * n[10], by + k["flow_std"] * n[11], 1.0
         return SensorReadings(
             q(truth.fx_m_s2 + b[0] + s[0] * n[0], alsb, ar),
             q(truth.fy_m_s2 + b[1] + s[1] * n[1], alsb, ar),
@@ -172,7 +202,7 @@ class Sensors:
             q(truth.p_rad_s + b[3] + s[3] * n[3], glsb, gr),
             q(truth.q_rad_s + b[4] + s[4] * n[4], glsb, gr),
             q(truth.r_rad_s + b[5] + s[5] * n[5], glsb, gr),
-            sonar, pressure, truth.battery_v, 100.0 * truth.battery_soc)
+            sonar, pressure, truth.battery_v, 100.0 * truth.battery_soc, fvx, fvy, fvalid)
 
     def step(self, truth: Truth) -> SensorReadings:
         """Measure `truth` and return the previous cycle's readings (one sample of delay)."""

@@ -55,6 +55,9 @@ class SensorReadings:
     pressure_pa: float = 0.0  # static pressure, Pa
     battery_v: float = 0.0  # V
     battery_pct: float = 0.0  # 0..100
+    flow_vx_m_s: float = 0.0  # optical-flow ground velocity, body x (forward), m/s
+    flow_vy_m_s: float = 0.0  # body y (right), m/s
+    flow_valid: float = 0.0  # 1: this cycle's flow is a fresh measurement, 0: none
 
 
 @dataclass(slots=True)
@@ -70,6 +73,9 @@ class Estimate:
     alt_m: float = 0.0  # CoG height above the floor (as Truth.alt_m and the setpoints), m
     vz_up_m_s: float = 0.0  # vertical speed, up positive
     calibrated: bool = False
+    vx_m_s: float = 0.0  # horizontal ground velocity along body x (heading frame, level), m/s
+    vy_m_s: float = 0.0  # along body y, m/s
+    vel_valid: bool = False  # the velocity estimate is anchored by recent optical flow
 
 
 @dataclass(slots=True)

@@ -24,6 +24,8 @@ ARM_FLAGS = ["-target", "arm-freestanding-eabi", "-mcpu=arm926ej_s", "-marm", "-
              "-Os", "-ffreestanding", "-fno-builtin", "-fno-common", "-ffunction-sections",
              "-fdata-sections", "-fno-unwind-tables",
              "-fno-asynchronous-unwind-tables", "-fno-exceptions"]
+# (-Os is zig's ReleaseSmall; clang's own -Oz would save 0.5 % more but calls __aeabi_llsr;
+#  LLVM's -pre-RA-sched=linearize saves 1.5 % .text for 10 % more stack)
 FORBIDDEN_PREFIXES = ("__aeabi_", "__div", "__udiv", "__mod", "__umod", "malloc", "free",
                       "calloc", "realloc", "memcpy", "memset", "abort")
 TEXT_BASE = 0x00010000  # PIL image layout

@@ -125,6 +125,8 @@ def trace_controller(name: str, step: Callable[[dict[str, Signal]], dict[str, An
             init = float(getattr(comp, fld))
             rng = _state_range(comp, prefix, fld, state_ranges)
             s = t.state(f"{prefix}.{fld}", float(rng[0]), float(rng[1]))
+            if rng[0] <= init <= rng[1]:  # stored saturated to rng and starting inside it: the
+                s.node.bounds = (float(rng[0]), float(rng[1]))  # value read is always in rng
             reads.append((f"{prefix}.{fld}", comp, fld, s, init, rng))
     for _, comp, fld, s, _, _ in reads:
         setattr(comp, fld, s)

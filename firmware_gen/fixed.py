@@ -25,11 +25,12 @@ ATAN_TABLE = tuple(round(math.atan(2.0**-i) * 2**CORDIC_FRAC) for i in range(COR
 HALF_PI_Q = round(math.pi / 2 * 2**CORDIC_FRAC)
 
 
-def conv(x: int, f_from: int, f_to: int) -> int:
-    """x (fraction f_from) in fraction f_to: round to nearest (ties up), arithmetic shift."""
+def conv(x: int, f_from: int, f_to: int, rounding: str = "nearest") -> int:
+    """x (fraction f_from) in fraction f_to: arithmetic shift, after adding half an LSB for
+    "nearest" (ties up); "floor" rounds toward -inf."""
     k = f_from - f_to
     if k > 0:
-        return (x + (1 << (k - 1))) >> k
+        return (x + (1 << (k - 1))) >> k if rounding == "nearest" else x >> k
     return x * (1 << -k)
 
 
@@ -116,26 +117,30 @@ def int_bounds(i: int, nodes: list[Node], memo: dict[int, tuple[int, int]]) -> t
     if n.op == "const":
         q = quantize(n.value, n.fmt.frac)
         out = (q, q)
+    elif n.op == "state" and n.bounds is not None:  # by induction: it starts inside its
+        out = _raw_limits(n)  # declared range and is stored saturated to it (capture)
     elif n.op in ("cmp", "and", "or", "not"):
         out = (0, 1)
     elif n.op == "neg":
         lo, hi = int_bounds(n.args[0], nodes, memo)
         out = (-hi, -lo)
     elif n.op == "select":
-        (tl, th), (fl, fh) = (_conv_bounds(j, n.fmt.frac, nodes, memo) for j in n.args[1:])
+        (tl, th), (fl, fh) = (_conv_bounds(j, n.fmt.frac, nodes, memo, n.fmt.rounding)
+                              for j in n.args[1:])
         out = (min(tl, fl), max(th, fh))
     elif n.op == "clamp":
-        al, ah = _conv_bounds(n.args[0], n.fmt.frac, nodes, memo)
+        al, ah = _conv_bounds(n.args[0], n.fmt.frac, nodes, memo, n.fmt.rounding)
         lo, hi = _raw_limits(n)
         out = (min(max(al, lo), hi), max(min(ah, hi), lo))
     memo[i] = (max(out[0], checked_limits(n)[0]), min(out[1], checked_limits(n)[1]))
     return memo[i]
 
 
-def _conv_bounds(i: int, f_to: int, nodes: list[Node], memo: dict) -> tuple[int, int]:
+def _conv_bounds(i: int, f_to: int, nodes: list[Node], memo: dict, rounding: str
+                 ) -> tuple[int, int]:
     lo, hi = int_bounds(i, nodes, memo)
     f = nodes[i].fmt.frac
-    return conv(lo, f, f_to), conv(hi, f, f_to)
+    return conv(lo, f, f_to, rounding), conv(hi, f, f_to, rounding)
 
 
 def clamp_limits(node: Node, arg: Node, nodes: list[Node] | None = None
@@ -149,7 +154,7 @@ def clamp_limits(node: Node, arg: Node, nodes: list[Node] | None = None
     if (arg.lo - margin) * 2.0**fr > lo and (arg.hi + margin) * 2.0**fr < hi:
         return None, None
     if nodes is not None:
-        al, ah = _conv_bounds(arg.id, fr, nodes, _memo(nodes))
+        al, ah = _conv_bounds(arg.id, fr, nodes, _memo(nodes), node.fmt.rounding)
         if lo <= al and ah <= hi:
             return None, None
     return lo, hi
@@ -164,6 +169,13 @@ def _memo(nodes: list[Node]) -> dict:
     if key not in _MEMOS or _MEMOS[key][0] is not nodes or len(_MEMOS[key][1]) > len(nodes):
         _MEMOS[key] = (nodes, {})
     return _MEMOS[key][1]
+
+
+def prescaled_limits(lo: int, hi: int, shift: int) -> tuple[int, int]:
+    """Limits [ceil(lo / 2^shift), floor(hi / 2^shift)]: a value saturated to them and then
+    scaled by 2^shift lies in [lo, hi], within 2^shift of where saturating after scaling puts
+    it (one LSB of the unscaled value) — and the scaled value never leaves int32."""
+    return -((-lo) >> shift), hi >> shift
 
 
 def state_init(value: float, node: Node) -> int:
@@ -217,7 +229,7 @@ def sqrt_shift(a: Node, node: Node) -> int:
 def node_fn(node: Node, nodes: list[Node]) -> Callable[[list[int]], int]:
     """The integer semantics of `node`: a function of the integer values `v` of earlier nodes
     (constants of the op — alignment, limits, tables — are worked out once, here)."""
-    op, fr, args = node.op, node.fmt.frac, node.args
+    op, fr, args, rd = node.op, node.fmt.frac, node.args, node.fmt.rounding
     a = nodes[args[0]] if args else None
     i = args[0] if args else 0
     if op in ("add", "sub", "cmp"):
@@ -225,15 +237,15 @@ def node_fn(node: Node, nodes: list[Node]) -> Callable[[list[int]], int]:
         g, _ = align(a, b, node)
         fa, fb = a.fmt.frac, b.fmt.frac
         if op == "add":
-            return lambda v: conv(conv(v[i], fa, g) + conv(v[j], fb, g), g, fr)
+            return lambda v: conv(conv(v[i], fa, g, rd) + conv(v[j], fb, g, rd), g, fr, rd)
         if op == "sub":
-            return lambda v: conv(conv(v[i], fa, g) - conv(v[j], fb, g), g, fr)
+            return lambda v: conv(conv(v[i], fa, g, rd) - conv(v[j], fb, g, rd), g, fr, rd)
         test = {"lt": operator.lt, "le": operator.le, "gt": operator.gt, "ge": operator.ge,
                 "eq": operator.eq, "ne": operator.ne}[node.cmp]
-        return lambda v: int(test(conv(v[i], fa, g), conv(v[j], fb, g)))
+        return lambda v: int(test(conv(v[i], fa, g, rd), conv(v[j], fb, g, rd)))
     if op == "mul":
         j, fp = args[1], a.fmt.frac + nodes[args[1]].fmt.frac
-        return lambda v: conv(v[i] * v[j], fp, fr)
+        return lambda v: conv(v[i] * v[j], fp, fr, rd)
     if op == "neg":
         return lambda v: -v[i]
     if op == "and":
@@ -245,13 +257,16 @@ def node_fn(node: Node, nodes: list[Node]) -> Callable[[list[int]], int]:
     if op == "select":
         t, f = args[1], args[2]
         ft, ff = nodes[t].fmt.frac, nodes[f].fmt.frac
-        return lambda v: conv(v[t], ft, fr) if v[i] else conv(v[f], ff, fr)
+        return lambda v: conv(v[t], ft, fr, rd) if v[i] else conv(v[f], ff, fr, rd)
     if op == "clamp":
         lo, hi = clamp_limits(node, a, nodes)
         fa = a.fmt.frac
         if lo is None:
-            return lambda v: conv(v[i], fa, fr)
-        return lambda v: min(max(conv(v[i], fa, fr), lo), hi)
+            return lambda v: conv(v[i], fa, fr, rd)
+        if fa < fr:  # scaling up: saturate first, to the limits' multiples of 2^(fr - fa)
+            (slo, shi), m = prescaled_limits(lo, hi, fr - fa), 1 << (fr - fa)
+            return lambda v: min(max(v[i], slo), shi) * m
+        return lambda v: min(max(conv(v[i], fa, fr, rd), lo), hi)
     if op == "interp":
         bq, yq, sq, fs = interp_tables(node, a)
         fp, last = a.fmt.frac + fs, len(bq) - 2
@@ -260,16 +275,17 @@ def node_fn(node: Node, nodes: list[Node]) -> Callable[[list[int]], int]:
             x, k = v[i], 0
             while k < last and x >= bq[k + 1]:  # segment: interior breakpoints <= x
                 k += 1
-            return yq[k] + conv((x - bq[k]) * sq[k], fp, fr)
+            return yq[k] + conv((x - bq[k]) * sq[k], fp, fr, rd)
         return lookup
     if op == "atan2":
         j = args[1]
         g = atan2_frac(a, nodes[j])
         fy, fx = a.fmt.frac, nodes[j].fmt.frac
-        return lambda v: conv(cordic_atan2(conv(v[i], fy, g), conv(v[j], fx, g)), CORDIC_FRAC, fr)
+        return lambda v: conv(cordic_atan2(conv(v[i], fy, g, rd), conv(v[j], fx, g, rd)),
+                              CORDIC_FRAC, fr, rd)
     if op == "sqrt":
         fa, f2 = a.fmt.frac, sqrt_shift(a, node)
-        return lambda v: isqrt_16bit(conv(max(v[i], 0), fa, f2))
+        return lambda v: isqrt_16bit(conv(max(v[i], 0), fa, f2, rd))
     raise FirmwareError(f"node {node.id}", f"op {op!r} has no integer semantics", "generator bug")
 
 

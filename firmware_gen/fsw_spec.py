@@ -27,6 +27,8 @@ SENSOR_RANGES = {  # SensorReadings field -> (lo, hi), SI
     "pressure_pa": (0.0, 120000.0),  # Pa
     "battery_v": (0.0, 5.0),  # V
     "battery_pct": (0.0, 100.0),  # %
+    "flow_vx_m_s": (-10.0, 10.0), "flow_vy_m_s": (-10.0, 10.0),  # m/s, optical flow
+    "flow_valid": (0.0, 1.0),
 }
 COMMAND_RANGES = {
     "alt_sp_m": (-1.0, 10.0), "roll_sp_rad": (-1.0, 1.0), "pitch_sp_rad": (-1.0, 1.0),
@@ -36,7 +38,7 @@ COMMAND_RANGES = {
 INPUT_RANGES = {**SENSOR_RANGES, **COMMAND_RANGES}
 MOTORS = ("m1", "m2", "m3", "m4")
 ESTIMATE = ("roll_rad", "pitch_rad", "yaw_rad", "p_rad_s", "q_rad_s", "r_rad_s", "alt_m",
-            "vz_up_m_s", "calibrated")
+            "vz_up_m_s", "calibrated", "vx_m_s", "vy_m_s", "vel_valid")
 SETPOINT = ("alt_m", "roll_rad", "pitch_rad", "yaw_rad", "armed")
 CONTROL = ("thrust_n", "tau_x_nm", "tau_y_nm", "tau_z_nm")
 WIDE = (-1e9, 1e9)  # saturation bounds of logged outputs: their own range decides the format
@@ -62,6 +64,8 @@ def state_ranges(fsw: FlightSoftware) -> dict[str, tuple[float, float]]:
         "estimator.sonar_rejects": (0.0, est.sonar_reacquire + 1.0),
         "estimator.sonar_last": SENSOR_RANGES["sonar_m"],
         "estimator.sonar_same": (0.0, float(est.sonar_stuck_cycles)),
+        "estimator.vx": (-20.0, 20.0), "estimator.vy": (-20.0, 20.0),  # m/s
+        "estimator.flow_age": (0.0, float(est.flow_timeout_cycles)),
         "supervisor.n": (0.0, n_sup),
         "supervisor.sum_az": (-(acc + 10.0) * n_sup, (acc + 10.0) * n_sup),
         "supervisor.pressure_seen": (0.0, 1.0), "supervisor.flown": (0.0, 1.0),

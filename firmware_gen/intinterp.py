@@ -64,7 +64,8 @@ class IntInterpreter:
                                     "generator bug: range analysis is unsound here")
             v[n.id] = r
             if self.saturated is not None and n.op == "clamp":
-                raw = conv(v[n.args[0]], g.nodes[n.args[0]].fmt.frac, n.fmt.frac)
+                raw = conv(v[n.args[0]], g.nodes[n.args[0]].fmt.frac, n.fmt.frac,
+                           n.fmt.rounding)
                 if raw != r:
                     self.saturated.setdefault(n.id, set()).add("lo" if raw < r else "hi")
         for s in g.states:

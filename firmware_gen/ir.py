@@ -14,7 +14,7 @@ import json
 import math
 from dataclasses import dataclass, field
 
-GENERATOR_VERSION = "0.1.0"
+GENERATOR_VERSION = "0.2.0"
 
 WORD_BITS = 32  # every signal is stored in an int32_t
 INT32_MAX = 2**31 - 1
@@ -42,7 +42,10 @@ class QFormat:
     word: int = WORD_BITS  # storage bits
     frac: int = 0  # fraction length (may be negative: LSB > 1)
     signed: bool = True
-    rounding: str = "nearest"  # how conversions into this format round: nearest (ties up)
+    # how conversions into this format drop fraction bits: "floor" (arithmetic shift right: one
+    # instruction, often none on ARM, folded into a shifted operand) or "nearest" (ties up: adds
+    # half an LSB first; used where a value is saturated: states, outputs, explicit clamps)
+    rounding: str = "floor"
     saturate: bool = False  # whether the value is saturated to `lo..hi` (clamp nodes, stores)
 
     @property
@@ -103,6 +106,7 @@ class Node:
     def key(self) -> list:
         """Everything that defines the node, for hashing."""
         return [self.op, list(self.args), self.fmt.frac, self.fmt.word, self.fmt.saturate,
+                self.fmt.rounding,
                 None if self.value is None else float(self.value).hex(), self.name, self.cmp,
                 None if self.table is None else [[float(v).hex() for v in t] for t in self.table],
                 None if self.bounds is None else [float(v).hex() for v in self.bounds]]

@@ -25,7 +25,7 @@ from firmware_gen.ir import Graph
 REF = re.compile(r"\bn(\d+)\b")
 LEAVES = ("const", "input", "state")
 CALL_COST = 5  # instructions per call: argument moves, bl, return (ARM926, typical)
-NODE_COST = 3  # instructions per node of straight-line code (typical)
+NODE_COST = 4  # instructions per node of straight-line code (typical)
 
 
 @dataclass

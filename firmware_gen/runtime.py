@@ -118,8 +118,9 @@ class FirmwareFlightSoftware:
     @property
     def estimate(self) -> Estimate:
         v = self.value
-        return Estimate(*(v(f"est_{f}") for f in fsw_spec.ESTIMATE[:-1]),
-                        calibrated=v("est_calibrated") > 0.5)
+        flags = ("calibrated", "vel_valid")
+        return Estimate(**{f: (v(f"est_{f}") > 0.5 if f in flags else v(f"est_{f}"))
+                           for f in fsw_spec.ESTIMATE})
 
     @property
     def setpoint(self) -> Setpoint:

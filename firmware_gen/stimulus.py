@@ -18,7 +18,8 @@ from firmware_gen.ir import Graph, Node
 HOVER_SI = {"acc_x": (0.0, 0.3), "acc_y": (0.0, 0.3), "acc_z": (-9.81, 0.3),
             "gyro_x": (0.0, 0.05), "gyro_y": (0.0, 0.05), "gyro_z": (0.0, 0.05),
             "sonar_m": (1.0, 0.3), "pressure_pa": (101325.0, 10.0), "battery_v": (3.9, 0.1),
-            "battery_pct": (90.0, 3.0)}  # name -> (mean, std), SI
+            "battery_pct": (90.0, 3.0), "flow_vx_m_s": (0.0, 0.1), "flow_vy_m_s": (0.0, 0.1),
+            "flow_valid": (1.0, 0.0)}  # name -> (mean, std), SI
 HOVER_COMMANDS = {"alt_sp_m": 1.0, "armed": 1.0}  # the rest 0
 
 

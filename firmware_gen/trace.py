@@ -219,7 +219,8 @@ class Tracer:
             f0 = format_for_range(rlo, rhi, f"clamp at {_caller()}")
             fmt = format_for_range(rlo - f0.lsb, rhi + f0.lsb, f"clamp at {_caller()}")
         return self._add("clamp", (a.id,), rlo - fmt.lsb, rhi + fmt.lsb,
-                         fmt=QFormat(fmt.word, fmt.frac, fmt.signed, saturate=True),
+                         fmt=QFormat(fmt.word, fmt.frac, fmt.signed, rounding="nearest",
+                                     saturate=True),
                          bounds=(float(lo), float(hi)), name="guard" if guard else None)
 
     def interp(self, xs, ys, x) -> Signal:

@@ -21,10 +21,12 @@ from firmware_gen.stimulus import hover_states, missed_paths, random_case, satur
 # Saturation paths no valid state sequence reaches (range analysis cannot see the invariant):
 # the calibration counters stop at cal_cycles (the increment is selected off there), the sonar
 # reject counter is reset once it passes the re-acquire count, the stuck-sonar counter is capped
-# at its range's top by a minimum(), and cos_approx's argument pi - |roll| is never negative.
+# at its range's top by a minimum() (so is the optical-flow age), and cos_approx's argument
+# pi - |roll| is never negative.
+CASES = 16000  # random cases: enough to reach every reachable clamp of the 31-field state
 UNREACHABLE = {("store estimator.n", "hi"), ("store supervisor.n", "hi"),
                ("store estimator.sonar_rejects", "hi"), ("store estimator.sonar_same", "hi"),
-               ("(cos_approx)", "lo")}
+               ("store estimator.flow_age", "hi"), ("(cos_approx)", "lo")}
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +67,7 @@ def test_sil_is_bit_exact_with_the_integer_interpreter_on_cases_hitting_every_sa
     ii = IntInterpreter(graph, record_saturation=True)
     rng = random.Random(11)
     start = hover_states(graph, rng)
-    for k in range(4000):
+    for k in range(CASES):
         q, st = random_case(graph, rng, hover=k % 2 == 1, start=start if k % 3 else None)
         ii.state, sil.state = st, st
         assert sil.step(q) == ii.step(q), k

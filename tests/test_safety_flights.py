@@ -29,7 +29,8 @@ def test_nominal_hover_trips_no_rule(seed):
 
 def test_sloped_takeoff_surface_stops_the_motors_before_takeoff():
     r = fly(controller="pid", mission="hover", duration_s=5.0, seed=1,
-            model_params={"platform_tilt_rad": 0.45})
+            model_params={"platform_tilt_rad": 0.45, "platform_half_m": 0.25,
+                          "platform_height_m": 0.1})  # a ramp wide enough to sit on
     assert r.exit_status is ExitStatus.NOT_LEVEL_AT_TAKEOFF
     assert r.summary["sim_time_s"] <= TAKEOFF_T_S + 0.05
     assert r.arrays["/motors"]["cmd1"].max() == 0  # never spun
@@ -39,7 +40,8 @@ def test_slightly_sloped_surface_within_the_rule_takes_off():
     # |g (1 - cos 0.1)| = 0.05 m/s^2 < 0.7: the rule lets it fly (calibrating on a slope still
     # biases the attitude estimate, which is why the firmware has the rule)
     r = fly(controller="pid", mission="hover", duration_s=5.0, seed=1,
-            model_params={"platform_tilt_rad": 0.1})
+            model_params={"platform_tilt_rad": 0.1, "platform_half_m": 0.25,
+                          "platform_height_m": 0.1})
     assert r.exit_status is not ExitStatus.NOT_LEVEL_AT_TAKEOFF
     assert r.arrays["/truth/twist"]["alt_m"].max() > 0.8
 
@@ -69,8 +71,9 @@ def test_battery_falling_below_30_percent_in_flight_lands_rather_than_drops():
 
 
 def test_hard_impact_after_takeoff_trips_the_accelerometer_rule(tmp_path):
-    # hold 1.1 m, then demand the floor at once: the drone hits it at speed during flight
-    m = csv_mission(tmp_path, [(0, 1.1, 0, 0, 0), (2, -0.5, 0, 0, 0), (6, -0.5, 0, 0, 0)])
+    # fly forward nose down, then demand the floor at once: the drone hits it sliding, in flight
+    m = csv_mission(tmp_path, [(0, 1.1, 0, 0, 0), (1, 1.1, 0, -0.3, 0), (3, -0.5, 0, -0.3, 0),
+                               (7, -0.5, 0, -0.3, 0)])
     r = fly(controller="pid", mission=m, seed=1)
     assert r.exit_status is ExitStatus.ACCEL_LIMIT
 

@@ -2,8 +2,9 @@
 that must be caught end in the right exit status.
 
 The nominal envelope here (what CI demands 100 % of):
-  * every variation of `drone sweep` alone at each end of its full range (12 corners; the weak
-    motor at 90 % -- at 80 % this seed drifts past the position limit: a strict xfail), and
+  * every variation of `drone sweep` alone at each end of its full range (the corners, the
+    weak motor at 90 % and at 80 %: the optical-flow velocity hold keeps it near its takeoff
+    point), and
   * 12 flights with all variations drawn together at half their ranges (`amplitude=0.5`,
     campaign seed 2026, flights 0-11; the seed was fixed before the flights were first run).
 The full combined envelope (`drone sweep` at amplitude 1) is wider than what the controller
@@ -47,11 +48,6 @@ CORNERS = {
     "motor2_at_90%": {"weak_motor_index": 1, "weak_motor_factor": 0.9},
     "sonar_dropout_30%": {"sonar_dropout_prob": 0.3},
 }
-WEAK_80 = pytest.param(
-    "motor2_at_80%", marks=pytest.mark.xfail(strict=True, reason=(
-        "known: no position loop. One motor at 80 % tilts the drone ~9 deg at takeoff, which "
-        "leaves it drifting sideways (~0.5 m/s); with this flight's IMU bias it crosses the 10 m "
-        "position limit (position_limit). Other seeds complete ~3 m away.")))
 CORNERS["motor2_at_80%"] = {"weak_motor_index": 1, "weak_motor_factor": 0.8}
 TUMBLE = {ExitStatus.TILT_LIMIT, ExitStatus.UPSIDE_DOWN, ExitStatus.ACCEL_LIMIT}
 TAKEOFF_T_S = 2.0  # end of calibration: the first armed cycle
@@ -63,7 +59,7 @@ def _explain(rec: dict) -> str:
             f"draws {rec['draws']}")
 
 
-@pytest.mark.parametrize("name", [n for n in CORNERS if n != "motor2_at_80%"] + [WEAK_80])
+@pytest.mark.parametrize("name", list(CORNERS))
 def test_each_variation_at_the_end_of_its_range_alone_succeeds(name):
     rec = run_flight(SINGLE, 0, CORNERS[name])
     assert rec["success"], _explain(rec)

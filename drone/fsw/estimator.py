@@ -15,6 +15,10 @@
    repeated unchanged for `sonar_stuck_cycles` (1 s) is a stuck sensor and not used. The gains
    are the steady-state gains of the two measurement sets (pressure + sonar, pressure alone),
    computed once at construction from the noise figures: no covariance runs in the loop.
+4. Horizontal velocity in the body's x and y axes (the level heading frame at small tilt):
+   predicted with the horizontal body acceleration (gravity along the tilted axes plus the
+   accelerometer's x/y, i.e. drag), corrected with each fresh optical-flow frame (60 Hz, only
+   above ~0.2 m); `vel_valid` is False when no frame came for `flow_timeout_cycles`.
    Altitude means the CoG height above the floor, like the setpoints: it starts at
    `alt_on_ground_m` (which includes the takeoff platform's height) and the sonar offset is
    relative to the floor, so over the platform the sonar reads that much short (real physics:
@@ -60,6 +64,11 @@ class EstimatorConfig:
     # repeats for 8 cycles on average and 91 (0.45 s) at most; 200 cycles = 1 s.
     sonar_stuck_cycles: int = 200
     sonar_stuck_eps_m: float = 1e-6  # readings closer than this count as the same, m
+    # Horizontal velocity (body x/y, level heading frame): predicted from the attitude (gravity's
+    # component along the tilted body axes) plus the accelerometer's x/y (drag), corrected by
+    # each fresh optical-flow frame with this gain (per frame; 0.3 at 60 Hz ~ a 0.05 s blend).
+    flow_gain: float = 0.3
+    flow_timeout_cycles: int = 40  # without a flow frame this long the velocity is not trusted
     acc_sigma_m_s2: float = 0.5  # process noise: vertical-acceleration error std, m/s^2
     sonar_sigma_m: float = 0.01  # sonar altitude noise std used in the gains, m
     pressure_sigma_pa: float = 5.7  # pressure noise std used in the gains, Pa
@@ -84,7 +93,8 @@ def steady_state_gains(cfg: EstimatorConfig) -> tuple[np.ndarray, np.ndarray]:
 class Estimator:
     STATE_FIELDS: tuple[str, ...] = (
         "n", "sum_gx", "sum_gy", "sum_gz", "sum_ax", "sum_ay", "sum_az", "sum_p",
-        "roll", "pitch", "yaw", "alt", "vz", "sonar_rejects", "sonar_last", "sonar_same")
+        "roll", "pitch", "yaw", "alt", "vz", "sonar_rejects", "sonar_last", "sonar_same",
+        "vx", "vy", "flow_age")
 
     def __init__(self, config: EstimatorConfig = EstimatorConfig()) -> None:
         self.cfg = config
@@ -101,6 +111,7 @@ class Estimator:
     def reset(self) -> None:
         for f in self.STATE_FIELDS:
             setattr(self, f, 0.0)
+        self.flow_age = float(self.cfg.flow_timeout_cycles)  # no flow seen yet
         self.alt = self.cfg.alt_on_ground_m
         self.estimate = Estimate(alt_m=self.cfg.alt_on_ground_m)
 
@@ -169,6 +180,18 @@ class Estimator:
         v_ponly = v_pred + self.k_p[1] * e_p
         self.alt = ops.select(cal, c.alt_on_ground_m, ops.select(use, h_both, h_ponly))
         self.vz = ops.select(cal, 0.0, ops.select(use, v_both, v_ponly))
+        # --- 4. horizontal velocity: attitude-predicted, optical-flow corrected --------------
+        ax_b = ax - G * sp  # body-x acceleration: gravity along the pitched axis + drag
+        ay_b = ay + G * sr * cp
+        vx_p = self.vx + dt * (ax_b + rr * self.vy)  # + rotation of the body axes under v
+        vy_p = self.vy + dt * (ay_b - rr * self.vx)
+        fresh = r.flow_valid > 0.5
+        kf = c.flow_gain
+        self.vx = ops.select(cal, 0.0, ops.select(fresh, vx_p + kf * (r.flow_vx_m_s - vx_p), vx_p))
+        self.vy = ops.select(cal, 0.0, ops.select(fresh, vy_p + kf * (r.flow_vy_m_s - vy_p), vy_p))
+        self.flow_age = ops.select(fresh, 0.0, ops.minimum(self.flow_age + 1.0,
+                                                           float(c.flow_timeout_cycles)))
+        vel_ok = self.flow_age < c.flow_timeout_cycles - 0.5
         self.estimate = Estimate(self.roll, self.pitch, self.yaw, p, q, rr, self.alt, self.vz,
-                                 ops.logical_not(self.n < c.cal_cycles))
+                                 ops.logical_not(self.n < c.cal_cycles), self.vx, self.vy, vel_ok)
         return self.estimate

@@ -70,10 +70,14 @@ _ALL = (
     Topic("/sensors/pressure", "Pressure", _f("pressure_pa:Pa"), "static pressure"),
     Topic("/sensors/battery", "Battery", _f("battery_v:V battery_pct:%"),
           "battery terminal voltage and charge (0..100)"),
+    Topic("/sensors/flow", "OpticalFlow", _f("flow_vx_m_s:m/s flow_vy_m_s:m/s flow_valid:1"),
+          "downward camera's optical-flow ground velocity, body x/y; flow_valid 1 on a fresh "
+          "frame (60 Hz, above ~0.2 m), else 0"),
     Topic("/estimate", "Estimate", _f("roll_rad:rad pitch_rad:rad yaw_rad:rad p_rad_s:rad/s "
-                                      "q_rad_s:rad/s r_rad_s:rad/s alt_m:m vz_up_m_s:m/s"),
+                                      "q_rad_s:rad/s r_rad_s:rad/s alt_m:m vz_up_m_s:m/s "
+                                      "vx_m_s:m/s vy_m_s:m/s"),
           "estimator output: ZYX Euler angles and rates of the FRD body, altitude and vertical "
-          "speed up positive"),
+          "speed up positive, horizontal velocity along body x/y"),
     Topic("/setpoint", "Setpoint", _f("alt_m:m roll_rad:rad pitch_rad:rad yaw_rad:rad armed:1"),
           "mission setpoint; armed is 0 or 1"),
     Topic("/control", "Control", _f("thrust_n:N tau_x_nm:N*m tau_y_nm:N*m tau_z_nm:N*m"),

@@ -73,8 +73,9 @@ MODEL_PARAMS = ParamSet("model", [
     # --- scene --------------------------------------------------------------------------------
     Param("platform_half_m", "m", 0.1, 0.05, 1.0, "assumed", "scene",
           "half side of the square takeoff platform"),
-    Param("platform_height_m", "m", 0.02, 0.005, 0.5, "assumed", "scene",
-          "height of the takeoff platform's top above the floor"),
+    Param("platform_height_m", "m", 0.005, 0.002, 0.5, "assumed", "scene: a takeoff pad",
+          "height of the takeoff platform's top above the floor (the sonar sees it: a thin pad "
+          "keeps the altitude reference within 5 mm on and off it)"),
     Param("platform_tilt_rad", "rad", 0.0, 0.0, 0.6, "assumed", "scene",
           "tilt of the takeoff platform about x (a sloped takeoff surface, for the level rule)"),
 ])

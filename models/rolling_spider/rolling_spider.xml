@@ -29,7 +29,7 @@
   </asset>
 
   <worldbody>
-    <body name="rolling_spider" pos="0 0 0.0365">
+    <body name="rolling_spider" pos="0 0 0.0215">
       <inertial pos="0 0 -0.000603351" quat="0 0.707107 0 0.707107" mass="0.066" diaginertia="0.000119772 7.20679e-05 5.4341e-05"/>
       <joint name="root" type="free"/>
       <geom name="frame" class="visual" quat="1 0 0 0" type="mesh" material="shell" mesh="frame"/>

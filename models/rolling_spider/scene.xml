@@ -12,6 +12,6 @@
   <worldbody>
     <light name="sun" pos="0 0 3" dir="0 0 -1" type="directional"/>
     <geom name="floor" type="plane" size="15 15 0.05" material="grid"/>
-    <geom name="platform" type="box" pos="0 0 0.01" size="0.1 0.1 0.01" rgba="0.6 0.55 0.45 1"/>
+    <geom name="platform" type="box" pos="0 0 0.0025" size="0.1 0.1 0.0025" rgba="0.6 0.55 0.45 1"/>
   </worldbody>
 </mujoco>

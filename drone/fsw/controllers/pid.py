@@ -64,6 +64,12 @@ class PidConfig:
     integrate_att_above_m: float = -1.0  # attitude integrators: the same, m (-1: whenever armed,
     #   so a motor mismatch is trimmed from lift-off; the clamp bounds what the ground adds)
     weight_n: float = 0.068 * 9.80665  # gravity feed-forward, N
+    # Velocity hold (outer loop on the optical-flow velocity estimate): tilt against horizontal
+    # velocity, added to the mission's roll/pitch setpoints (which act as feed-forward). The
+    # loop v' = g * angle under angle = -kv * v has its pole at g * kv = 1.5 rad/s, a decade
+    # below the attitude loop; off (0) when the estimate is not anchored by recent flow.
+    kv_rad_s_m: float = 0.15  # rad of tilt per m/s of velocity
+    vel_tilt_limit_rad: float = 0.15  # |tilt| the velocity loop may add, rad
 
     @classmethod
     def design(cls, v: Vehicle = Vehicle(), w_att: float = 15.0, zeta_att: float = 0.8,
@@ -98,7 +104,7 @@ class PidController(Controller):
     NAME = "pid"
     STATE_FIELDS = ("i_roll", "i_pitch", "i_alt")
     INTERNAL_FIELDS = ("p_roll", "i_roll", "d_roll", "p_pitch", "i_pitch", "d_pitch",
-                       "p_yaw", "d_yaw", "p_alt", "i_alt", "d_alt", "ff_alt")
+                       "p_yaw", "d_yaw", "p_alt", "i_alt", "d_alt", "ff_alt", "v_roll", "v_pitch")
 
     def __init__(self, config: PidConfig | None = None, vehicle: Vehicle = Vehicle()) -> None:
         self.cfg = config if config is not None else PidConfig.design(vehicle)
@@ -110,8 +116,13 @@ class PidController(Controller):
         active = ops.logical_and(sp.armed, est.alt_m > c.integrate_above_m)
         active_att = ops.logical_and(sp.armed, est.alt_m > c.integrate_att_above_m)
         lim = c.torque_limit_nm
+        # velocity hold: moving right (vy > 0) -> roll left; moving forward -> pitch up
+        hold = ops.logical_and(active, est.vel_valid)
+        vlim = c.vel_tilt_limit_rad
+        self.v_roll = ops.select(hold, ops.clamp(-c.kv_rad_s_m * est.vy_m_s, -vlim, vlim), 0.0)
+        self.v_pitch = ops.select(hold, ops.clamp(c.kv_rad_s_m * est.vx_m_s, -vlim, vlim), 0.0)
         # roll
-        e = ops.wrap_pi(sp.roll_rad - est.roll_rad)
+        e = ops.wrap_pi(sp.roll_rad + self.v_roll - est.roll_rad)
         self.p_roll = c.kp_roll_nm_rad * e
         self.d_roll = -c.kd_roll_nm_s_rad * est.p_rad_s
         u = self.p_roll + self.i_roll + self.d_roll
@@ -120,7 +131,7 @@ class PidController(Controller):
             c.i_band_att_rad, u, -lim, lim), 0.0)
         tau_x = ops.clamp(self.p_roll + self.i_roll + self.d_roll, -lim, lim)
         # pitch
-        e = sp.pitch_rad - est.pitch_rad
+        e = sp.pitch_rad + self.v_pitch - est.pitch_rad
         self.p_pitch = c.kp_pitch_nm_rad * e
         self.d_pitch = -c.kd_pitch_nm_s_rad * est.q_rad_s
         u = self.p_pitch + self.i_pitch + self.d_pitch
