@@ -38,7 +38,10 @@ def _available() -> dict[str, str]:
 def build_parser() -> argparse.ArgumentParser:
     from drone import __version__
 
-    parser = argparse.ArgumentParser(prog="drone", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="drone", description="Open simulator, flight software and firmware generator for "
+        "the Parrot Rolling Spider minidrone.", epilog="`drone COMMAND --help` for each command; "
+        "`make fly` flies the default mission.")
     parser.add_argument("--version", action="version", version=f"drone {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name, modname in _available().items():

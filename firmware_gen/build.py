@@ -136,13 +136,21 @@ def build_arm(name: str, src: Path, out_dir: Path) -> ArmBuild:
     elf = out_dir / f"{name}_arm926.elf"
     run(zig() + ["ld.lld", "-T", str(script), "--gc-sections", f"--undefined={name}_step",
                  f"--undefined={name}_initialize", "-o", str(elf), str(obj)], "ARM926 link")
+    return load_arm(name, out_dir)
+
+
+def load_arm(name: str, out_dir: Path) -> ArmBuild:
+    """The facts of an ARM926 build in out_dir (just built, or from the build cache); raises
+    if the object references any undefined symbol."""
+    obj, elf = out_dir / f"{name}_arm926.o", out_dir / f"{name}_arm926.elf"
     text, rodata, undefined = elf_summary(obj)
     bad = [s for s in undefined if s.startswith(FORBIDDEN_PREFIXES)]
     if undefined:
         raise FirmwareError(str(obj), f"references undefined symbols {undefined}"
                             + (f" (forbidden: {bad})" if bad else ""),
                             "the step must need no runtime helper: no float, division or libc")
-    return ArmBuild(obj, elf, text, rodata, stack_usage(su), tuple(undefined))
+    return ArmBuild(obj, elf, text, rodata, stack_usage(out_dir / f"{name}_arm926.su"),
+                    tuple(undefined))
 
 
 def elf_summary(obj: Path) -> tuple[int, int, list[str]]:

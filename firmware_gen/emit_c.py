@@ -399,19 +399,22 @@ class CEmitter:
             out.append("    (void)step;")
         return out + [f"    return (int32_t)({T}_Y0[k] + {e});", "}", ""]
 
-    def write(self, out_dir: Path) -> dict[str, Path]:
-        """Write the five files; returns {kind: path}."""
+    def files(self) -> dict[str, tuple[str, str]]:
+        """The five files: {kind: (file name, text)}."""
         from firmware_gen.emit_hook import hook_header, hook_source
 
+        return {"params": (f"{self.N}_params.h", self.params_h()),
+                "header": (f"{self.N}.h", self.header()),
+                "source": (f"{self.N}.c", self.source()),
+                "hook_header": (f"{self.N}_hook.h", hook_header(self)),
+                "hook": (f"{self.N}_hook.c", hook_source(self))}
+
+    def write(self, out_dir: Path) -> dict[str, Path]:
+        """Write the five files; returns {kind: path}."""
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
-        files = {"params": (f"{self.N}_params.h", self.params_h()),
-                 "header": (f"{self.N}.h", self.header()),
-                 "source": (f"{self.N}.c", self.source()),
-                 "hook_header": (f"{self.N}_hook.h", hook_header(self)),
-                 "hook": (f"{self.N}_hook.c", hook_source(self))}
         paths = {}
-        for kind, (fname, text) in files.items():
+        for kind, (fname, text) in self.files().items():
             p = out_dir / fname
             p.write_text(text)
             paths[kind] = p

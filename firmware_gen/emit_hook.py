@@ -4,6 +4,8 @@
 sensor readings in (order: N_IN_* in N.h), four int16 motor commands out. Each reading is
 converted once, exactly like `IntInterpreter.quantize_inputs`: floor(x * 2^frac + 0.5) in
 double, saturated to the declared range, non-finite readings read as 0.
+`N_step_si(in_si, out, state)` is the same conversion from doubles (Python's floats: the SIL
+flight loop's fast path) with every output, so the host does no per-input work in Python.
 """
 
 from __future__ import annotations
@@ -23,10 +25,10 @@ def hook_source(em: CEmitter) -> str:
     out = [em.banner(), f'#include "{N}_hook.h"', "",
            "/* SI float -> fixed: floor(x * 2^frac + 0.5) in double, saturated to the "
            "declared range;\n   non-finite readings read as 0. */",
-           "static int32_t fx_from_si(float x, double scale, int32_t lo, int32_t hi)", "{",
+           "static int32_t fx_from_si(double x, double scale, int32_t lo, int32_t hi)", "{",
            "    double v;", "    int32_t t;",
-           "    if (!(x - x == 0.0f)) x = 0.0f;",
-           "    v = (double)x * scale + 0.5;",
+           "    if (!(x - x == 0.0)) x = 0.0;",
+           "    v = x * scale + 0.5;",
            "    if (v < (double)lo) return lo;",
            "    if (v >= (double)hi + 1.0) return hi;",
            "    t = (int32_t)v;", "    if ((double)t > v) t -= 1;",
@@ -35,17 +37,26 @@ def hook_source(em: CEmitter) -> str:
            f"{U}_IN_*),\n   commands out. */",
            f"void {N}_hook(const float in_si[{U}_N_INPUTS], int16_t cmd[{U}_N_MOTORS], "
            f"{N}_state *s)", "{", f"    {N}_inputs in;", f"    {N}_outputs out;"]
-    for k, (nm, i) in enumerate(g.inputs):
-        n = g.nodes[i]
-        f = n.fmt.frac
-        lo, hi = fixed.input_bounds(n)
-        out.append(f"    in.{c_ident(nm)} = fx_from_si(in_si[{k}], {float(2.0**f)!r}, "
-                   f"INT32_C({lo}), INT32_C({hi}));")
+    out += _convert_inputs(g)
     out.append(f"    {N}_step(&in, &out, s);")
     for k, nm in enumerate(motor_outputs(g)):
         out.append(f"    cmd[{k}] = out.{c_ident(nm)};")
-    out += ["}", ""]
+    out += ["}", "", f"/* The host's (SIL's) entry: double SI readings in ({U}_IN_* order), every "
+            "output out. */",
+            f"void {N}_step_si(const double in_si[{U}_N_INPUTS], {N}_outputs *out, {N}_state *s)",
+            "{", f"    {N}_inputs in;", *_convert_inputs(g), f"    {N}_step(&in, out, s);",
+            "}", ""]
     return "\n".join(out)
+
+
+def _convert_inputs(g) -> list[str]:
+    out = []
+    for k, (nm, i) in enumerate(g.inputs):
+        n = g.nodes[i]
+        lo, hi = fixed.input_bounds(n)
+        out.append(f"    in.{c_ident(nm)} = fx_from_si(in_si[{k}], {float(2.0**n.fmt.frac)!r}, "
+                   f"INT32_C({lo}), INT32_C({hi}));")
+    return out
 
 
 def hook_header(em: CEmitter) -> str:
@@ -54,4 +65,6 @@ def hook_header(em: CEmitter) -> str:
     return "\n".join([em.banner(), f"#ifndef {U}_HOOK_H", f"#define {U}_HOOK_H",
                       f'#include "{N}.h"', "",
                       f"void {N}_hook(const float in_si[{U}_N_INPUTS], "
-                      f"int16_t cmd[{U}_N_MOTORS], {N}_state *s);", "", "#endif", ""])
+                      f"int16_t cmd[{U}_N_MOTORS], {N}_state *s);",
+                      f"void {N}_step_si(const double in_si[{U}_N_INPUTS], {N}_outputs *out, "
+                      f"{N}_state *s);", "", "#endif", ""])

@@ -3,11 +3,15 @@
 `SilLibrary(graph, path)` mirrors the emitted structs (field order = graph order) and exposes
 `initialize()`, `step(inputs_q) -> outputs` on integers, `state` as a dict and `hook(in_si)` for
 the float adapter, so every step can be compared field by field with `IntInterpreter`.
+`step_si(values)` is the flight loop's fast path: SI floats in graph input order are packed
+into one C double array, quantized in C (`N_step_si`, the adapter's rule) and the integer
+outputs come back as one tuple in graph output order — no dicts, no per-field ctypes access.
 """
 
 from __future__ import annotations
 
 import ctypes
+import struct
 from pathlib import Path
 
 from drone.errors import FirmwareError
@@ -48,6 +52,23 @@ class SilLibrary:
             self._hook.argtypes = [ctypes.POINTER(ctypes.c_float * nin),
                                    ctypes.POINTER(ctypes.c_int16 * nout), ctypes.POINTER(self.State)]
         self._in, self._out, self._st = self.Inputs(), self.Outputs(), self.State()
+        self._step_si = getattr(self.lib, f"{n}_step_si", None)
+        if self._step_si is not None:  # raw addresses: the cheapest ctypes call
+            self._step_si.argtypes = [ctypes.c_void_p] * 3
+            self._step_si.restype = None
+            nin = len(graph.inputs)
+            self._si = (ctypes.c_double * nin)()
+            self._si_pack = struct.Struct(f"@{nin}d").pack_into
+            self._out_unpack = struct.Struct("@" + "".join(
+                "h" if graph.nodes[i].fmt.word == 16 else "i" for _, i in graph.outputs)
+            ).unpack_from
+            if struct.calcsize("@" + "".join("h" if graph.nodes[i].fmt.word == 16 else "i"
+                                             for _, i in graph.outputs)) != ctypes.sizeof(
+                                                 self.Outputs):
+                raise FirmwareError(str(path), "output struct layout differs from ctypes'",
+                                    "generator bug: report the IR hash")
+            self._args = (ctypes.addressof(self._si), ctypes.addressof(self._out),
+                          ctypes.addressof(self._st))
         self._in_names = [(c_ident(nm), nm) for nm, _ in graph.inputs]
         self._out_names = [(c_ident(nm), nm) for nm, _ in graph.outputs]
         self._st_names = [(c_ident(s.name), s.name) for s in graph.states]
@@ -61,6 +82,13 @@ class SilLibrary:
             setattr(self._in, cn, inputs_q[nm])
         self._step(ctypes.byref(self._in), ctypes.byref(self._out), ctypes.byref(self._st))
         return {nm: getattr(self._out, cn) for cn, nm in self._out_names}
+
+    def step_si(self, values) -> tuple[int, ...]:
+        """One step on SI floats (graph input order), quantized in C; integer outputs in graph
+        output order."""
+        self._si_pack(self._si, 0, *values)
+        self._step_si(*self._args)
+        return self._out_unpack(self._out)
 
     @property
     def state(self) -> dict[str, int]:

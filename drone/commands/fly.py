@@ -16,7 +16,8 @@ def add_arguments(p) -> None:
     p.add_argument("--controller", default="pid", help="open_loop | p | pid (default pid)")
     p.add_argument("--mission", default="hover", help="hover | step | FILE.csv (default hover)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="flight duration in s (default: the mission's)")
+                   help="hover time in s (hover: default 30; step: an extra final hover; CSV: "
+                   "the flown time); calibration, takeoff and landing come on top")
     p.add_argument("--power-gain", type=float, default=1.0, metavar="G",
                    help="scale of all motor commands, in (0, 1] (default 1)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
