@@ -13,7 +13,7 @@ graph's logged outputs, dequantized.
 
 from __future__ import annotations
 
-import tempfile
+from operator import attrgetter
 from pathlib import Path
 
 from drone.errors import FirmwareError
@@ -57,10 +57,13 @@ class FirmwareFlightSoftware:
         if impl == "fixed":
             self.engine = IntInterpreter(self.graph)
         else:
-            if build_dir is None:
-                self._tmp = tempfile.TemporaryDirectory(prefix="drone-fw-")
-                build_dir = self._tmp.name
-            built = build_all(self.graph, Path(build_dir) / self.graph.hash(), arm=impl == "pil")
+            if build_dir is None:  # the build cache: compiled once per emitted C and toolchain
+                from firmware_gen.cache import cached_build
+
+                built = cached_build(self.graph, arm=impl == "pil")
+            else:
+                built = build_all(self.graph, Path(build_dir) / self.graph.hash(),
+                                  arm=impl == "pil")
             from firmware_gen.sil import SilLibrary
 
             sil = SilLibrary(self.graph, built["library"])
@@ -72,7 +75,24 @@ class FirmwareFlightSoftware:
                 self.engine = PilTarget(self.graph, built["arm"].elf)
                 self.reference = sil if verify else None
         self._quant = IntInterpreter(self.graph)  # input quantization (the adapter's rule)
-        self._lsb = {nm: self.graph.nodes[i].fmt.lsb for nm, i in self.graph.outputs}
+        g = self.graph
+        self._lsb = {nm: g.nodes[i].fmt.lsb for nm, i in g.outputs}
+        # the fast path (sil, not verified): SI floats straight into C, one tuple back
+        self._fast = impl == "sil" and not verify and getattr(self.engine, "_step_si", None)
+        names = [nm for nm, _ in g.inputs]
+        sensors = [f for f in fsw_spec.SENSOR_RANGES if f in names]
+        self._sensors = attrgetter(*sensors)
+        self._order = [names.index(f) for f in sensors + [f for f in names if f not in sensors]]
+        self._identity = self._order == list(range(len(names)))
+        self._scale = [g.nodes[i].fmt.lsb for _, i in g.outputs]
+        pos = {nm: k for k, (nm, _) in enumerate(g.outputs)}
+        self._pos = pos
+        self._est_idx = [pos[f"est_{f}"] for f in fsw_spec.ESTIMATE]
+        self._est_flag = [f in ("calibrated", "vel_valid") for f in fsw_spec.ESTIMATE]
+        self._sp_idx = [pos[f"sp_{f}"] for f in ("alt_m", "roll_rad", "pitch_rad", "yaw_rad")]
+        self._u_idx = [pos[f"u_{f}"] for f in fsw_spec.CONTROL]
+        self._int_idx = [pos[f"int_{f}"] for f in self.internal_fields]
+        self._motor_idx = [pos[m] for m in fsw_spec.MOTORS]
         self.reset()
 
     def reset(self) -> None:
@@ -81,17 +101,39 @@ class FirmwareFlightSoftware:
             self.reference.initialize()
         self.cycle = 0
         self.events: list[tuple[float, str]] = []
-        self.outputs: dict[str, int] = {}
+        self._raw: tuple[int, ...] = (0,) * len(self.graph.outputs)
+        self._si = [0.0] * len(self.graph.outputs)
         self.last_instructions = 0
-        self._prev = {"cal": False, "flown": False, "land": False, "code": 0}
+        self.phase = "idle"
+        self._prev = (False, False, False, 0)
+
+    @property
+    def outputs(self) -> dict[str, int]:
+        """The last step's integer outputs by name."""
+        return dict(zip(self._pos, self._raw))
 
     def step(self, readings: SensorReadings, setpoint: Setpoint, x_m: float, y_m: float
              ) -> MotorCommands:
-        si = {f: getattr(readings, f) for f in fsw_spec.SENSOR_RANGES}
-        si.update(alt_sp_m=setpoint.alt_m, roll_sp_rad=setpoint.roll_rad,
-                  pitch_sp_rad=setpoint.pitch_rad, yaw_sp_rad=setpoint.yaw_rad,
-                  armed=1.0 if setpoint.armed else 0.0,
-                  takeoff=1.0 if setpoint.phase in NEAR_GROUND_PHASES else 0.0, x_m=x_m, y_m=y_m)
+        cmd = (setpoint.alt_m, setpoint.roll_rad, setpoint.pitch_rad, setpoint.yaw_rad,
+               1.0 if setpoint.armed else 0.0,
+               1.0 if setpoint.phase in NEAR_GROUND_PHASES else 0.0, x_m, y_m)
+        vals = self._sensors(readings) + cmd
+        if not self._identity:
+            vals = [vals[k] for k in self._order]
+        if self._fast:
+            raw = self.engine.step_si(vals)
+        else:
+            raw = self._step_checked(dict(zip((nm for nm, _ in self.graph.inputs), vals)))
+        self._raw = raw
+        self._si = si = [r * s for r, s in zip(raw, self._scale)]
+        self.phase = setpoint.phase
+        self._note_events(self.cycle * self.cfg.vehicle.dt_s, readings, si)
+        self.cycle += 1
+        m = self._motor_idx
+        return MotorCommands(raw[m[0]], raw[m[1]], raw[m[2]], raw[m[3]])
+
+    def _step_checked(self, si: dict[str, float]) -> tuple[int, ...]:
+        """Quantize in Python, step the engine and (verify) its reference; compare them."""
         q = self._quant.quantize_inputs(si)
         out = self.engine.step(q)
         if self.reference is not None:
@@ -105,54 +147,55 @@ class FirmwareFlightSoftware:
                                     f"{self.graph.hash()}")
         if self.impl == "pil":
             self.last_instructions = self.engine.instructions
-        self.outputs = out
-        self.phase = setpoint.phase
-        self._note_events(self.cycle * self.cfg.vehicle.dt_s, readings)
-        self.cycle += 1
-        return MotorCommands(*(int(out[m]) for m in fsw_spec.MOTORS))
+        return tuple(out[nm] for nm in self._pos)
 
     def value(self, name: str) -> float:
         """A logged output in SI units."""
-        return self.outputs.get(name, 0) * self._lsb[name]
+        return self._si[self._pos[name]]
 
     @property
     def estimate(self) -> Estimate:
-        v = self.value
-        flags = ("calibrated", "vel_valid")
-        return Estimate(**{f: (v(f"est_{f}") > 0.5 if f in flags else v(f"est_{f}"))
-                           for f in fsw_spec.ESTIMATE})
+        si = self._si
+        return Estimate(*[si[k] > 0.5 if flag else si[k]
+                          for k, flag in zip(self._est_idx, self._est_flag)])
 
     @property
     def setpoint(self) -> Setpoint:
-        v = self.value
-        return Setpoint(v("sp_alt_m"), v("sp_roll_rad"), v("sp_pitch_rad"), v("sp_yaw_rad"),
-                        armed=v("sp_armed") > 0.5, phase=getattr(self, "phase", "idle"))
+        si, k = self._si, self._sp_idx
+        return Setpoint(si[k[0]], si[k[1]], si[k[2]], si[k[3]], armed=self.armed,
+                        phase=self.phase)
 
     @property
     def control(self) -> ControlOutput:
-        return ControlOutput(*(self.value(f"u_{f}") for f in fsw_spec.CONTROL))
+        si, k = self._si, self._u_idx
+        return ControlOutput(si[k[0]], si[k[1]], si[k[2]], si[k[3]])
 
     @property
     def armed(self) -> bool:
-        return self.value("sp_armed") > 0.5
+        return self._si[self._pos["sp_armed"]] > 0.5
 
     @property
     def status(self) -> ExitStatus | None:
-        return TRIP_STATUSES[int(round(self.value("sup_code")))]
+        return TRIP_STATUSES[int(round(self._si[self._pos["sup_code"]]))]
 
     def internals(self) -> tuple[float, ...]:
-        return tuple(self.value(f"int_{f}") for f in self.internal_fields)
+        si = self._si
+        return tuple([si[k] for k in self._int_idx])
 
-    def _note_events(self, t: float, r: SensorReadings) -> None:
-        p = self._prev
-        cal, flown = self.estimate.calibrated, self.armed or p["flown"]
-        land, code = self.value("sup_land") > 0.5, int(round(self.value("sup_code")))
-        if cal and not p["cal"]:
+    def _note_events(self, t: float, r: SensorReadings, si: list[float]) -> None:
+        pos = self._pos
+        cal = si[pos["est_calibrated"]] > 0.5
+        flown = si[pos["sp_armed"]] > 0.5 or self._prev[1]
+        land, code = si[pos["sup_land"]] > 0.5, int(round(si[pos["sup_code"]]))
+        if (cal, flown, land, code) == self._prev:
+            return
+        p_cal, p_flown, p_land, p_code = self._prev
+        if cal and not p_cal:
             self.events.append((t, "calibration done"))
-        if flown and not p["flown"]:
+        if flown and not p_flown:
             self.events.append((t, f"takeoff: battery {r.battery_pct:.0f} %"))
-        if land and not p["land"]:
+        if land and not p_land:
             self.events.append((t, f"battery {r.battery_pct:.0f} % in flight: landing"))
-        if code and not p["code"]:
+        if code and not p_code:
             self.events.append((t, f"motors cut: {TRIP_STATUSES[code].reason}"))
-        self._prev = {"cal": cal, "flown": flown, "land": land, "code": code}
+        self._prev = (cal, flown, land, code)

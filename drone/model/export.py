@@ -50,6 +50,7 @@ BEGIN, END = "<!-- generated:begin (drone model export) -->", "<!-- generated:en
 def readme_block(model: DroneModel) -> str:
     """The README's generated part: mass properties and the parameter table."""
     from drone.model.parameters import MODEL_PARAMS
+    from drone.sensors import SENSOR_PARAMS
 
     info = model.info()
     diag = [info["inertia_kgm2"][i][i] for i in range(3)]
@@ -71,7 +72,9 @@ def readme_block(model: DroneModel) -> str:
                       "### Parameters", "",
                       "Kinds: measured (on a real drone), published (RS data = "
                       "`../shared/data/rolling_spider/README.md`), derived, assumed.", "",
-                      MODEL_PARAMS.markdown_table(), END])
+                      MODEL_PARAMS.markdown_table(), "",
+                      "### Sensor parameters (`drone/sensors.py`)", "",
+                      SENSOR_PARAMS.markdown_table(), END])
 
 
 def update_readme(model: DroneModel, folder: str | Path | None = None) -> Path | None:
