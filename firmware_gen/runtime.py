@@ -13,6 +13,7 @@ graph's logged outputs, dequantized.
 
 from __future__ import annotations
 
+import dataclasses
 from operator import attrgetter
 from pathlib import Path
 
@@ -89,6 +90,8 @@ class FirmwareFlightSoftware:
         self._pos = pos
         self._est_idx = [pos[f"est_{f}"] for f in fsw_spec.ESTIMATE]
         self._est_flag = [f in ("calibrated", "vel_valid") for f in fsw_spec.ESTIMATE]
+        fields = tuple(f.name for f in dataclasses.fields(Estimate))
+        self._est_positional = fields[:len(fsw_spec.ESTIMATE)] == tuple(fsw_spec.ESTIMATE)
         self._sp_idx = [pos[f"sp_{f}"] for f in ("alt_m", "roll_rad", "pitch_rad", "yaw_rad")]
         self._u_idx = [pos[f"u_{f}"] for f in fsw_spec.CONTROL]
         self._int_idx = [pos[f"int_{f}"] for f in self.internal_fields]
@@ -156,8 +159,10 @@ class FirmwareFlightSoftware:
     @property
     def estimate(self) -> Estimate:
         si = self._si
-        return Estimate(*[si[k] > 0.5 if flag else si[k]
-                          for k, flag in zip(self._est_idx, self._est_flag)])
+        vals = [si[k] > 0.5 if flag else si[k] for k, flag in zip(self._est_idx, self._est_flag)]
+        if self._est_positional:
+            return Estimate(*vals)
+        return Estimate(**dict(zip(fsw_spec.ESTIMATE, vals)))
 
     @property
     def setpoint(self) -> Setpoint:

@@ -15,14 +15,14 @@
    repeated unchanged for `sonar_stuck_cycles` (1 s) is a stuck sensor and not used. The gains
    are the steady-state gains of the two measurement sets (pressure + sonar, pressure alone),
    computed once at construction from the noise figures: no covariance runs in the loop.
+   Altitude means the CoG height above the floor, like the setpoints: it starts at
+   `alt_on_ground_m` (which includes the takeoff pad's height) and the sonar offset is
+   relative to the floor, so over the pad the sonar reads that much (5 mm) short (real physics:
+   the sonar sees whatever is below it).
 4. Horizontal velocity in the body's x and y axes (the level heading frame at small tilt):
    predicted with the horizontal body acceleration (gravity along the tilted axes plus the
    accelerometer's x/y, i.e. drag), corrected with each fresh optical-flow frame (60 Hz, only
    above ~0.2 m); `vel_valid` is False when no frame came for `flow_timeout_cycles`.
-   Altitude means the CoG height above the floor, like the setpoints: it starts at
-   `alt_on_ground_m` (which includes the takeoff platform's height) and the sonar offset is
-   relative to the floor, so over the platform the sonar reads that much short (real physics:
-   the sonar sees whatever is below it; the drone drifts off the 0.2 m platform within seconds).
 """
 
 from __future__ import annotations
