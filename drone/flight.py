@@ -47,6 +47,7 @@ class FlightConfig:
     controller_impl: str = "float"  # float | fixed | sil | pil
     model_dir: str = str(MODEL_DIR)
     model_params: dict = field(default_factory=dict)  # overrides of the model's parameters
+    gains: dict = field(default_factory=dict)  # overrides of the controller's config fields (SI)
     plant_options: dict = field(default_factory=dict)  # extra keyword arguments for Plant
     sensor_options: dict = field(default_factory=dict)  # extra keyword arguments for Sensors
     wind_sigma_m_s: float = 0.0  # Dryden gust intensity (horizontal std, drone.wind), m/s; 0: still air

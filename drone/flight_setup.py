@@ -67,6 +67,8 @@ def build_flight(cfg) -> FlightRig:
     fsw_cfg = FswConfig.from_model(model, rest_truth=rest, surface_height_m=surface,
                                    controller=cfg.controller, power_gain=cfg.power_gain,
                                    dt_s=cfg.control_dt_s)
+    if cfg.gains:
+        fsw_cfg = with_gains(fsw_cfg, cfg.gains)
     fsw = _make_fsw(cfg, fsw_cfg)
     sensors = Sensors(sensor_rng, noise=cfg.sensor_noise, **cfg.sensor_options)
     metadata = {
@@ -103,6 +105,26 @@ def build_flight(cfg) -> FlightRig:
         write = recorder.write
         rig.after_step = lambda t_s: write("/firmware/pil", t_s, (fsw.last_instructions,))
     return rig
+
+
+def with_gains(fsw_cfg: FswConfig, gains: dict) -> FswConfig:
+    """`fsw_cfg` with fields of its controller's config replaced (e.g. {"kp_alt_n_m": 1.5});
+    an unknown name or a non-number is a ConfigError listing the controller's fields."""
+    from drone.errors import ConfigError
+
+    base = FlightSoftware(fsw_cfg).controller.cfg  # the controller's default (designed) config
+    fields = {f.name: f for f in dataclasses.fields(base)}
+    values = {}
+    for name, value in gains.items():
+        if name not in fields:
+            raise ConfigError(f"--gain {name}", f"{fsw_cfg.controller} has no such gain",
+                              f"choose from {', '.join(fields)}")
+        try:
+            values[name] = float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"--gain {name}", f"{value!r} is not a number",
+                              "give SI units, e.g. --gain kp_alt_n_m=1.2") from None
+    return dataclasses.replace(fsw_cfg, controller_config=dataclasses.replace(base, **values))
 
 
 def _make_fsw(cfg, fsw_cfg: FswConfig):

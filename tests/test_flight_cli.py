@@ -119,3 +119,26 @@ def test_fly_pil_hovers_with_the_firmware_on_the_emulated_arm926_and_logs_instru
     n = len(read(log)["/motors"]["t_s"])
     assert len(pil["t_s"]) == n
     assert 0 < pil["instr_count"].min() and pil["instr_count"].max() <= 3000
+
+
+def test_gain_override_reaches_the_controller_and_the_log_metadata(tmp_path):
+    from drone.flight import fly
+    from drone.log import read_log
+
+    log = tmp_path / "soft.mcap"
+    soft = fly(duration_s=4.0, seed=3, gains={"kp_alt_n_m": 0.4, "kd_alt_n_s_m": 0.2},
+               log_path=str(log))
+    base = fly(duration_s=4.0, seed=3)
+    md = read_log(log).metadata
+    assert md["controller_gains"]["kp_alt_n_m"] == 0.4 and md["flight_config"]["gains"]
+    # a softer altitude loop climbs later: the altitude traces differ after takeoff
+    a, b = soft.arrays["/truth/twist"]["alt_m"], base.arrays["/truth/twist"]["alt_m"]
+    assert abs(a[800] - b[800]) > 0.01
+
+
+@pytest.mark.parametrize("arg, says", [("kp_alt=3", "has no such gain"),
+                                       ("kp_alt_n_m=soft", "not a number"),
+                                       ("kp_alt_n_m", "NAME=VALUE")])
+def test_bad_gain_is_a_one_line_error_naming_it(arg, says):
+    r = drone("fly", "--no-log", "--gain", arg)
+    assert r.returncode == 2 and says in r.stderr and len(r.stderr.strip().splitlines()) == 1

@@ -21,6 +21,9 @@ def add_arguments(p) -> None:
     p.add_argument("--power-gain", type=float, default=1.0, metavar="G",
                    help="scale of all motor commands, in (0, 1] (default 1)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
+                   help="override one of the controller's gains (SI units, repeatable), e.g. "
+                   "--gain kp_alt_n_m=1.5; a wrong name lists the valid ones")
     p.add_argument("--controller-impl", default="float",
                    help="float | fixed | sil | pil (default float)")
     p.add_argument("--no-noise", action="store_true", help="ideal sensors (no noise or bias)")
@@ -49,11 +52,18 @@ def run(args) -> int:
 
     if not (0.0 <= args.battery <= 100.0) or math.isnan(args.battery):
         raise ConfigError("--battery", f"{args.battery} % is outside [0, 100]", "give a percentage")
+    gains = {}
+    for item in args.gain:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise ConfigError("--gain", f"{item!r} is not NAME=VALUE", "e.g. --gain kp_alt_n_m=1.5")
+        gains[name.strip()] = value.strip()
     log_path = None if args.no_log else (args.log or _default_log(args.controller, args.mission))
     cfg = FlightConfig(controller=args.controller, mission=args.mission,
                        duration_s=args.duration, power_gain=args.power_gain, seed=args.seed,
                        log_path=log_path, sensor_noise=not args.no_noise,
-                       battery_soc=args.battery / 100.0, controller_impl=args.controller_impl)
+                       battery_soc=args.battery / 100.0, controller_impl=args.controller_impl,
+                       gains=gains)
     if args.heartbeat:
         progress = _heartbeat
     else:
