@@ -32,7 +32,9 @@ def measure(graph: Graph, arm: ArmBuild, steps: int = 1000, seed: int = 0) -> di
         "instructions_per_step": pil.max_instructions,
         "text_bytes": arm.text_bytes,
         "state_bytes": 4 * max(len(graph.states), 1),
-        "stack_bytes": max(arm.stack_bytes.get(f"{graph.name}_step", 0), pil.stack_bytes),
+        # the larger of -fstack-usage (step + deepest helper chain) and the emulator's mark
+        "stack_bytes": max(arm.step_stack_bytes, arm.stack_bytes.get(f"{graph.name}_step", 0),
+                           pil.stack_bytes),
     }
     return {"measured": measured, "budget": dict(BUDGETS), "steps": steps,
             "rodata_bytes": arm.rodata_bytes,

@@ -9,6 +9,7 @@ symbol at all (so no `__aeabi_` float/divide/64-bit-divide helper, no allocator,
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -119,6 +120,7 @@ class ArmBuild:
     rodata_bytes: int  # constant tables
     stack_bytes: dict[str, int]  # per function, from -fstack-usage
     undefined: tuple[str, ...]  # undefined symbols of the object (must be empty)
+    step_stack_bytes: int = 0  # the step's frame plus its deepest helper chain
 
 
 def build_arm(name: str, src: Path, out_dir: Path) -> ArmBuild:
@@ -149,8 +151,10 @@ def load_arm(name: str, out_dir: Path) -> ArmBuild:
         raise FirmwareError(str(obj), f"references undefined symbols {undefined}"
                             + (f" (forbidden: {bad})" if bad else ""),
                             "the step must need no runtime helper: no float, division or libc")
-    return ArmBuild(obj, elf, text, rodata, stack_usage(out_dir / f"{name}_arm926.su"),
-                    tuple(undefined))
+    frames = stack_usage(out_dir / f"{name}_arm926.su")
+    src = out_dir / f"{name}.c"
+    chain = chain_stack(src.read_text(), frames, f"{name}_step") if src.is_file() else 0
+    return ArmBuild(obj, elf, text, rodata, frames, tuple(undefined), chain)
 
 
 def elf_summary(obj: Path) -> tuple[int, int, list[str]]:
@@ -165,6 +169,20 @@ def elf_summary(obj: Path) -> tuple[int, int, list[str]]:
         undefined = sorted({s.name for s in symtab.iter_symbols()
                             if s["st_shndx"] == "SHN_UNDEF" and s.name})
     return text, rodata, undefined
+
+
+def chain_stack(src_text: str, frames: dict[str, int], root: str) -> int:
+    """Worst stack of `root` with everything it calls: its -fstack-usage frame plus the deepest
+    chain of the static helpers it calls (read off the C source; helpers do not recurse)."""
+    calls: dict[str, set[str]] = {}
+    for m in re.finditer(r"^(?:static\s+(?:FX_NOINLINE\s+)?)?\w+\s+(\w+)\(([^)]*)\)\s*\n\{(.*?)^\}",
+                         src_text, flags=re.M | re.S):
+        calls[m.group(1)] = {c for c in re.findall(r"\b(fx_\w+)\(", m.group(3)) if c in frames}
+
+    def depth(fn: str, seen: frozenset = frozenset()) -> int:
+        inner = [depth(c, seen | {fn}) for c in calls.get(fn, ()) if c not in seen]
+        return frames.get(fn, 0) + max(inner, default=0)
+    return depth(root)
 
 
 def stack_usage(su: Path) -> dict[str, int]:

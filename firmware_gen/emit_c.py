@@ -12,7 +12,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from firmware_gen import fixed
+from firmware_gen import fixed, schedule
 from firmware_gen.ir import GENERATOR_VERSION, Graph, Node
 
 
@@ -66,7 +66,8 @@ class CEmitter:
                 if n.op == "interp":
                     x = self.g.nodes[n.args[0]]
                     bq, yq, sq, fs = fixed.interp_tables(n, x)
-                    key = (tuple(bq), tuple(yq), tuple(sq), fs, x.fmt.frac, n.fmt.frac, n.fmt.rounding)
+                    key = (tuple(bq), tuple(yq), tuple(sq), fs, x.fmt.frac, n.fmt.frac,
+                           n.fmt.rounding)
                     tid = seen.setdefault(key, n.id)
                     self._table_of[n.id] = tid
                     if tid == n.id:
@@ -156,61 +157,13 @@ class CEmitter:
 
     def source(self) -> str:
         N, U, g = self.N, self.U, self.g
+        from firmware_gen.emit_helpers import helpers
         from firmware_gen.outline import outline
 
         self.shared = outline(g, lambda i: self.node(g.nodes[i]), "fx_f")
         body = self.step_body()
-        out = [self.banner(), f'#include "{N}.h"', f'#include "{N}_params.h"', "",
-               "/* Helpers used more than once stay out of line: smaller code on the ARM926. */",
-               "#if defined(__GNUC__) || defined(__clang__)",
-               "#define FX_NOINLINE __attribute__((noinline))", "#else",
-               "#define FX_NOINLINE", "#endif", ""]
-        if "fx_sat(" in body:
-            out += ["static int32_t fx_sat(int64_t x, int32_t lo, int32_t hi)",
-                    "{", "    return (int32_t)(x < lo ? lo : (x > hi ? hi : x));", "}", ""]
-        if "fx_sat32(" in body:
-            out += ["static int32_t fx_sat32(int32_t x, int32_t lo, int32_t hi)",
-                    "{", "    return x < lo ? lo : (x > hi ? hi : x);", "}", ""]
-        ops = {n.op for n in g.nodes}
-        if "atan2" in ops:
-            out += [
-                "/* CORDIC vectoring; |x|, |y| < 2^28, normalized to [2^27, 2^28); angle in sQ2.29;"
-                " 0 for (0, 0). */",
-                "static FX_NOINLINE int32_t fx_atan2(int32_t y, int32_t x)", "{",
-                "    int32_t z = 0, t, i, sh = 0, k;",
-                "    int32_t m;",
-                "    if (x == 0 && y == 0) return 0;",
-                "    m = (x < 0 ? -x : x) | (y < 0 ? -y : y);",
-                "    for (k = 16; k > 0; k >>= 1) {",
-                f"        if (m < (INT32_C(1) << ({fixed.CORDIC_IN_BITS} - k))) {{ m <<= k; sh += k; }}",
-                "    }",
-                "    x = x * (INT32_C(1) << sh);",
-                "    y = y * (INT32_C(1) << sh);",
-                "    if (x < 0) {",
-                f"        if (y >= 0) {{ t = x; x = y; y = -t; z = {U}_HALF_PI_Q; }}",
-                f"        else {{ t = x; x = -y; y = t; z = -{U}_HALF_PI_Q; }}",
-                "    }",
-                f"    for (i = 0; i < {U}_CORDIC_ITERS; i++) {{",
-                "        const int32_t xs = x >> i, ys = y >> i;",
-                f"        if (y > 0) {{ x += ys; y -= xs; z += {U}_ATAN_TAB[i]; }}",
-                f"        else {{ x -= ys; y += xs; z -= {U}_ATAN_TAB[i]; }}",
-                "    }", "    return z;", "}", ""]
-        if "sqrt" in ops:
-            out += [
-                "/* floor(sqrt(v >> 2s)) << s, s the fewest 2-bit shifts bringing v below 2^32:",
-                "   bit by bit on 32 bits, no division; 16 significant bits. */",
-                "static FX_NOINLINE int32_t fx_isqrt(uint64_t v)", "{",
-                "    uint32_t n, r = 0, b = (uint32_t)1 << 30;",
-                "    int32_t sh = 0;",
-                "    while ((v >> 32) != 0) { v >>= 2; sh += 1; } /* constant shifts only */",
-                "    n = (uint32_t)v;",
-                "    while (b > n) b >>= 2;",
-                "    while (b != 0) {",
-                "        if (n >= r + b) { n -= r + b; r = (r >> 1) + b; }",
-                "        else { r >>= 1; }",
-                "        b >>= 2;", "    }", "    return (int32_t)(r << sh);", "}", ""]
-        for tid, (n, bq, _, _, fs) in self.tables().items():
-            out += self.lookup_fn(tid, n, bq, fs)
+        out = [self.banner(), f'#include "{N}.h"', f'#include "{N}_params.h"', ""]
+        out += helpers(self, "\n".join([body] + [x for f in self.shared.functions for x in f.body]))
         for f in self.shared.functions:
             params = ", ".join(f"int32_t p{k}" for k in range(f.nparams)) or "void"
             out += [f"/* shared by {f.calls} identical expression trees */",
@@ -225,45 +178,9 @@ class CEmitter:
             if q != 0:
                 out.append(f"    s->{c_ident(st.name)} = INT32_C({q}); /* {st.init!r} */")
         out += ["}", "", f"void {N}_step(const {N}_inputs *restrict in, {N}_outputs *restrict out, "
-                f"{N}_state *restrict s)", "{", body, "}", ""]
+                f"{N}_state *restrict s)", "{", *([] if g.states else ["    (void)s;"]), body,
+                "}", ""]
         return "\n".join(out)
-
-    def order(self, inside: dict[int, int], call: dict) -> list[int]:
-        """Evaluation order of the step's statements: depth first from the sinks (outputs and
-        state stores, in graph order), so each value is computed just before its first use —
-        short live ranges, less spilling on the ARM926's 13 registers."""
-        g = self.g
-        sinks = sorted({i for _, i in g.outputs} | {s.next for s in g.states})
-        seen: set[int] = set()
-        out: list[int] = []
-        for root in sinks:
-            stack = [(root, False)]
-            while stack:
-                i, done = stack.pop()
-                if done:
-                    out.append(i)
-                    continue
-                if i in seen or g.nodes[i].op == "const":
-                    continue
-                seen.add(i)
-                stack.append((i, True))
-                deps = call[i][1] if i in call else g.nodes[i].args
-                for a in sorted(deps, key=lambda d: self._need(d, inside, call)):
-                    if a not in seen:
-                        stack.append((a, False))
-        return [i for i in out if i not in inside]
-
-    def _need(self, i: int, inside, call) -> int:
-        """Registers to evaluate node i's not yet computed operands (Sethi-Ullman, on the DAG
-        as a tree; memoized): the operand that needs most is evaluated first."""
-        memo = self.__dict__.setdefault("_need_memo", {})
-        if i not in memo:
-            n = self.g.nodes[i]
-            deps = [d for d in (call[i][1] if i in call else n.args)
-                    if self.g.nodes[d].op not in ("const", "input", "state")]
-            needs = sorted((self._need(d, inside, call) for d in deps), reverse=True)
-            memo[i] = max([1] + [v + k for k, v in enumerate(needs)])
-        return memo[i]
 
     def step_body(self) -> str:
         """Statements in `order`; an input/state is read where first used, an output stored
@@ -272,7 +189,8 @@ class CEmitter:
         shared = getattr(self, "shared", None)
         inside = shared.inside if shared else {}
         call = shared.call if shared else {}
-        order = [i for i in self.order(inside, call) if g.nodes[i].op not in ("input", "state")]
+        order = [i for i in schedule.order(g, inside, call)
+                 if g.nodes[i].op not in ("input", "state")]
         pos = {i: k for k, i in enumerate(order)}
         last_use: dict[int, int] = {}
         for i in order:
@@ -380,24 +298,6 @@ class CEmitter:
                      rounding=rd)
             return f"const int32_t {v} = fx_isqrt((uint64_t){e});"
         raise ValueError(f"no C for op {op}")
-
-    def lookup_fn(self, tid: int, n: Node, bq: list[int], fs: int) -> list[str]:
-        """The table lookup shared by every interp node on table `tid`: binary segment search
-        (the same segment as the interpreter's linear scan), then one rounded product."""
-        T, x = f"{self.U}_T{tid}", self.g.nodes[n.args[0]]
-        e = conv(f"(((int64_t)x - {T}_BP[k]) * {T}_SL[k])", x.fmt.frac + fs, n.fmt.frac,
-                 rounding=n.fmt.rounding)
-        m = len(bq) - 2  # last segment index: k = number of interior breakpoints <= x
-        step = 1 << (m.bit_length() - 1) if m > 0 else 0
-        out = [f"/* table {tid}: piecewise-linear lookup, {x.fmt.label()} -> {n.fmt.label()} */",
-               f"static FX_NOINLINE int32_t fx_lookup{tid}(int32_t x)", "{",
-               "    int32_t k = 0, step;"]
-        if step:  # binary search: k = the number of interior breakpoints <= x (at most m)
-            out += [f"    for (step = {step}; step > 0; step >>= 1) {{",
-                    f"        if (k + step <= {m} && x >= {T}_BP[k + step]) k += step;", "    }"]
-        else:
-            out.append("    (void)step;")
-        return out + [f"    return (int32_t)({T}_Y0[k] + {e});", "}", ""]
 
     def files(self) -> dict[str, tuple[str, str]]:
         """The five files: {kind: (file name, text)}."""

@@ -154,21 +154,11 @@ def clamp_limits(node: Node, arg: Node, nodes: list[Node] | None = None
     if (arg.lo - margin) * 2.0**fr > lo and (arg.hi + margin) * 2.0**fr < hi:
         return None, None
     if nodes is not None:
-        al, ah = _conv_bounds(arg.id, fr, nodes, _memo(nodes), node.fmt.rounding)
+        al, ah = _conv_bounds(arg.id, fr, nodes, {}, node.fmt.rounding)  # (recursion: only
+        # through clamps, selects and negations, so a fresh memo is cheap)
         if lo <= al and ah <= hi:
             return None, None
     return lo, hi
-
-
-_MEMOS: dict[int, tuple[list[Node], dict]] = {}
-
-
-def _memo(nodes: list[Node]) -> dict:
-    """One int_bounds memo per node list (graphs are not changed after tracing)."""
-    key = id(nodes)
-    if key not in _MEMOS or _MEMOS[key][0] is not nodes or len(_MEMOS[key][1]) > len(nodes):
-        _MEMOS[key] = (nodes, {})
-    return _MEMOS[key][1]
 
 
 def prescaled_limits(lo: int, hi: int, shift: int) -> tuple[int, int]:

@@ -39,7 +39,9 @@ class IntInterpreter:
         out = {}
         for name, i in self.graph.inputs:
             n = self.graph.nodes[i]
-            q = quantize(float(inputs[name]), n.fmt.frac) if math.isfinite(inputs[name]) else 0
+            v = float(inputs[name])
+            v = min(max(v, n.bounds[0] - 1.0), n.bounds[1] + 1.0) if math.isfinite(v) else 0.0
+            q = quantize(v, n.fmt.frac)  # (huge values were brought near the range: no overflow)
             lo, hi = input_bounds(n)
             out[name] = min(max(q, lo), hi)
         return out

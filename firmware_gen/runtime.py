@@ -8,7 +8,11 @@ emulator (`last_instructions` holds the count of the last step). With `verify=Tr
 is also run on the reference one level down (sil: the integer interpreter; pil: the host
 library) and any difference in any output or state field raises `FirmwareError`. Read-outs the
 flight loop logs (estimate, setpoint, control, internals, status, events, armed) come from the
-graph's logged outputs, dequantized.
+graph's logged outputs, dequantized (one list of scaled values per step).
+Unverified `sil` is the fast path: the SI floats go to the C adapter `N_step_si` in one packed
+array and the outputs come back as one tuple (`SilLibrary.step_si`); a step then costs less
+than the float `FlightSoftware.step`. Without `build_dir` the C is built once per content in
+the build cache (`firmware_gen.cache`).
 """
 
 from __future__ import annotations

@@ -49,6 +49,22 @@ def test_compiled_implementations_verify_bit_exactly_against_their_reference(imp
         assert fw.last_instructions > 0
 
 
+def test_sil_fast_path_gives_the_verified_paths_commands_and_read_outs(tmp_path, monkeypatch):
+    monkeypatch.setenv("DRONE_FIRMWARE_CACHE", str(tmp_path))
+    cfg = default_fsw().cfg
+    fast = FirmwareFlightSoftware(cfg, impl="sil")  # C quantizes the SI floats
+    checked = FirmwareFlightSoftware(cfg, impl="sil", verify=True)  # Python quantizes, compares
+    assert fast._fast and not checked._fast
+    for k, (r, sp) in enumerate(_sequence(700, 3)):
+        x, y = 0.01 * (k % 7), -0.02 * (k % 5)
+        assert fast.step(r, sp, x, y) == checked.step(r, sp, x, y), k
+        assert fast.estimate == checked.estimate and fast.setpoint == checked.setpoint
+        assert fast.control == checked.control and fast.internals() == checked.internals()
+        assert fast.armed == checked.armed and fast.status == checked.status
+    assert fast.engine.state == checked.engine.state and fast.events == checked.events
+    assert [p.name.startswith("rs_fsw-") for p in tmp_path.iterdir()] == [True]  # one build
+
+
 def test_unknown_implementation_is_refused_with_the_choices():
     with pytest.raises(FirmwareError, match="float, fixed, sil, pil"):
         FirmwareFlightSoftware(default_fsw().cfg, impl="fpga")

@@ -43,7 +43,7 @@ def run(args) -> int:
         a = built["arm"]
         summary.update(arm_object=str(a.obj), arm_image=str(a.elf), text_bytes=a.text_bytes,
                        rodata_bytes=a.rodata_bytes,
-                       stack_bytes=a.stack_bytes.get(f"{graph.name}_step"))
+                       stack_bytes=a.step_stack_bytes or a.stack_bytes.get(f"{graph.name}_step"))
         if args.pil_steps > 0:
             from firmware_gen.budget import measure
 

@@ -1,0 +1,92 @@
+"""The C helpers of the step: saturation, CORDIC atan2, integer square root, table lookups.
+
+Each is emitted only when the step uses it; the ones called from several places are kept out
+of line (`FX_NOINLINE`), which keeps the ARM926 code small at a few instructions per call.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from firmware_gen import fixed
+from firmware_gen.emit_c import conv
+from firmware_gen.ir import Node
+
+if TYPE_CHECKING:
+    from firmware_gen.emit_c import CEmitter
+
+
+def helpers(em: CEmitter, body: str) -> list[str]:
+    """C definitions of the helpers `body` (the step's statements) calls."""
+    U, g = em.U, em.g
+    out = ["/* Helpers used more than once stay out of line: smaller code on the ARM926. */",
+           "#if defined(__GNUC__) || defined(__clang__)",
+           "#define FX_NOINLINE __attribute__((noinline))", "#else",
+           "#define FX_NOINLINE", "#endif", ""]
+    if "fx_sat(" in body:
+        out += ["static int32_t fx_sat(int64_t x, int32_t lo, int32_t hi)",
+                "{", "    return (int32_t)(x < lo ? lo : (x > hi ? hi : x));", "}", ""]
+    if "fx_sat32(" in body:
+        out += ["static int32_t fx_sat32(int32_t x, int32_t lo, int32_t hi)",
+                "{", "    return x < lo ? lo : (x > hi ? hi : x);", "}", ""]
+    ops = {n.op for n in g.nodes}
+    if "atan2" in ops:
+        out += [
+            "/* CORDIC vectoring; |x|, |y| < 2^28, normalized to [2^27, 2^28); angle in sQ2.29;"
+            " 0 for (0, 0). */",
+            "static FX_NOINLINE int32_t fx_atan2(int32_t y, int32_t x)", "{",
+            "    int32_t z = 0, t, i, sh = 0, k;",
+            "    int32_t m;",
+            "    if (x == 0 && y == 0) return 0;",
+            "    m = (x < 0 ? -x : x) | (y < 0 ? -y : y);",
+            "    for (k = 16; k > 0; k >>= 1) {",
+            f"        if (m < (INT32_C(1) << ({fixed.CORDIC_IN_BITS} - k))) {{ m <<= k; sh += k; }}",
+            "    }",
+            "    x = x * (INT32_C(1) << sh);",
+            "    y = y * (INT32_C(1) << sh);",
+            "    if (x < 0) {",
+            f"        if (y >= 0) {{ t = x; x = y; y = -t; z = {U}_HALF_PI_Q; }}",
+            f"        else {{ t = x; x = -y; y = t; z = -{U}_HALF_PI_Q; }}",
+            "    }",
+            f"    for (i = 0; i < {U}_CORDIC_ITERS; i++) {{",
+            "        const int32_t xs = x >> i, ys = y >> i;",
+            f"        if (y > 0) {{ x += ys; y -= xs; z += {U}_ATAN_TAB[i]; }}",
+            f"        else {{ x -= ys; y += xs; z -= {U}_ATAN_TAB[i]; }}",
+            "    }", "    return z;", "}", ""]
+    if "sqrt" in ops:
+        out += [
+            "/* floor(sqrt(v >> 2s)) << s, s the fewest 2-bit shifts bringing v below 2^32:",
+            "   bit by bit on 32 bits, no division; 16 significant bits. */",
+            "static FX_NOINLINE int32_t fx_isqrt(uint64_t v)", "{",
+            "    uint32_t n, r = 0, b = (uint32_t)1 << 30;",
+            "    int32_t sh = 0;",
+            "    while ((v >> 32) != 0) { v >>= 2; sh += 1; } /* constant shifts only */",
+            "    n = (uint32_t)v;",
+            "    while (b > n) b >>= 2;",
+            "    while (b != 0) {",
+            "        if (n >= r + b) { n -= r + b; r = (r >> 1) + b; }",
+            "        else { r >>= 1; }",
+            "        b >>= 2;", "    }", "    return (int32_t)(r << sh);", "}", ""]
+    for tid, (n, bq, _, _, fs) in em.tables().items():
+        out += lookup_fn(em, tid, n, bq, fs)
+    return out
+
+
+def lookup_fn(em: CEmitter, tid: int, n: Node, bq: list[int], fs: int) -> list[str]:
+    """The table lookup shared by every interp node on table `tid`: binary segment search
+    (the same segment as the interpreter's linear scan), then one rounded product."""
+    T, x = f"{em.U}_T{tid}", em.g.nodes[n.args[0]]
+    e = conv(f"(((int64_t)x - {T}_BP[k]) * {T}_SL[k])", x.fmt.frac + fs, n.fmt.frac,
+             rounding=n.fmt.rounding)
+    m = len(bq) - 2  # last segment index: k = number of interior breakpoints <= x
+    step = 1 << (m.bit_length() - 1) if m > 0 else 0
+    out = [f"/* table {tid}: piecewise-linear lookup, {x.fmt.label()} -> {n.fmt.label()} */",
+           f"static FX_NOINLINE int32_t fx_lookup{tid}(int32_t x)", "{",
+           "    int32_t k = 0, step;"]
+    if step:  # binary search: k = the number of interior breakpoints <= x (at most m)
+        out += [f"    for (step = {step}; step > 0; step >>= 1) {{",
+                f"        if (k + step <= {m} && x >= {T}_BP[k + step]) k += step;", "    }"]
+    else:
+        out.append("    (void)step;")
+    return out + [f"    return (int32_t)({T}_Y0[k] + {e});", "}", ""]
+
