@@ -166,8 +166,9 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
         for ev_t, text in fsw.events:
             events.append((ev_t, text))
         events.sort(key=lambda ev: ev[0])
-        for ev_t, text in events:
-            rec.event(ev_t, "warning" if status is not ExitStatus.COMPLETED else "info", text)
+        for ev_t, text in events:  # what stopped the flight is an error, the rest information
+            rec.event(ev_t, "error" if ("motors cut" in text or "diverged" in text) else "info",
+                      text)
         wall = time.perf_counter() - wall0
         if progress is not None:
             progress(duration, duration)
@@ -179,8 +180,8 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
 
 # Topics logged every cycle, in the order of the frame's values in `fly`.
 FRAME_TOPICS = ("/sensors/imu", "/sensors/sonar", "/sensors/pressure", "/sensors/battery",
-                "/sensors/flow", "/estimate", "/setpoint", "/control", "/motors", "/truth/pose", "/truth/twist",
-                "/control/internals")
+                "/sensors/flow", "/estimate", "/setpoint", "/control", "/motors", "/truth/pose",
+                "/truth/twist", "/control/internals")
 
 
 HOVER_SETTLE_S = 3.0  # hover-phase figures start this long after the hover phase begins
