@@ -29,7 +29,6 @@ class FlightRig:
     mission: object
     recorder: FlightRecorder
     model: DroneModel
-    alt0_m: float  # CoG height at rest before takeoff, m
     motor_scale: tuple[float, float, float, float]
     wind: object = None  # drone.wind.DrydenWind, or None in still air
     after_step: Callable[[float], None] = lambda t_s: None  # per-cycle hook (PIL logs its count)
@@ -100,7 +99,7 @@ def build_flight(cfg) -> FlightRig:
         wind_rng = np.random.default_rng(np.random.SeedSequence(cfg.seed).spawn(3)[2])
         wind = DrydenWind(DrydenConfig.low_altitude(cfg.wind_sigma_m_s, dt_s=cfg.control_dt_s),
                           wind_rng)
-    rig = FlightRig(plant, sensors, fsw, mission, recorder, model, rest.alt_m, motor_scale, wind)
+    rig = FlightRig(plant, sensors, fsw, mission, recorder, model, motor_scale, wind)
     if cfg.controller_impl == "pil":
         write = recorder.write
         rig.after_step = lambda t_s: write("/firmware/pil", t_s, (fsw.last_instructions,))

@@ -38,6 +38,17 @@ def test_fly_json_last_line_has_the_summary_fields(tmp_path):
     assert abs(data["/motors"]["t_s"][-1] - (s["sim_time_s"] - 0.005)) < 1e-6
 
 
+def test_fly_json_is_strict_json_with_null_for_figures_a_failed_flight_lacks():
+    r = drone("fly", "--controller", "open_loop", "--no-log", "--json")
+    assert r.returncode == 0, r.stderr
+
+    def no_constants(name):
+        raise AssertionError(f"non-standard JSON constant {name}")
+
+    s = json.loads(r.stdout.strip().splitlines()[-1], parse_constant=no_constants)
+    assert s["exit_status"] != "completed" and s["altitude_rms_error_m"] is None
+
+
 @pytest.mark.parametrize("args, where", [
     (("--controller", "lqr"), "--controller"),
     (("--mission", "circle"), "--mission"),

@@ -78,15 +78,16 @@ def run(args) -> int:
         s["replay_path"] = rrd
     _print_summary(s, result.events)
     if args.json:
-        print(json.dumps(s, default=_json_default))
+        # strict JSON: a figure that does not exist for this flight (NaN) is null
+        print(json.dumps({k: _json_value(v) for k, v in s.items()}, allow_nan=False))
     # A flight the supervisor stopped is still a finished simulation: exit 0 (errors exit 2).
     return 0
 
 
-def _json_default(o):
-    if isinstance(o, float) and not math.isfinite(o):
+def _json_value(v):
+    if isinstance(v, float) and not math.isfinite(v):
         return None
-    return str(o)
+    return v if v is None or isinstance(v, (bool, int, float, str)) else str(v)
 
 
 def _heartbeat(t_s: float, total_s: float) -> None:

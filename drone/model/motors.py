@@ -60,18 +60,11 @@ class MotorBank:
             self._m = self.tau_s / h_s * (1.0 - self._a)
         a, m = self._a, self._m
         thrust_of = self.table.thrust_for_rotor_speed
-        speed = self.table.rotor_speed
-        vscale = voltage_v / self.table_voltage_v if voltage_v > 0.0 else 0.0
-        lo, hi = self.command_min, self.command_max
+        clamp, steady = self.clamp, self.steady_speed
         omega = self.omega
         means = [0.0, 0.0, 0.0, 0.0]
         for i in range(4):
-            if armed:
-                c = commands[i]
-                c = lo if not c >= lo else hi if c > hi else c  # NaN -> the lowest command
-                w_ss = speed(c) * vscale
-            else:
-                w_ss = 0.0
+            w_ss = steady(clamp(commands[i], armed), voltage_v)
             d = omega[i] - w_ss
             means[i] = thrust_of(w_ss + d * m)
             omega[i] = w_ss + d * a

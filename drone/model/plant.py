@@ -184,7 +184,6 @@ class Plant:
         b = self._body
         off = d.subtree_com[b] - d.xipos[b]
         self._sub_off = tuple(float(v) for v in d.xmat[b].reshape(3, 3).T @ off)
-        self._finite = True
 
     @property
     def hover_command(self) -> float:
@@ -277,7 +276,6 @@ class Plant:
         d = self.mj_data
         qp, qv, (rx, ry, rz), (vwx, vwy, vwz), wl0, wl1, wl2 = self._kinematics()
         sd = d.sensordata.tolist()
-        self._finite = math.isfinite(sum(qp) + sum(qv))
         w, x, y, z = qp[3], qp[4], qp[5], qp[6]
         px, py, pz = frames.vec_to_frd(qp[0] + rx, qp[1] + ry, qp[2] + rz)
         vx, vy, vz = frames.vec_to_frd(vwx, vwy, vwz)
@@ -301,10 +299,10 @@ class Plant:
 
     def health(self) -> str | None:
         """None while the simulation is sound; otherwise why it diverged. The state is checked
-        on every call (from the last `truth()`, or read here), MuJoCo's warning counters every
+        on every call, MuJoCo's warning counters every
         `WARNING_CHECK_EVERY` calls (a warning without a non-finite state is rare and not urgent)."""
         d = self.mj_data
-        if not self._finite or not math.isfinite(sum(d.qpos.tolist()) + sum(d.qvel.tolist())):
+        if not math.isfinite(sum(d.qpos.tolist()) + sum(d.qvel.tolist())):
             return f"non-finite MuJoCo state at t = {d.time:.3f} s"
         self._health_calls += 1
         if self._health_calls >= WARNING_CHECK_EVERY:
