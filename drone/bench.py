@@ -35,6 +35,7 @@ FIGURES = ("bare_physics_rtf", "flight_rtf", "loop_cost_ratio", "fixed_rtf", "si
            "firmware_text_bytes", "firmware_state_bytes", "firmware_stack_bytes")
 # Peers at 1 kHz physics, 200 Hz control, one drone, this kind of machine (issue 6)
 PEERS_RTF = {"gym-pybullet-drones": 8.4, "RotorPy": 2.4}
+REPEATS = 3  # runs of each speed figure; the best is reported, all are in the JSON
 
 
 def bare_physics_rtf(sim_s: float = 20.0) -> float:
@@ -59,16 +60,26 @@ def bare_physics_rtf(sim_s: float = 20.0) -> float:
     return periods * cfg.control_dt_s / wall
 
 
-def flight(duration_s: float, folder: Path, impl: str = "float", log: bool = True) -> dict:
+def flight(duration_s: float, folder: Path, impl: str = "float", log: bool = True,
+           engine: str = "auto") -> dict:
     from drone.flight import fly
 
-    path = str(folder / f"bench_{impl}.mcap") if log else None
+    path = str(folder / f"bench_{impl}_{engine}.mcap") if log else None
     return fly(mission="hover", duration_s=duration_s, controller_impl=impl, log_path=path,
-               seed=0).summary
+               seed=0, engine=engine).summary
 
 
-def batch(n_flights: int, jobs: int, duration_s: float) -> dict:
-    """Wall time of the same nominal flights serially in this process and on `jobs` workers."""
+def best_of(repeats: int, fn, *args):
+    """Run `fn` `repeats` times; (the result with the highest real-time factor, all RTFs).
+    On a shared machine the fastest run is the one least disturbed by other load."""
+    runs = [fn(*args) for _ in range(repeats)]
+    best = max(runs, key=lambda s: s["real_time_factor"])
+    return best, [r["real_time_factor"] for r in runs]
+
+
+def batch(n_flights: int, jobs: int, duration_s: float, rounds: int = 3) -> dict:
+    """Wall time of the same nominal flights serially in this process and on `jobs` workers,
+    `rounds` times each, alternating; the best (least disturbed) round of each is compared."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
     from functools import partial
@@ -77,19 +88,23 @@ def batch(n_flights: int, jobs: int, duration_s: float) -> dict:
 
     cfg = SweepConfig(flights=n_flights, vary=(), duration_s=duration_s)
     run_flight(cfg, 0)  # warm this process
-    t0 = time.perf_counter()
-    for i in range(n_flights):
-        run_flight(cfg, i)
-    serial = time.perf_counter() - t0
     ctx = multiprocessing.get_context("spawn")
+    serial, parallel = [], []
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_warm_worker) as pool:
         list(pool.map(_ready, range(jobs)))
-        t0 = time.perf_counter()
-        list(pool.map(partial(run_flight, cfg), range(n_flights)))
-        parallel = time.perf_counter() - t0
-    return {"batch_flights": n_flights, "batch_jobs": jobs, "batch_serial_s": serial,
-            "batch_parallel_s": parallel, "batch_flights_per_s": n_flights / parallel,
-            "batch_speedup": serial / parallel}
+        for _ in range(rounds):  # alternate, so slow spells of the machine hit both alike
+            t0 = time.perf_counter()
+            for i in range(n_flights):
+                run_flight(cfg, i)
+            serial.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            list(pool.map(partial(run_flight, cfg), range(n_flights)))
+            parallel.append(time.perf_counter() - t0)
+    return {"batch_flights": n_flights, "batch_jobs": jobs, "batch_rounds": rounds,
+            "batch_serial_s": min(serial), "batch_parallel_s": min(parallel),
+            "batch_serial_s_all": serial, "batch_parallel_s_all": parallel,
+            "batch_flights_per_s": n_flights / min(parallel),
+            "batch_speedup": min(serial) / min(parallel)}
 
 
 def _warm_worker() -> None:
@@ -169,13 +184,25 @@ def run_bench(quick: bool = False, jobs: int | None = None,
     dur = 10.0 if quick else 30.0  # hover phase of the measured flight, s (+8.5 s)
     with tempfile.TemporaryDirectory(prefix="drone-bench-") as tmp:
         folder = Path(tmp)
+        reps = 1 if quick else REPEATS
         progress("bare physics")
-        out["bare_physics_rtf"] = _attempt(out, notes, ["bare_physics_rtf"], bare_physics_rtf,
-                                           10.0 if quick else 30.0)
+        bare = _attempt(out, notes, ["bare_physics_rtf"],
+                        lambda: [bare_physics_rtf(10.0 if quick else 30.0) for _ in range(reps)])
+        if bare:
+            out["bare_physics_rtf"], out["bare_physics_rtf_all"] = max(bare), bare
         progress("flight (float, logging on)")
-        s = _attempt(out, notes, ["flight_rtf", "replay_s_per_flight_min"], flight, dur, folder)
-        if s is not None:
+        r = _attempt(out, notes, ["flight_rtf", "replay_s_per_flight_min"], best_of, reps,
+                     flight, dur, folder)
+        s = None
+        if r is not None:
+            s, out["flight_rtf_all"] = r
             out["flight_rtf"] = s["real_time_factor"]
+            out["flight_engine"] = "kernel"
+            progress("flight (float, python reference loop)")
+            py = _attempt(out, notes, ["flight_rtf_python_engine"], flight, dur, folder, "float",
+                          True, "python")
+            if py is not None:
+                out["flight_rtf_python_engine"] = py["real_time_factor"]
             if s["exit_status"] != "completed":
                 notes["flight_rtf"] = f"the measured flight ended {s['exit_status']}"
             progress("replay")
@@ -186,11 +213,11 @@ def run_bench(quick: bool = False, jobs: int | None = None,
             out["loop_cost_ratio"] = out["bare_physics_rtf"] / out["flight_rtf"]
         else:
             notes["loop_cost_ratio"] = "needs bare_physics_rtf and flight_rtf"
-        for impl, d in (("fixed", dur), ("sil", dur), ("pil", 0.0 if quick else dur)):
+        for impl, d, n in (("fixed", dur, 1), ("sil", dur, reps), ("pil", 0.0 if quick else dur, 1)):
             progress(f"flight ({impl})")
-            r = _attempt(out, notes, [f"{impl}_rtf"], flight, d, folder, impl)
+            r = _attempt(out, notes, [f"{impl}_rtf"], best_of, n, flight, d, folder, impl)
             if r is not None:
-                out[f"{impl}_rtf"] = r["real_time_factor"]
+                out[f"{impl}_rtf"], out[f"{impl}_rtf_all"] = r[0]["real_time_factor"], r[1]
         progress(f"batch ({jobs} workers)")
         b = _attempt(out, notes, ["batch_flights_per_s", "batch_speedup"], batch,
                      jobs if quick else 4 * jobs, jobs, 2.0 if quick else 10.0)

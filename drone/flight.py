@@ -26,6 +26,8 @@ from drone.signals import ExitStatus
 
 MODEL_DIR = Path(__file__).resolve().parent.parent / "models" / "rolling_spider"
 CONTROLLER_IMPLS = ("float", "fixed", "sil", "pil")
+ENGINES = ("auto", "kernel", "python")  # auto: the C kernel where the implementation has one
+KERNEL_IMPLS = ("float", "sil")
 
 
 @dataclass(frozen=True)
@@ -51,6 +53,7 @@ class FlightConfig:
     plant_options: dict = field(default_factory=dict)  # extra keyword arguments for Plant
     sensor_options: dict = field(default_factory=dict)  # extra keyword arguments for Sensors
     wind_sigma_m_s: float = 0.0  # Dryden gust intensity (horizontal std, drone.wind), m/s; 0: still air
+    engine: str = "auto"  # kernel (the loop in C, drone.kernel) | python (the reference loop)
 
     def validate(self) -> None:
         if not (0.0 < self.power_gain <= 1.0):
@@ -62,10 +65,22 @@ class FlightConfig:
         if self.controller_impl not in CONTROLLER_IMPLS:
             raise ConfigError("--controller-impl", f"unknown implementation {self.controller_impl!r}",
                               f"choose one of {', '.join(CONTROLLER_IMPLS)}")
+        if self.engine not in ENGINES:
+            raise ConfigError("--engine", f"unknown engine {self.engine!r}",
+                              f"choose one of {', '.join(ENGINES)}")
+        if self.engine == "kernel" and self.controller_impl not in KERNEL_IMPLS:
+            raise ConfigError("--engine", f"the C kernel cannot run --controller-impl "
+                              f"{self.controller_impl}", "use --engine python (or auto)")
         ratio = self.control_dt_s / self.physics_dt_s
         if self.physics_dt_s <= 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError(f"control period {self.control_dt_s} s must be a whole multiple of "
                              f"the physics step {self.physics_dt_s} s")
+
+
+    @property
+    def use_kernel(self) -> bool:
+        return self.engine == "kernel" or (self.engine == "auto"
+                                           and self.controller_impl in KERNEL_IMPLS)
 
 
 @dataclass
@@ -96,86 +111,168 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
     from drone.flight_setup import build_flight  # imports mujoco; kept out of `import drone`
 
     rig = build_flight(cfg)
+    st = _LoopState()
+    kern = _prepare_kernel(cfg, rig) if cfg.use_kernel else None  # setup, before the clock
+    wall0 = time.perf_counter()
+    try:
+        if kern is not None:
+            _kernel_loop(cfg, rig, st, progress, *kern)
+        else:
+            _python_loop(cfg, rig, st, progress)
+    finally:
+        dt = cfg.control_dt_s
+        sim_time = st.k * dt if st.status is ExitStatus.COMPLETED else st.t + dt
+        events = st.events
+        events.extend(st.fsw_events)
+        events.sort(key=lambda ev: ev[0])
+        for ev_t, text in events:  # what stopped the flight is an error, the rest information
+            rig.recorder.event(ev_t, "error" if ("motors cut" in text or "diverged" in text)
+                               else "info", text)
+        wall = time.perf_counter() - wall0
+        if progress is not None:
+            progress(rig.mission.duration_s, rig.mission.duration_s)
+        log_path = rig.recorder.close()
+    arrays = rig.recorder.arrays()
+    summary = _summary(cfg, rig, st.status, sim_time, wall, arrays, st.phases, log_path)
+    return FlightResult(summary=summary, arrays=arrays, events=events)
+
+
+@dataclass
+class _LoopState:
+    status: ExitStatus = ExitStatus.COMPLETED
+    k: int = 0  # cycles run (when completed) / index of the last cycle run
+    t: float = 0.0  # start time of the last cycle run, s
+    events: list = field(default_factory=list)  # (t_s, text) of the loop
+    fsw_events: list = field(default_factory=list)  # (t_s, text) of the flight software
+    phases: list = field(default_factory=list)  # (start time, mission phase)
+
+
+def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
+    """The reference loop: every cycle in Python."""
     plant, sensors, fsw, mission, rec = rig.plant, rig.sensors, rig.fsw, rig.mission, rig.recorder
+    st.fsw_events = fsw.events
     dt = cfg.control_dt_s
     n_sub = int(round(dt / cfg.physics_dt_s))
     duration = mission.duration_s  # the mission fits its phases to cfg.duration_s
     n_steps = int(round(duration / dt))
     frame = rec.frame(FRAME_TOPICS).write  # the order of the values written below
-
-    status = ExitStatus.COMPLETED
-    events: list[tuple[float, str]] = []
-    wall0 = time.perf_counter()
     truth = plant.truth()
     wind = rig.wind
-    t = 0.0
-    k = 0
     next_progress = 0
     phase = None
-    phases: list[tuple[float, str]] = []  # (start time, phase name)
-    try:
-        for k in range(n_steps):
-            t = k * dt
-            readings = sensors.step(truth)
-            sp = mission.setpoint(t)
-            if sp.phase != phase:
-                phase = sp.phase
-                phases.append((t, phase))
-            cmds = fsw.step(readings, sp, truth.x_m, truth.y_m)
-            c = cmds.as_tuple()
-            armed = fsw.armed
-            if wind is not None:
-                plant.set_wind(*vec_from_frd(*wind.step()))
-            plant.set_commands(c, armed, dt)
-            plant.advance(n_sub)
-            # --- log what this cycle saw and did (time = the cycle's start): one frame ------
-            r, e, sp_eff, u, w = readings, fsw.estimate, fsw.setpoint, fsw.control, truth
-            px, py, pz = vec_from_frd(w.x_m, w.y_m, -w.alt_m)  # MuJoCo world, for Foxglove/Rerun
-            om = w.rotor_speed_rad_s
-            frame(t, (r.acc_x, r.acc_y, r.acc_z, r.gyro_x, r.gyro_y, r.gyro_z, r.sonar_m,
-                      r.pressure_pa, r.battery_v, r.battery_pct,
-                      r.flow_vx_m_s, r.flow_vy_m_s, r.flow_valid,
-                      e.roll_rad, e.pitch_rad, e.yaw_rad, e.p_rad_s, e.q_rad_s, e.r_rad_s,
-                      e.alt_m, e.vz_up_m_s, e.vx_m_s, e.vy_m_s,
-                      sp_eff.alt_m, sp_eff.roll_rad, sp_eff.pitch_rad, sp_eff.yaw_rad,
-                      1.0 if sp_eff.armed else 0.0,
-                      u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm,
-                      c[0], c[1], c[2], c[3], om[0], om[1], om[2], om[3],
-                      px, py, pz, w.qw, w.qx, w.qy, w.qz,
-                      w.x_m, w.y_m, w.alt_m, w.vx_m_s, w.vy_m_s, w.vz_m_s, w.roll_rad,
-                      w.pitch_rad, w.yaw_rad, w.p_rad_s, w.q_rad_s, w.r_rad_s)
-                + fsw.internals())
-            rig.after_step(t)
-            # --- next state, health, supervisor --------------------------------------------
-            truth = plant.truth()
-            why = plant.health()
-            if why is not None:
-                status = ExitStatus.SIM_DIVERGED
-                events.append((t + dt, f"simulator diverged: {why}"))
-                break
-            if fsw.status is not None:
-                status = fsw.status
-                break
-            if progress is not None and k >= next_progress:  # once per simulated second
-                progress(t, duration)
-                next_progress = k + 200
-        else:
-            k = n_steps
-    finally:
-        sim_time = k * dt if status is ExitStatus.COMPLETED else t + dt
-        for ev_t, text in fsw.events:
-            events.append((ev_t, text))
-        events.sort(key=lambda ev: ev[0])
-        for ev_t, text in events:  # what stopped the flight is an error, the rest information
-            rec.event(ev_t, "error" if ("motors cut" in text or "diverged" in text) else "info",
-                      text)
-        wall = time.perf_counter() - wall0
+    phases = st.phases
+    for k in range(n_steps):
+        st.k = k
+        st.t = t = k * dt
+        readings = sensors.step(truth)
+        sp = mission.setpoint(t)
+        if sp.phase != phase:
+            phase = sp.phase
+            phases.append((t, phase))
+        cmds = fsw.step(readings, sp, truth.x_m, truth.y_m)
+        c = cmds.as_tuple()
+        armed = fsw.armed
+        if wind is not None:
+            plant.set_wind(*vec_from_frd(*wind.step()))
+        plant.set_commands(c, armed, dt)
+        plant.advance(n_sub)
+        # --- log what this cycle saw and did (time = the cycle's start): one frame ----------
+        r, e, sp_eff, u, w = readings, fsw.estimate, fsw.setpoint, fsw.control, truth
+        px, py, pz = vec_from_frd(w.x_m, w.y_m, -w.alt_m)  # MuJoCo world, for Foxglove/Rerun
+        om = w.rotor_speed_rad_s
+        frame(t, (r.acc_x, r.acc_y, r.acc_z, r.gyro_x, r.gyro_y, r.gyro_z, r.sonar_m,
+                  r.pressure_pa, r.battery_v, r.battery_pct,
+                  r.flow_vx_m_s, r.flow_vy_m_s, r.flow_valid,
+                  e.roll_rad, e.pitch_rad, e.yaw_rad, e.p_rad_s, e.q_rad_s, e.r_rad_s,
+                  e.alt_m, e.vz_up_m_s, e.vx_m_s, e.vy_m_s,
+                  sp_eff.alt_m, sp_eff.roll_rad, sp_eff.pitch_rad, sp_eff.yaw_rad,
+                  1.0 if sp_eff.armed else 0.0,
+                  u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm,
+                  c[0], c[1], c[2], c[3], om[0], om[1], om[2], om[3],
+                  px, py, pz, w.qw, w.qx, w.qy, w.qz,
+                  w.x_m, w.y_m, w.alt_m, w.vx_m_s, w.vy_m_s, w.vz_m_s, w.roll_rad,
+                  w.pitch_rad, w.yaw_rad, w.p_rad_s, w.q_rad_s, w.r_rad_s)
+              + fsw.internals())
+        rig.after_step(t)
+        # --- next state, health, supervisor ------------------------------------------------
+        truth = plant.truth()
+        why = plant.health()
+        if why is not None:
+            st.status = ExitStatus.SIM_DIVERGED
+            st.events.append((t + dt, f"simulator diverged: {why}"))
+            return
+        if fsw.status is not None:
+            st.status = fsw.status
+            return
+        if progress is not None and k >= next_progress:  # once per simulated second
+            progress(t, duration)
+            next_progress = k + 200
+    st.k = n_steps
+
+
+def _prepare_kernel(cfg, rig):
+    """The flight software's kernel entry (traced, built or taken from the cache) and the
+    kernel loaded with this rig."""
+    from drone.kernel import Kernel
+    from drone.kernel.entries import fsw_entry
+
+    entry = fsw_entry(cfg, rig)
+    return entry, Kernel(rig.plant, rig.sensors, entry, rig.fsw.internal_fields,
+                         cfg.control_dt_s)
+
+
+def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
+    """The same loop in C (`drone.kernel`), CHUNK cycles per call; Python feeds the chunk's
+    setpoints, gusts and noise, writes its frames in one block and handles the events."""
+    from drone import kernel as kernel_mod
+    from drone.fsw.supervisor import TRIP_STATUSES
+    from drone.kernel import Stream, layout
+
+    CHUNK = kernel_mod.CHUNK
+    st.fsw_events = entry.events
+    mission, rec = rig.mission, rig.recorder
+    dt = cfg.control_dt_s
+    duration = mission.duration_s
+    n_steps = int(round(duration / dt))
+    frame = rec.frame(FRAME_TOPICS)
+    if frame.n + 1 != kern.row_len:
+        raise AssertionError(f"kernel rows have {kern.row_len} values, the frame {frame.n + 1}")
+    wind = rig.wind
+    gusts = None if wind is None else Stream(
+        lambda n: np.array([vec_from_frd(*wind.step()) for _ in range(n)]), 3)
+    rows = np.empty((CHUNK, kern.row_len))
+    k = 0
+    while k < n_steps:
+        n = min(CHUNK, n_steps - k)
+        sp, chunk_phases = mission.setpoint_block(k, n, dt)
+        kern.k.flags_changed = 0
+        done, stop = kern.run(k, sp, None if gusts is None else gusts.take(n), rows[:n])
+        if gusts is not None:
+            gusts.consume(done)
+        st.phases.extend((t, p) for j, t, p in chunk_phases if j < done)
+        frame.write_block(rows[:done])
+        st.k = k + done - 1
+        st.t = st.k * dt
+        last = rows[done - 1]
+        if kern.k.flags_changed:
+            entry.note_events(st.t, tuple(last[1:1 + layout.N_READ]), kern.outputs)
+        if stop == layout.STOP_NONFINITE:
+            st.status = ExitStatus.SIM_DIVERGED
+            st.events.append((st.t + dt, "simulator diverged: non-finite MuJoCo state at "
+                                         f"t = {rig.plant.mj_data.time:.3f} s"))
+            return
+        if stop == layout.STOP_WARNING:
+            st.status = ExitStatus.SIM_DIVERGED
+            st.events.append((st.t + dt, f"simulator diverged: {rig.plant.warnings()}"))
+            return
+        code = kern.k.flags[3]
+        if code:
+            st.status = TRIP_STATUSES[code]
+            return
+        k += done
         if progress is not None:
-            progress(duration, duration)
-        log_path = rec.close()
-    arrays = rec.arrays()
-    summary = _summary(cfg, rig, status, sim_time, wall, arrays, phases, log_path)
-    return FlightResult(summary=summary, arrays=arrays, events=events)
+            progress(st.t, duration)
+    st.k = n_steps
 
 
 # Topics logged every cycle, in the order of the frame's values in `fly`.

@@ -75,6 +75,41 @@ class Mission:
                         phase=phase)
 
 
+    def setpoint_block(self, k0: int, n: int, dt_s: float):
+        """`setpoint((k0 + j) * dt_s)` for j < n in one go (the C kernel's input): an (n, 6)
+        array of alt, roll, pitch, yaw, armed (0/1), near ground (0/1, takeoff or land) and
+        the phase changes [(j, t_s, phase)] against the phase before cycle k0. Equal to the
+        per-cycle calls bit for bit (ramps use the same `_smooth`)."""
+        import numpy as np
+
+        t = np.arange(k0, k0 + n, dtype=np.float64) * dt_s
+        seg = np.maximum(np.searchsorted(np.asarray(self.times, dtype=np.float64), t,
+                                         side="right") - 1, 0)
+        out = np.empty((n, 6))
+        changes = []
+        prev = self.setpoint((k0 - 1) * dt_s).phase if k0 > 0 else None
+        starts = np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]]) if n else []
+        ends = list(starts[1:]) + [n]
+        for a, b in zip(starts, ends):
+            i = int(seg[a])
+            # within one segment the phase is constant except past the mission's end (idle)
+            idle_from = int(np.searchsorted(t[a:b], self.duration_s, side="left")) + a
+            for lo, hi, idle in ((a, idle_from, False), (idle_from, b, True)):
+                if lo >= hi:
+                    continue
+                phase = "idle" if idle else self.phases[i]
+                alt, roll, pitch, yaw = self.values[i]
+                out[lo:hi] = (alt, roll, pitch, yaw, 0.0 if phase in ("calibrate", "idle") else 1.0,
+                              1.0 if phase in ("takeoff", "land") else 0.0)
+                if phase in ("takeoff", "land"):
+                    for j in range(lo, hi):
+                        out[j, 0] = self.setpoint(float(t[j])).alt_m
+                if phase != prev:
+                    changes.append((int(lo), float(t[lo]), phase))
+                    prev = phase
+        return out, changes
+
+
 class _Builder:
     def __init__(self, name: str):
         self.name, self.t, self.times, self.phases, self.values = name, 0.0, [], [], []

@@ -148,6 +148,20 @@ class Sensors:
         self._i += 1
         return row
 
+    def noise_rows(self, n: int) -> np.ndarray:
+        """The next n rows `_draw` would return, as one (n, 12) array (the C kernel's noise:
+        the same generator, blocks and order, so both engines see the same numbers)."""
+        parts = []
+        while n > 0:
+            if self._i >= len(self._block):
+                self._draw()
+                self._i = 0
+            take = min(n, len(self._block) - self._i)
+            parts.append(self._block[self._i:self._i + take])
+            self._i += take
+            n -= take
+        return np.concatenate(parts) if parts else np.zeros((0, _N))
+
     def _cache(self) -> None:
         """Parameters as plain floats for the 200 Hz path (ParamValues lookups are slow)."""
         p, noisy = self.p, self.noise

@@ -135,10 +135,11 @@ def trace_controller(name: str, step: Callable[[dict[str, Signal]], dict[str, An
             result = step(sig_in)
         states = []
         for nm, comp, fld, s, init, rng in reads:
-            nxt = t.clamp(getattr(comp, fld), rng[0], rng[1], fmt=s.node.fmt)
+            val = t.lift(getattr(comp, fld))  # what Python stores; the firmware saturates it
+            nxt = t.clamp(val, rng[0], rng[1], fmt=s.node.fmt)
             nxt.node.src = f"store {nm}"
-            states.append(StateVar(nm, s.id, nxt.id, init))
-        outs = []
+            states.append(StateVar(nm, s.id, nxt.id, init, val.id))
+        outs, values = [], []
         for nm, decl in outputs.items():
             if nm not in result:
                 raise FirmwareError(f"output {nm}", "not returned by the traced step",
@@ -148,7 +149,9 @@ def trace_controller(name: str, step: Callable[[dict[str, Signal]], dict[str, An
                 fmt = QFormat(word=decl.word, frac=decl.frac)
             elif decl.word != 32:
                 fmt = QFormat(word=decl.word, frac=0)
-            o = t.clamp(result[nm], decl.lo, decl.hi, fmt=fmt)
+            val = t.lift(result[nm])  # what Python returns
+            o = t.clamp(val, decl.lo, decl.hi, fmt=fmt)
+            values.append(val.id)
             o.node.src = o.node.src if o.node.src.startswith("store") else f"output {nm}"
             outs.append((nm, o.id))
     finally:  # no signal may stay behind in a component
@@ -158,7 +161,8 @@ def trace_controller(name: str, step: Callable[[dict[str, Signal]], dict[str, An
             if hasattr(comp, "reset"):
                 comp.reset()
     keep = {s.next for s in states} | {i for _, i in outs}
+    keep |= {s.value for s in states} | set(values)  # (read by those anyway)
     nodes, m = prune(t.nodes, keep)
-    states = [StateVar(s.name, m[s.read], m[s.next], s.init) for s in states]
+    states = [StateVar(s.name, m[s.read], m[s.next], s.init, m[s.value]) for s in states]
     return Graph(name, nodes, [(nm, m[s.id]) for nm, s in sig_in.items()], states,
-                 [(nm, m[i]) for nm, i in outs])
+                 [(nm, m[i]) for nm, i in outs], [m[i] for i in values])

@@ -6,6 +6,10 @@ converted once, exactly like `IntInterpreter.quantize_inputs`: floor(x * 2^frac 
 double, saturated to the declared range, non-finite readings read as 0.
 `N_step_si(in_si, out, state)` is the same conversion from doubles (Python's floats: the SIL
 flight loop's fast path) with every output, so the host does no per-input work in Python.
+`N_step_si_f64(in_si, out_si, state)` and `N_init_si_f64(state)` are the same step behind the
+calling convention of the double-precision flight software (`emit_f64`: `void (*)(const double
+*, double *, void *)`), so a C flight loop calls either through one function pointer: every
+output dequantized to SI (raw * 2^-frac, exact), the motor commands as their integer values.
 """
 
 from __future__ import annotations
@@ -46,6 +50,15 @@ def hook_source(em: CEmitter) -> str:
             f"void {N}_step_si(const double in_si[{U}_N_INPUTS], {N}_outputs *out, {N}_state *s)",
             "{", f"    {N}_inputs in;", *_convert_inputs(g), f"    {N}_step(&in, out, s);",
             "}", ""]
+    out += ["/* The double-precision flight software's signature (emit_f64): SI in, SI out. */",
+            f"void {N}_step_si_f64(const double *in_si, double *out_si, void *state)", "{",
+            f"    {N}_outputs out;", f"    {N}_step_si(in_si, &out, ({N}_state *)state);"]
+    for k, (nm, i) in enumerate(g.outputs):
+        n = g.nodes[i]
+        scale = "" if n.fmt.frac == 0 else f" * {float(2.0 ** -n.fmt.frac).hex()}"
+        out.append(f"    out_si[{k}] = (double)out.{c_ident(nm)}{scale};")
+    out += ["}", "", f"void {N}_init_si_f64(void *state)", "{",
+            f"    {N}_initialize(({N}_state *)state);", "}", ""]
     return "\n".join(out)
 
 
@@ -67,4 +80,7 @@ def hook_header(em: CEmitter) -> str:
                       f"void {N}_hook(const float in_si[{U}_N_INPUTS], "
                       f"int16_t cmd[{U}_N_MOTORS], {N}_state *s);",
                       f"void {N}_step_si(const double in_si[{U}_N_INPUTS], {N}_outputs *out, "
-                      f"{N}_state *s);", "", "#endif", ""])
+                      f"{N}_state *s);",
+                      f"void {N}_step_si_f64(const double *in_si, double *out_si, void *state);",
+                      f"void {N}_init_si_f64(void *state); /* state: {N}_state */",
+                      "", "#endif", ""])

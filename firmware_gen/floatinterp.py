@@ -1,8 +1,12 @@
 """Float interpreter of the IR: the traced controller in double precision, no quantization.
 
-It must match the plain Python float execution of the flight software (differences only from
-`x / c` becoming `x * (1 / c)`), which is what the tests check; it is also the reference the
-fixed-point execution is compared against in LSB.
+By default it runs the fixed-point graph's structure in float: it must match the plain Python
+float execution of the flight software up to `x / c` becoming `x * (1 / c)`, inputs clamped to
+their declared ranges, states and outputs saturated to theirs and `wrap_pi` steps the ranges
+show idle left out; it is the reference the fixed-point execution is compared against in LSB.
+With `exact=True` it computes what `firmware_gen.emit_f64` emits, Python's own float semantics
+(true division, no clamping or saturation the tracer added, every `wrap_pi` step), and equals
+the Python flight software bit for bit (motor outputs then rounded as `FlightSoftware.step`).
 """
 
 from __future__ import annotations
@@ -14,8 +18,13 @@ from firmware_gen.ir import Graph
 
 
 class FloatInterpreter:
-    def __init__(self, graph: Graph) -> None:
+    def __init__(self, graph: Graph, exact: bool = False) -> None:
         self.graph = graph
+        self.exact = exact
+        if exact:
+            from firmware_gen.emit_c import motor_outputs
+
+            self._motors = set(motor_outputs(graph))
         self.state: dict[str, float] = {}
         self.initialize()
 
@@ -31,7 +40,9 @@ class FloatInterpreter:
             if op == "const":
                 r = n.value
             elif op == "input":
-                r = min(max(float(inputs[n.name]), n.bounds[0]), n.bounds[1])
+                r = float(inputs[n.name])
+                if not self.exact:
+                    r = min(max(r, n.bounds[0]), n.bounds[1])
             elif op == "state":
                 r = self.state[n.name]
             elif op == "add":
@@ -39,7 +50,7 @@ class FloatInterpreter:
             elif op == "sub":
                 r = v[a[0]] - v[a[1]]
             elif op == "mul":
-                r = v[a[0]] * v[a[1]]
+                r = v[a[0]] / n.div if self.exact and n.div is not None else v[a[0]] * v[a[1]]
             elif op == "neg":
                 r = -v[a[0]]
             elif op == "cmp":
@@ -54,6 +65,12 @@ class FloatInterpreter:
                 r = float(not v[a[0]])
             elif op == "select":
                 r = v[a[1]] if v[a[0]] else v[a[2]]
+            elif op == "clamp" and self.exact and n.float_op == "wrap_pi":
+                r = ops.wrap_pi(v[n.float_args[0]])
+            elif op == "clamp" and self.exact and n.name == "guard":
+                r = v[a[0]]
+            elif op == "clamp" and self.exact:
+                r = ops.clamp(v[a[0]], n.bounds[0], n.bounds[1])
             elif op == "clamp":
                 r = min(max(v[a[0]], n.bounds[0]), n.bounds[1])
             elif op == "interp":
@@ -65,6 +82,11 @@ class FloatInterpreter:
             else:
                 raise ValueError(f"unknown op {op}")
             v[n.id] = r
+        if self.exact:
+            for s in g.states:
+                self.state[s.name] = v[s.value]
+            return {name: float(math.floor(v[i] + 0.5)) if name in self._motors else v[i]
+                    for (name, _), i in zip(g.outputs, g.output_values)}
         for s in g.states:
             self.state[s.name] = v[s.next]
         return {name: v[i] for name, i in g.outputs}

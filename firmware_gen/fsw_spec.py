@@ -95,20 +95,35 @@ def output_decls(fsw: FlightSoftware) -> dict[str, OutputDecl]:
     return out
 
 
+def inputs_of(r: SensorReadings, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff, x_m, y_m
+              ) -> dict:
+    """The graph inputs by name from `FlightSoftware.core_step`'s arguments (flags as 0/1)."""
+    out = {f: getattr(r, f) for f in SENSOR_RANGES}
+    out.update(alt_sp_m=alt_sp, roll_sp_rad=roll_sp, pitch_sp_rad=pitch_sp, yaw_sp_rad=yaw_sp,
+               armed=1.0 if armed else 0.0, takeoff=1.0 if takeoff else 0.0, x_m=x_m, y_m=y_m)
+    return out
+
+
+def outputs_of(fsw: FlightSoftware, cmds) -> dict:
+    """The graph outputs by name, as `fsw` holds them after a `core_step` that returned `cmds`
+    (the motor commands unrounded)."""
+    out = dict(zip(MOTORS, cmds))
+    e, sp, u, s = fsw.estimate, fsw.setpoint, fsw.control, fsw.supervisor
+    out.update({f"est_{f}": getattr(e, f) for f in ESTIMATE})
+    out.update({f"sp_{f}": getattr(sp, f) for f in SETPOINT})
+    out.update({f"u_{f}": getattr(u, f) for f in CONTROL})
+    out.update({f"int_{f}": getattr(fsw.controller, f) for f in fsw.internal_fields})
+    out.update(sup_code=s.code, sup_land=s.land)
+    return out
+
+
 def trace_fsw(fsw: FlightSoftware, name: str = NAME) -> Graph:
     """The IR of `fsw.core_step` (fsw is reset before and after)."""
     def step(i: dict) -> dict:
         r = SensorReadings(**{f: i[f] for f in SENSOR_RANGES})
         cmds = fsw.core_step(r, i["alt_sp_m"], i["roll_sp_rad"], i["pitch_sp_rad"],
                              i["yaw_sp_rad"], i["armed"], i["takeoff"], i["x_m"], i["y_m"])
-        out = dict(zip(MOTORS, cmds))
-        e, sp, u, s = fsw.estimate, fsw.setpoint, fsw.control, fsw.supervisor
-        out.update({f"est_{f}": getattr(e, f) for f in ESTIMATE})
-        out.update({f"sp_{f}": getattr(sp, f) for f in SETPOINT})
-        out.update({f"u_{f}": getattr(u, f) for f in CONTROL})
-        out.update({f"int_{f}": getattr(fsw.controller, f) for f in fsw.internal_fields})
-        out.update(sup_code=s.code, sup_land=s.land)
-        return out
+        return outputs_of(fsw, cmds)
 
     fsw.reset()
     try:

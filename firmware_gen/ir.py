@@ -29,6 +29,13 @@ HEADROOM_LSB = 4  # values stay this many LSB inside the word, covering rounding
 #   and or (a, b) | not (a): bools | select (cond, a, b)
 #   clamp (a; lo, hi constants: saturation) | interp (x; table xs, ys)
 #   atan2 (y, x): CORDIC | sqrt (a): integer square root of max(a, 0)
+# Python's own float semantics, for the IEEE-double path (`firmware_gen.emit_f64`), where the
+# fixed-point structure differs from what Python computed:
+#   Node.div: a `mul` traced from `x / c` (its constant argument is 1 / c); Python divides by c
+#   Node.float_op, float_args: a node that stands for another Python computation on the given
+#     nodes (a guard clamp after `wrap_pi`, whose steps the ranges left out: "wrap_pi")
+#   StateVar.value, Graph.output_values: the value Python stores / returns, before the
+#     tracer's saturation to the declared range
 OPS = frozenset(
     "const input state add sub mul neg cmp and or not select clamp interp atan2 sqrt".split()
 )
@@ -102,6 +109,9 @@ class Node:
     table: tuple[tuple[float, ...], tuple[float, ...]] | None = None  # interp xs, ys
     bounds: tuple[float, float] | None = None  # clamp lo, hi; input declared range
     src: str = ""  # traced source line "path:line (function)"; not part of the hash
+    div: float | None = None  # mul traced from x / div (Python divides; fixed multiplies)
+    float_op: str | None = None  # the Python computation this node stands for, if another
+    float_args: tuple[int, ...] = ()  # its node arguments
 
     def key(self) -> list:
         """Everything that defines the node, for hashing."""
@@ -109,7 +119,10 @@ class Node:
                 self.fmt.rounding,
                 None if self.value is None else float(self.value).hex(), self.name, self.cmp,
                 None if self.table is None else [[float(v).hex() for v in t] for t in self.table],
-                None if self.bounds is None else [float(v).hex() for v in self.bounds]]
+                None if self.bounds is None else [float(v).hex() for v in self.bounds]] + (
+            [] if self.div is None and self.float_op is None else
+            [None if self.div is None else float(self.div).hex(), self.float_op,
+             list(self.float_args)])
 
 
 def prune(nodes: list[Node], keep: set[int]) -> tuple[list[Node], dict[int, int]]:
@@ -118,6 +131,7 @@ def prune(nodes: list[Node], keep: set[int]) -> tuple[list[Node], dict[int, int]
     for n in reversed(nodes):
         if n.id in live:
             live.update(n.args)
+            live.update(n.float_args)
     remap: dict[int, int] = {}
     out: list[Node] = []
     for n in nodes:
@@ -125,6 +139,7 @@ def prune(nodes: list[Node], keep: set[int]) -> tuple[list[Node], dict[int, int]
             remap[n.id] = len(out)
             n.id = len(out)
             n.args = tuple(remap[a] for a in n.args)
+            n.float_args = tuple(remap[a] for a in n.float_args)
             out.append(n)
     return out, remap
 
@@ -135,6 +150,7 @@ class StateVar:
     read: int  # node id of the value at step start
     next: int  # node id of the value at step end (a clamp node in the state's format)
     init: float  # value after initialize
+    value: int | None = None  # node id of the value Python stores (before the saturation)
 
 
 @dataclass
@@ -144,12 +160,17 @@ class Graph:
     inputs: list[tuple[str, int]]  # (name, node id)
     states: list[StateVar]
     outputs: list[tuple[str, int]]  # (name, node id)
+    # node ids of the values Python returns (before the outputs' saturation), in output order
+    output_values: list[int] | None = None
 
     def hash(self) -> str:
         """Stable SHA-256 (first 16 hex digits) of the graph's structure, formats and constants."""
         doc = {"name": self.name, "nodes": [n.key() for n in self.nodes],
                "inputs": self.inputs, "outputs": self.outputs,
-               "states": [[s.name, s.read, s.next, float(s.init).hex()] for s in self.states]}
+               "states": [[s.name, s.read, s.next, float(s.init).hex()]
+                          + ([] if s.value is None else [s.value]) for s in self.states]}
+        if self.output_values is not None:
+            doc["output_values"] = self.output_values
         blob = json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 

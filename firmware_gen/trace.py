@@ -10,7 +10,7 @@ arithmetic and its `QFormat` from that range the moment it is created.
 from __future__ import annotations
 
 import math
-import traceback
+import sys
 
 from drone.errors import FirmwareError
 from firmware_gen import fixed
@@ -22,11 +22,12 @@ Number = (int, float)
 
 def _caller() -> str:
     """The traced source line that is creating a node: "path:line (function)"."""
-    for fr in reversed(traceback.extract_stack()[:-2]):
-        if "firmware_gen" not in fr.filename or "demo" in fr.filename:
-            if fr.filename.endswith("/ops.py"):
-                continue
-            return f"{fr.filename}:{fr.lineno} ({fr.name})"
+    fr = sys._getframe(2)  # frame objects, not traceback.extract_stack: no source reads
+    while fr is not None:
+        name = fr.f_code.co_filename
+        if ("firmware_gen" not in name or "demo" in name) and not name.endswith("/ops.py"):
+            return f"{name}:{fr.f_lineno} ({fr.f_code.co_name})"
+        fr = fr.f_back
     return "traced code"
 
 
@@ -60,7 +61,7 @@ class Signal:
 
     def __truediv__(self, o):
         if isinstance(o, Number) and not isinstance(o, bool) and o != 0:
-            return self.tracer.binary("mul", self, 1.0 / o)
+            return self.tracer.binary("mul", self, 1.0 / o, div=float(o))
         raise FirmwareError(_caller(), "division by a signal or by zero",
                             "divide only by non-zero Python constants (they fold to reciprocals)")
 
@@ -94,14 +95,15 @@ class Tracer:
 
     def __init__(self) -> None:
         self.nodes: list[Node] = []
-        self._consts: dict[float, int] = {}
+        self._consts: dict[tuple[float, float], int] = {}
         self._memo: dict[tuple, int] = {}
         self.bools: set[int] = set()
 
     # -- node creation ------------------------------------------------------------------
     def _add(self, op: str, args: tuple[int, ...], lo: float, hi: float, *, fmt: QFormat | None
              = None, pad: bool = True, **kw) -> Signal:
-        key = (op, args, fmt, kw.get("cmp"), kw.get("table"), kw.get("bounds"))
+        key = (op, args, fmt, kw.get("cmp"), kw.get("table"), kw.get("bounds"), kw.get("div"),
+               kw.get("float_op"), kw.get("float_args"))
         if op not in ("input", "state", "const") and key in self._memo:
             return Signal(self, self._memo[key])  # common subexpression
         where = f"{op} at {_caller()}"
@@ -120,12 +122,13 @@ class Tracer:
         value = float(value)
         if not math.isfinite(value):
             raise FirmwareError(_caller(), f"constant {value} is not finite", "fix the parameter")
-        if value in self._consts:
-            return Signal(self, self._consts[value])
+        ck = (value, math.copysign(1.0, value))  # -0.0 and 0.0 are two constants to Python
+        if ck in self._consts:
+            return Signal(self, self._consts[ck])
         fmt = format_for_range(value, value, f"constant {value}")
         q = fixed.quantize(value, fmt.frac) * fmt.lsb
         s = self._add("const", (), q, q, fmt=fmt, value=value)
-        self._consts[value] = s.id
+        self._consts[ck] = s.id
         return s
 
     def input(self, name: str, lo: float, hi: float) -> Signal:
@@ -152,11 +155,14 @@ class Tracer:
         return s.node.op == "const"
 
     # -- ops ----------------------------------------------------------------------------
-    def binary(self, op: str, a, b) -> Signal:
+    def binary(self, op: str, a, b, div: float | None = None) -> Signal:
+        """a op b; `div`: a mul traced from `a / div` (b is 1 / div)."""
         a, b = self.lift(a), self.lift(b)
         na, nb = a.node, b.node
         if na.op == "const" and nb.op == "const":
             x, y = na.value, nb.value
+            if div is not None:
+                return self.const(x / div)
             return self.const(x + y if op == "add" else x - y if op == "sub" else x * y)
         if op == "add":
             lo, hi = na.lo + nb.lo, na.hi + nb.hi
@@ -167,7 +173,7 @@ class Tracer:
             lo, hi = min(ps), max(ps)
             if a.id == b.id:  # a square is never negative
                 lo = 0.0 if na.lo <= 0.0 <= na.hi else min(na.lo * na.lo, na.hi * na.hi)
-        return self._add(op, (a.id, b.id), lo, hi)
+        return self._add(op, (a.id, b.id), lo, hi, **({} if div is None else {"div": div}))
 
     def neg(self, a) -> Signal:
         a = self.lift(a)
@@ -208,10 +214,13 @@ class Tracer:
     def absolute(self, a) -> Signal:
         return self.select(self.compare("lt", a, 0.0), self.neg(a), a)
 
-    def clamp(self, a, lo, hi, fmt: QFormat | None = None, guard: bool = False) -> Signal:
-        """Saturation to constant bounds (`guard`: a safety net no valid input reaches)."""
-        if isinstance(lo, Signal) or isinstance(hi, Signal):
-            return self.minimum(self.maximum(a, lo), hi)
+    def clamp(self, a, lo, hi, fmt: QFormat | None = None, guard: bool = False,
+              **float_of) -> Signal:
+        """Saturation to constant bounds (`guard`: a safety net no valid input reaches;
+        `float_of`: float_op=, float_args= of the Python computation a guard stands for)."""
+        if isinstance(lo, Signal) or isinstance(hi, Signal):  # as ops.clamp computes it
+            return self.select(self.compare("lt", a, lo), lo,
+                               self.select(self.compare("gt", a, hi), hi, a))
         a = self.lift(a)
         n = a.node
         rlo, rhi = min(max(n.lo, lo), hi), max(min(n.hi, hi), lo)
@@ -221,7 +230,8 @@ class Tracer:
         return self._add("clamp", (a.id,), rlo - fmt.lsb, rhi + fmt.lsb,
                          fmt=QFormat(fmt.word, fmt.frac, fmt.signed, rounding="nearest",
                                      saturate=True),
-                         bounds=(float(lo), float(hi)), name="guard" if guard else None)
+                         bounds=(float(lo), float(hi)), name="guard" if guard else None,
+                         **float_of)
 
     def interp(self, xs, ys, x) -> Signal:
         xs, ys = tuple(float(v) for v in xs), tuple(float(v) for v in ys)
@@ -251,6 +261,7 @@ class Tracer:
         range after a step is that of its two branches given the condition."""
         two_pi, pi = 2 * math.pi, math.pi
         a = self.lift(a)
+        orig = a
         for up in (True, False, True, False):
             n = a.node
             m = 2 * n.fmt.lsb  # beyond quantization of the bound
@@ -266,5 +277,6 @@ class Tracer:
             else:  # true: a in [pi, hi] moved down; false: a in [lo, pi)
                 lo, hi = min(n.lo, pi - two_pi), max(n.hi - two_pi, pi)
             a = self._add("select", (c.id, moved.id, a.id), lo, hi)
-        return self.clamp(a, -pi, pi, guard=True)
+        # the float path computes all four steps on the argument, as Python does
+        return self.clamp(a, -pi, pi, guard=True, float_op="wrap_pi", float_args=(orig.id,))
 

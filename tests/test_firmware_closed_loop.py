@@ -46,7 +46,8 @@ def test_fixed_point_hovers_within_ten_percent_of_float(firmware_impls):
 @pytest.mark.parametrize("impl", ["sil", "pil"])
 def test_compiled_firmware_is_bit_exact_on_every_step_of_a_30s_flight(firmware_impls, impl):
     fx = fly(duration_s=DURATION_S, controller_impl="fixed").summary
-    out = fly(duration_s=DURATION_S, controller_impl=impl).summary
+    # the Python loop: `verify` runs every step on the reference one level down as well
+    out = fly(duration_s=DURATION_S, controller_impl=impl, engine="python").summary
     fw = firmware_impls[-1]
     assert fw.impl == impl and fw.cycle >= DURATION_S / 0.005
     assert out["exit_status"] == "completed"

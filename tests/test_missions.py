@@ -90,3 +90,34 @@ def test_csv_rows_count_from_the_end_of_takeoff_and_duration_cuts_them(tmp_path)
     short = make_mission(str(f), 2.0)
     assert short.setpoint(t0 + 2.5).phase == "land"
     assert short.duration_s == pytest.approx(t0 + 2.0 + 3.0 + 0.5)
+
+
+@pytest.mark.parametrize("spec", ["hover", "step", "csv"])
+@pytest.mark.parametrize("chunk", [1, 7, 200, 5000])
+def test_setpoint_block_equals_the_per_cycle_setpoints(spec, chunk, tmp_path):
+    import numpy as np
+
+    from drone.missions import make_mission
+
+    if spec == "csv":
+        path = tmp_path / "sp.csv"
+        path.write_text("time,z,roll,pitch,yaw\n0,1.0,0,0,0\n1.5,1.4,0.05,0,0\n3,0.8,0,-0.05,0.3\n")
+        spec = str(path)
+    m = make_mission(spec, None)
+    dt = 0.005
+    n_total = int(round(m.duration_s / dt)) + 40  # runs past the end: idle
+    ref, changes, prev = [], [], None
+    for k in range(n_total):
+        sp = m.setpoint(k * dt)
+        ref.append((sp.alt_m, sp.roll_rad, sp.pitch_rad, sp.yaw_rad, float(sp.armed),
+                    float(sp.phase in ("takeoff", "land"))))
+        if sp.phase != prev:
+            prev = sp.phase
+            changes.append((k, k * dt, sp.phase))
+    got, got_changes = [], []
+    for k0 in range(0, n_total, chunk):
+        block, ch = m.setpoint_block(k0, min(chunk, n_total - k0), dt)
+        got.append(block)
+        got_changes += [(k0 + j, t, p) for j, t, p in ch]
+    assert np.array_equal(np.concatenate(got), np.array(ref))  # bit for bit
+    assert got_changes == changes

@@ -115,8 +115,8 @@ def test_simulator_divergence_ends_the_flight_with_its_own_status(monkeypatch):
         if self.mj_data.time > 3.0:
             self.mj_data.qvel[0] = math.nan
 
-    monkeypatch.setattr(plant_mod.Plant, "advance", poisoned)
-    r = fly(controller="pid", mission="hover", duration_s=5.0, seed=1)
+    monkeypatch.setattr(plant_mod.Plant, "advance", poisoned)  # (the kernel's own: test_kernel)
+    r = fly(controller="pid", mission="hover", duration_s=5.0, seed=1, engine="python")
     assert r.exit_status is ExitStatus.SIM_DIVERGED
     assert 3.0 <= r.summary["sim_time_s"] <= 3.02
     assert any("diverged" in text for _, text in r.events)

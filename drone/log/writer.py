@@ -69,6 +69,19 @@ class Frame:
             if time.monotonic() - rec._last_flush >= rec.flush_interval_s:
                 rec.flush()
 
+    def write_block(self, rows: np.ndarray) -> None:
+        """Many instants at once: `rows` (N, 1 + n) float64, each row t_s then the values, as
+        `write` takes them (the C flight kernel's frames)."""
+        rows = np.asarray(rows, dtype=np.float64)
+        if rows.ndim != 2 or rows.shape[1] != self.n + 1:
+            raise LogError(f"frame {', '.join(ch.topic.name for ch in self.channels)}",
+                           f"a block of shape {rows.shape} for {self.n} fields + time",
+                           "give rows of t_s then every topic's fields in the declared order")
+        self.buf.frombytes(np.ascontiguousarray(rows).tobytes())
+        rec = self.rec
+        if time.monotonic() - rec._last_flush >= rec.flush_interval_s:
+            rec.flush()
+
     def drain(self) -> None:
         """Move the buffered rows into the channels' own buffers."""
         if not self.buf:

@@ -1,0 +1,298 @@
+"""The 200 Hz flight loop as one C kernel: `drone fly`'s default engine.
+
+`drone.flight.fly` has two engines with one behaviour:
+  * `python`: the reference loop in `drone.flight` (plant, sensors and flight software in Python);
+  * `kernel`: `kernel.c`, the same loop transcribed expression by expression into C (plant,
+    motors, battery, ground effect, drag, sensors, MuJoCo stepping, frame logging), with the
+    flight software as a generated C function: the traced `FlightSoftware` in IEEE double
+    (`firmware_gen.f64`, equal to Python bit for bit) for `--controller-impl float`, or the
+    fixed-point firmware through its SI adapter for `sil`.
+Python keeps everything per flight and per chunk: building the rig, the mission's setpoints,
+the noise draws (the same generator and order as `drone.sensors`), wind gusts, events, the log
+writer and the summary. The kernel runs up to `CHUNK` cycles per call and stops early after a
+cycle that changes an event flag (calibration done, armed, battery landing, motors cut) or finds
+the simulation unsound, so Python handles those exactly where the reference loop does.
+Same seed, same flight: `tests/test_kernel.py` checks every logged value of whole flights
+against the Python engine with ==.
+
+The C is built once per content with the host C compiler into the user cache
+(`~/.cache/drone/kernel/`, `DRONE_KERNEL_CACHE` overrides), against MuJoCo's own headers from
+its wheel; MuJoCo's functions are called through addresses looked up in the loaded libmujoco,
+so the library links to nothing.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from drone.errors import DroneError
+from drone.kernel import layout
+
+HERE = Path(__file__).resolve().parent
+SOURCE = HERE / "kernel.c"
+FLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math", "-fno-builtin",
+         "-Wall", "-Wextra", "-Werror"]
+CHUNK = 200  # cycles per kernel call (1 s of flight at 200 Hz)
+
+
+class KernelError(DroneError):
+    pass
+
+
+def cache_root() -> Path:
+    if os.environ.get("DRONE_KERNEL_CACHE"):
+        return Path(os.environ["DRONE_KERNEL_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "drone" / "kernel"
+
+
+def _mujoco_dir() -> Path:
+    import mujoco
+
+    return Path(mujoco.__file__).resolve().parent
+
+
+def _libmujoco() -> ctypes.CDLL:
+    import mujoco
+
+    d = _mujoco_dir()
+    libs = sorted(d.glob("libmujoco.so*")) or sorted(d.glob("libmujoco*.dylib"))
+    if not libs:
+        raise KernelError(str(d), "libmujoco is not in the mujoco package",
+                          "reinstall mujoco (pip install --force-reinstall mujoco)")
+    return ctypes.CDLL(str(libs[0]))  # already loaded by mujoco: the same instance
+
+
+_LIB: ctypes.CDLL | None = None
+
+
+def library() -> ctypes.CDLL:
+    """The kernel's shared library, built on first use per content and compiler."""
+    global _LIB
+    if _LIB is not None:
+        return _LIB
+    import mujoco
+
+    from firmware_gen import build
+
+    header = layout.c_header()
+    src = SOURCE.read_text()
+    cc = build.host_cc()
+    key = hashlib.sha256("\n".join([src, header, " ".join(cc + FLAGS), mujoco.__version__])
+                         .encode()).hexdigest()[:16]
+    out = cache_root() / key / "libdrone_kernel.so"
+    if not out.exists():
+        out.parent.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f"{key}.", dir=out.parent.parent))
+        (tmp / "kernel_layout.h").write_text(header)
+        (tmp / "kernel.c").write_text(src)
+        try:
+            build.run(cc + FLAGS + [f"-I{_mujoco_dir() / 'include'}", f"-I{tmp}",
+                                    str(tmp / "kernel.c"), "-o", str(tmp / out.name), "-lm"],
+                      str(SOURCE))
+        except DroneError as exc:
+            raise KernelError(str(SOURCE), f"the flight kernel does not compile: {exc.problem}",
+                              "install a C compiler (gcc or clang), or fly with --engine python"
+                              ) from None
+        try:
+            os.replace(tmp, out.parent)  # atomic: parallel builders never see half an entry
+        except OSError:  # another process won the race: use its entry
+            import shutil
+
+            shutil.rmtree(tmp, ignore_errors=True)
+    lib = ctypes.CDLL(str(out))
+    if lib.kernel_sizeof() != ctypes.sizeof(layout.KernelStruct):
+        raise KernelError(str(out), "struct layout differs between C and ctypes",
+                          f"delete {out.parent} and rebuild")
+    vp = ctypes.c_void_p
+    lib.kernel_run.argtypes = [vp, vp, vp, ctypes.c_int, ctypes.c_int, vp, vp, vp, vp,
+                               ctypes.c_int, ctypes.POINTER(ctypes.c_int)]
+    lib.kernel_run.restype = ctypes.c_int
+    lib.kernel_truth.argtypes = [vp, vp, vp]
+    lib.kernel_row_len.argtypes = [vp]
+    _LIB = lib
+    return lib
+
+
+@dataclass
+class FswEntry:
+    """A flight software the kernel can call: `step(in, out, state)` at `step_address`.
+    `inputs` / `outputs`: names in the function's order (`firmware_gen.fsw_spec` names:
+    sensor fields, alt_sp_m ..., est_*, sp_*, u_*, int_*, sup_code, sup_land, m1..m4).
+    `note_events(t_s, readings, out)` is called after a cycle that changed an event flag."""
+
+    step_address: int
+    state_address: int
+    inputs: list[str]
+    outputs: list[str]
+    note_events: Callable[[float, tuple, np.ndarray], None]
+    events: list = field(default_factory=list)
+    keep: tuple = ()  # objects the addresses live in
+
+
+ROW_OUTPUTS = (["est_" + f for f in ("roll_rad", "pitch_rad", "yaw_rad", "p_rad_s", "q_rad_s",
+                                     "r_rad_s", "alt_m", "vz_up_m_s", "vx_m_s", "vy_m_s")]
+               + ["sp_" + f for f in ("alt_m", "roll_rad", "pitch_rad", "yaw_rad", "armed")]
+               + ["u_" + f for f in ("thrust_n", "tau_x_nm", "tau_y_nm", "tau_z_nm")])
+
+
+class Stream:
+    """Values per cycle from a generator of blocks, kept until consumed (a chunk that stops
+    early leaves the rest for the next one)."""
+
+    def __init__(self, produce: Callable[[int], np.ndarray], cols: int) -> None:
+        self.produce, self.buf = produce, np.zeros((0, cols))
+
+    def take(self, n: int) -> np.ndarray:
+        while len(self.buf) < n:
+            self.buf = np.concatenate([self.buf, self.produce(n - len(self.buf))])
+        return np.ascontiguousarray(self.buf[:n])
+
+    def consume(self, n: int) -> None:
+        self.buf = self.buf[n:]
+
+
+class Kernel:
+    """The kernel state for one flight rig (plant + sensors + one flight software)."""
+
+    def __init__(self, plant, sensors, fsw: FswEntry, internal_fields, dt_s: float) -> None:
+        import mujoco
+
+        self.lib = library()
+        self.plant, self.sensors, self.fsw = plant, sensors, fsw
+        if int(mujoco.mjtWarning.mjNWARNING) != layout.N_WARNING:
+            raise KernelError("drone/kernel/layout.py", "MuJoCo's warning count changed",
+                              "set N_WARNING to mujoco.mjtWarning.mjNWARNING")
+        if plant._thrust != [0, 1, 2, 3] or plant._spin != [4, 5, 6, 7]:
+            raise KernelError("model actuators", "expected thrust1..4 then spin1..4",
+                              "rebuild the model with `drone model export`")
+        self.k = k = layout.KernelStruct()
+        mj = _libmujoco()
+        k.mj_step = ctypes.cast(mj.mj_step, ctypes.c_void_p).value
+        k.mj_ray = ctypes.cast(mj.mj_ray, ctypes.c_void_p).value
+        k.fsw_step, k.fsw_state = fsw.step_address, fsw.state_address
+        self._load_plant(plant, dt_s)
+        self._load_sensors(sensors)
+        # flight-software wiring: inputs from the kernel's sources, outputs into the row
+        src = {name: i for i, name in enumerate(layout.SOURCES)}
+        out = {name: i for i, name in enumerate(fsw.outputs)}
+        missing = [n for n in fsw.inputs if n not in src]
+        wanted = ROW_OUTPUTS + [f"int_{f}" for f in internal_fields]
+        missing += [n for n in wanted + ["sup_code", "sup_land", "est_calibrated", "m1", "m2",
+                                         "m3", "m4"] if n not in out]
+        if missing or len(fsw.inputs) > layout.MAX_IO or len(wanted) > layout.MAX_IO:
+            raise KernelError("flight software", f"cannot wire {missing or 'sizes'}",
+                              "the kernel knows the fsw_spec names; update drone/kernel")
+        k.n_in, k.n_out = len(fsw.inputs), len(fsw.outputs)
+        for i, n in enumerate(fsw.inputs):
+            k.in_map[i] = src[n]
+        k.n_row_out = len(wanted)
+        for i, n in enumerate(wanted):
+            k.row_map[i] = out[n]
+        k.o_armed, k.o_cal = out["sp_armed"], out["est_calibrated"]
+        k.o_land, k.o_code = out["sup_land"], out["sup_code"]
+        for i in range(4):
+            k.o_motor[i] = out[f"m{i + 1}"]
+        self.row_len = self.lib.kernel_row_len(ctypes.byref(k))
+        self._m = plant.mj_model._address
+        self._d = plant.mj_data._address
+        self.lib.kernel_truth(ctypes.byref(k), self._m, self._d)
+        self.noise = Stream(sensors.noise_rows, layout.NOISE_COLS)
+
+    def _load_plant(self, plant, dt_s: float) -> None:
+        import math
+
+        k, p, m = self.k, plant.model.params, plant.model
+        k.qadr, k.dadr, k.body = plant._qadr, plant._dadr, plant._body
+        k.acc_adr, k.sonar_adr = plant._acc, plant._sonar
+        for i in range(4):
+            k.prop_dof[i], k.rotor_site[i] = plant._prop_dof[i], plant._rotor_site[i]
+            k.spin[i] = m.spin_dirs[i]
+            k.motor_gain[i] = plant._motor_gain[i]
+            k.omega[i] = plant.motors.omega[i]
+        k.n_sub = int(round(dt_s / plant.physics_dt_s))
+        k.dt = dt_s
+        k.ground_effect, k.drag = int(plant.ground_effect), int(plant.drag)
+        k.prop_izz = plant._prop_izz
+        for i in range(3):
+            k.com_body[i], k.sub_off[i] = plant._com_body[i], plant._sub_off[i]
+        from drone.model.plant import GROUND_EFFECT_CEILING_M, WARNING_CHECK_EVERY
+
+        k.prop_radius, k.ge_max = p.prop_radius_m, p.ground_effect_max_gain
+        k.ge_ceiling = GROUND_EFFECT_CEILING_M
+        k.drag_xy, k.drag_z = p.drag_xy_n_s_m, p.drag_z_n_s_m
+        k.wind[:] = plant.wind_m_s
+        mot = plant.motors
+        k.tau, k.table_v, k.cmd_min, k.cmd_max = mot.tau_s, mot.table_voltage_v, \
+            mot.command_min, mot.command_max
+        k.mot_a = math.exp(-dt_s / mot.tau_s)  # as MotorBank.advance caches them
+        k.mot_m = mot.tau_s / dt_s * (1.0 - k.mot_a)
+        k.two_pi = 2.0 * math.pi
+        t = m.table
+        if len(t.command) > layout.MAX_TABLE:
+            raise KernelError(str(t.source), f"{len(t.command)} rows > {layout.MAX_TABLE}",
+                              "thin the thrust table")
+        k.n_table = len(t.command)
+        for i in range(len(t.command)):
+            k.tab_cmd[i], k.tab_thrust[i], k.tab_hz[i] = t.command[i], t.thrust_n[i], t.rotor_hz[i]
+        b = plant.battery
+        from drone.model import battery as bat
+
+        k.soc, k.current, k.cap_ah = b.soc, b.current_a, b.capacity_ah
+        k.v_full, k.v_empty, k.r_ohm = b.v_full, b.v_empty, b.r_ohm
+        k.i_hover, k.i_elec, k.t_hover = b.hover_current_a, b.electronics_current_a, b.hover_thrust_n
+        for i in range(layout.N_BAT):
+            k.bat_soc[i], k.bat_shape[i] = bat._SOC[i], bat._SHAPE[i]
+        k.warn_every, k.health_calls = WARNING_CHECK_EVERY, plant._health_calls
+        for i, n0 in enumerate(plant._warn0):
+            k.warn0[i] = n0
+
+    def _load_sensors(self, s) -> None:
+        k, c = self.k, s._k
+        k.noise = int(s.noise)
+        for i in range(6):
+            k.bias[i], k.std[i] = s.bias[i], s._std[i]
+        k.alsb, k.glsb, k.ar, k.gr = c["alsb"], c["glsb"], c["ar"], c["gr"]
+        k.smin, k.smax, k.junk, k.junk_std = c["smin"], c["smax"], c["junk"], c["junk_std"]
+        k.flow_dt, k.flow_std, k.flow_min, k.flow_max = (c["flow_dt"], c["flow_std"],
+                                                         c["flow_min"], c["flow_max"])
+        k.sonar_std, k.drop, k.p0, k.grad, k.p_std = (c["sonar_std"], c["drop"], c["p0"],
+                                                      c["grad"], c["p_std"])
+        k.p_dead = int(bool(c["p_dead"]))
+        k.stuck_s = s._stuck_s
+        k.flow_next = s._flow_next
+        k.has_prev = 0 if s._prev is None else 1
+        if s._prev is not None:
+            k.prev[:] = tuple(s._prev)
+        k.has_held = 0 if s._sonar_held is None else 1
+        k.held = s._sonar_held or 0.0
+
+    def run(self, k0: int, setpoints: np.ndarray, wind: np.ndarray | None,
+            rows: np.ndarray) -> tuple[int, int]:
+        """Run len(setpoints) cycles from cycle k0 (or fewer: see the stop reason); the frame
+        rows go into `rows`. Returns (cycles run, stop reason)."""
+        n = len(setpoints)
+        noise = self.noise.take(n) if self.k.noise else None
+        done = ctypes.c_int(0)
+        sp = np.ascontiguousarray(setpoints, dtype=np.float64)
+        w = None if wind is None else np.ascontiguousarray(wind, dtype=np.float64)
+        stop = self.lib.kernel_run(ctypes.byref(self.k), self._m, self._d, k0, n,
+                                   sp.ctypes.data, None if w is None else w.ctypes.data,
+                                   None if noise is None else noise.ctypes.data,
+                                   rows.ctypes.data, self.row_len, ctypes.byref(done))
+        if self.k.noise:
+            self.noise.consume(done.value)
+        return done.value, stop
+
+    @property
+    def outputs(self) -> np.ndarray:
+        """The flight software's outputs of the last cycle (its output order)."""
+        return np.ctypeslib.as_array(self.k.fsw_out)[:self.k.n_out].copy()

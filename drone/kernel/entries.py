@@ -1,0 +1,129 @@
+"""Flight software for the C kernel, as `FswEntry`s (a step function's address + its state):
+
+  * `f64_entry`: the traced FlightSoftware as generated C double (`firmware_gen.f64`), equal to
+    the Python FlightSoftware bit for bit: `--controller-impl float`;
+  * `sil_entry`: the fixed-point firmware C through its SI adapter: `--controller-impl sil`;
+  * `python_entry`: the Python FlightSoftware itself, called back from C (slow; it proves the
+    kernel's plant, sensors and loop equal the reference loop independently of the generator).
+Events are noted as the Python FlightSoftware / FirmwareFlightSoftware note them.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+
+import numpy as np
+
+from drone.fsw.flight_software import FlightSoftware
+from drone.kernel import ROW_OUTPUTS, FswEntry, layout
+from drone.signals import SensorReadings
+
+STEP_FN = ctypes.CFUNCTYPE(None, ctypes.POINTER(ctypes.c_double),
+                           ctypes.POINTER(ctypes.c_double), ctypes.c_void_p)
+
+
+def fsw_entry(cfg, rig) -> FswEntry:
+    if cfg.controller_impl == "sil":
+        return sil_entry(rig.fsw)
+    if cfg.controller_impl == "float":
+        return f64_entry(rig.fsw)
+    raise ValueError(f"no kernel entry for {cfg.controller_impl}")
+
+
+def python_entry(fsw: FlightSoftware) -> FswEntry:
+    """The Python FlightSoftware behind a C function pointer (tests and debugging)."""
+    internals = [f"int_{f}" for f in fsw.internal_fields]
+    outputs = (["m1", "m2", "m3", "m4", "est_calibrated", "sup_code", "sup_land"]
+               + ROW_OUTPUTS + internals)
+    n_read = layout.N_READ
+
+    def step(inp, out, _state):
+        r = SensorReadings(*inp[0:n_read])
+        alt, roll, pitch, yaw, armed, near, x, y = inp[n_read:n_read + 8]
+        c = fsw.core_step(r, alt, roll, pitch, yaw, armed > 0.5, near > 0.5, x, y)
+        fsw.commands_float = c
+        t = fsw.cycle * fsw.cfg.vehicle.dt_s
+        fsw.cycle += 1
+        fsw._note_events(t, r)
+        e, sp, u, sup = fsw.estimate, fsw.setpoint, fsw.control, fsw.supervisor
+        vals = [math.floor(v + 0.5) for v in c] + [
+            1.0 if e.calibrated else 0.0, float(sup.code), 1.0 if sup.land > 0.5 else 0.0,
+            e.roll_rad, e.pitch_rad, e.yaw_rad, e.p_rad_s, e.q_rad_s, e.r_rad_s, e.alt_m,
+            e.vz_up_m_s, e.vx_m_s, e.vy_m_s, sp.alt_m, sp.roll_rad, sp.pitch_rad, sp.yaw_rad,
+            1.0 if sp.armed else 0.0, u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm,
+            *fsw.internals()]
+        for i, v in enumerate(vals):
+            out[i] = v
+
+    cb = STEP_FN(step)
+    return FswEntry(step_address=ctypes.cast(cb, ctypes.c_void_p).value, state_address=0,
+                    inputs=list(layout.SOURCES), outputs=outputs,
+                    note_events=lambda t, r, out: None, events=fsw.events, keep=(cb,))
+
+
+def f64_entry(fsw: FlightSoftware) -> FswEntry:
+    """The traced FlightSoftware as C double (bit-exact with Python)."""
+    from firmware_gen import fsw_spec
+    from firmware_gen.f64 import F64Library
+
+    graph = fsw_spec.trace_fsw(fsw)
+    lib = F64Library(graph)
+    state = lib.new_state()
+    states = lib.state_names
+    pos = {n: i for i, n in enumerate(lib.output_names)}
+    entry = FswEntry(step_address=lib.step_address, state_address=ctypes.addressof(state),
+                     inputs=list(lib.input_names), outputs=list(lib.output_names),
+                     note_events=lambda t, r, out: None, keep=(lib, state))
+    prev = {"cal": False, "flown": 0.0, "land": False, "code": 0}
+    inv_n = fsw.estimator.inv_n
+    battery_flight_pct = fsw.supervisor.cfg.battery_flight_pct
+    from drone.fsw.supervisor import TRIP_STATUSES
+
+    def note(t: float, r: tuple, out: np.ndarray) -> None:
+        """FlightSoftware._note_events on the C state (same texts, same values)."""
+        st = {n: state[i] for i, n in enumerate(states)}
+        cal = out[pos["est_calibrated"]] > 0.5
+        flown = st["supervisor.flown"]
+        land = st["supervisor.land"] > 0.5
+        code = int(out[pos["sup_code"]])
+        pct = r[9]
+        if cal and not prev["cal"]:
+            entry.events.append((t, "calibration done: gyro bias ({:.4f}, {:.4f}, {:.4f}) rad/s, "
+                                    "reference pressure {:.1f} Pa".format(
+                                        st["estimator.sum_gx"] * inv_n,
+                                        st["estimator.sum_gy"] * inv_n,
+                                        st["estimator.sum_gz"] * inv_n,
+                                        st["estimator.sum_p"] * inv_n)))
+        if flown > 0.5 and not prev["flown"] > 0.5:
+            entry.events.append((t, f"takeoff: battery {pct:.0f} %"))
+        if land and not prev["land"]:
+            entry.events.append((t, f"battery {pct:.1f} % < {battery_flight_pct:g} % in "
+                                    "flight: landing"))
+        if code and not prev["code"]:
+            entry.events.append((t, f"motors cut: {TRIP_STATUSES[code].reason}"))
+        prev.update(cal=cal, flown=flown, land=land, code=code)
+
+    entry.note_events = note
+    return entry
+
+
+def sil_entry(fsw) -> FswEntry:
+    """The fixed-point firmware (host build) through its SI adapter; `fsw` is the rig's
+    FirmwareFlightSoftware (impl sil), whose event rules apply."""
+    from firmware_gen.f64 import sil_f64_entry
+
+    step_address, init_address, state_size = sil_f64_entry(fsw.graph)
+    state = (ctypes.c_double * ((state_size + 7) // 8))()  # 8-byte aligned, zeroed
+    ctypes.CFUNCTYPE(None, ctypes.c_void_p)(init_address)(ctypes.addressof(state))
+    g = fsw.graph
+    outputs = [nm for nm, _ in g.outputs]
+    entry = FswEntry(step_address=step_address, state_address=ctypes.addressof(state),
+                     inputs=[nm for nm, _ in g.inputs], outputs=outputs,
+                     note_events=lambda t, r, out: None, events=fsw.events, keep=(state,))
+
+    def note(t: float, r: tuple, out: np.ndarray) -> None:
+        fsw._note_events(t, SensorReadings(*r), list(out))
+
+    entry.note_events = note
+    return entry

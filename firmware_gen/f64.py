@@ -1,0 +1,182 @@
+"""The flight software as C double (`emit_f64`), built once per content and called from Python.
+
+    lib = F64Library(graph)             # graph = fsw_spec.trace_fsw(FlightSoftware(cfg))
+    st = lib.new_state()                # ctypes double array: states, then the parameters
+    out = lib.step(st, inputs)          # inputs: graph input order (or a dict by name)
+    lib.step_address, lib.init_address  # void (*)(const double *, double *, void *), void (*)(void *)
+
+The library is compiled with zig's clang (the project's toolchain, `firmware_gen.build.zig`)
+with -O2 -ffp-contract=off and without -ffast-math, linked to the system libm, in the build
+cache (`firmware_gen.cache`, private folder `f64/`), keyed by the emitted C, the flags and the
+zig version. `sil_f64_entry(graph)` gives the same calling convention for the fixed-point SIL
+library: its `N_step_si_f64` (double SI in, every output dequantized to SI) and `N_init_si_f64`.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+from drone.errors import FirmwareError
+from firmware_gen.emit_f64 import CFLAGS, F64Emitter
+from firmware_gen.ir import GENERATOR_VERSION, Graph
+
+DONE = "complete"
+_LOADED: dict[str, ctypes.CDLL] = {}  # loaded libraries stay loaded (the addresses stay valid)
+
+
+def _zig_version() -> str | None:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("ziglang")
+    except PackageNotFoundError:
+        return None
+
+
+def compile_command(src: Path, out: Path) -> list[str]:
+    from firmware_gen import build
+
+    return build.zig() + ["cc", *build.WARNINGS, *CFLAGS, "-fPIC", "-shared", str(src),
+                          "-o", str(out), "-lm"]
+
+
+def build_key(files: dict[str, tuple[str, str]]) -> str:
+    from firmware_gen import build
+
+    doc = {"generator": GENERATOR_VERSION, "zig": _zig_version(), "flags": build.WARNINGS + CFLAGS,
+           "files": sorted((name, hashlib.sha256(text.encode()).hexdigest())
+                           for name, text in files.values())}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:20]
+
+
+def cached_f64_build(graph: Graph, root: Path | None = None) -> Path:
+    """Path of lib<name>_f64.so for `graph`, compiled once per emitted C and toolchain."""
+    from firmware_gen import build
+    from firmware_gen.cache import cache_root
+
+    files = F64Emitter(graph).files()  # no configuration numbers in them: see param_values
+    root = Path(root) if root is not None else cache_root() / "f64"
+    entry = root / f"{graph.name}-{build_key(files)}"
+    lib = entry / f"lib{graph.name}_f64.so"
+    if not (entry / DONE).is_file():
+        root.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{entry.name}-", dir=root))
+        try:
+            for fname, text in files.values():
+                (tmp / fname).write_text(text)
+            src = tmp / files["f64_source"][0]
+            cmd = compile_command(src, tmp / lib.name)  # (raises if zig is missing)
+            try:
+                build.run(cmd, "f64 library")
+            except FirmwareError as exc:
+                raise FirmwareError(str(src.name), "the double-precision step does not "
+                                    f"compile: {exc.problem}",
+                                    "check the zig toolchain (pip install ziglang); a C error "
+                                    "is a generator bug in firmware_gen/emit_f64.py: report "
+                                    f"the IR hash {graph.hash()}") from None
+            (tmp / DONE).write_text(graph.hash() + "\n")
+            try:
+                os.replace(tmp, entry)
+            except OSError:  # another process renamed its copy first: use that one
+                if not (entry / DONE).is_file():
+                    raise
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return lib
+
+
+def _load(path: Path) -> ctypes.CDLL:
+    key = str(path)
+    if key not in _LOADED:
+        try:
+            _LOADED[key] = ctypes.CDLL(key)
+        except OSError as exc:
+            raise FirmwareError(key, f"cannot load the library ({exc})",
+                                f"delete {path.parent} to rebuild it") from None
+    return _LOADED[key]
+
+
+def _address(lib: ctypes.CDLL, name: str, path: Path) -> int:
+    try:
+        fn = getattr(lib, name)
+    except AttributeError:
+        raise FirmwareError(str(path), f"has no function {name}",
+                            f"delete {path.parent} to rebuild it") from None
+    return ctypes.cast(fn, ctypes.c_void_p).value
+
+
+class F64Library:
+    """The generated double-precision step of `graph`, loaded through ctypes."""
+
+    def __init__(self, graph: Graph, root: Path | None = None) -> None:
+        self.graph = graph
+        self.path = cached_f64_build(graph, root)
+        self.lib = _load(self.path)
+        n = f"{graph.name}_f64"
+        self.step_address = _address(self.lib, f"{n}_step", self.path)
+        self.init_address = _address(self.lib, f"{n}_init", self.path)
+        self.input_names = [nm for nm, _ in graph.inputs]
+        self.output_names = [nm for nm, _ in graph.outputs]
+        self.state_names = [s.name for s in graph.states]
+        self.n_in, self.n_out = len(self.input_names), len(self.output_names)
+        self.n_state = len(self.state_names)
+        self.params = F64Emitter(graph).param_values()  # written into the state's tail
+        self.n_param = len(self.params)
+        self.state_size = 8 * max(self.n_state + self.n_param, 1)  # bytes
+        proto = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
+        self._step = proto(self.step_address)
+        self._init = ctypes.CFUNCTYPE(None, ctypes.c_void_p)(self.init_address)
+        self._in = (ctypes.c_double * max(self.n_in, 1))()
+        self._out = (ctypes.c_double * max(self.n_out, 1))()
+
+    def new_state(self) -> ctypes.Array:
+        """A ctypes double[n_state + n_param]: this graph's parameters, then `N_f64_init`."""
+        st = (ctypes.c_double * max(self.n_state + self.n_param, 1))()
+        self.init(st)
+        return st
+
+    def init(self, state: ctypes.Array) -> None:
+        """Write this graph's parameters into the state's tail and initialize the states."""
+        state[self.n_state:self.n_state + self.n_param] = self.params
+        self._init(ctypes.addressof(state))
+
+    def step(self, state: ctypes.Array, inputs) -> list[float]:
+        """One step: inputs in graph input order (or a dict by name); outputs in graph order."""
+        if isinstance(inputs, dict):
+            inputs = [inputs[nm] for nm in self.input_names]
+        if len(inputs) != self.n_in:
+            raise FirmwareError("F64Library.step", f"{len(inputs)} inputs, the graph has "
+                                f"{self.n_in}", f"pass {self.input_names}")
+        self._in[:self.n_in] = [float(v) for v in inputs]
+        self._step(ctypes.addressof(self._in), ctypes.addressof(self._out),
+                   ctypes.addressof(state))
+        return self._out[:self.n_out]
+
+    def state_dict(self, state: ctypes.Array) -> dict[str, float]:
+        return dict(zip(self.state_names, state[:self.n_state]))
+
+    def set_state(self, state: ctypes.Array, values: dict[str, float]) -> None:
+        for k, nm in enumerate(self.state_names):
+            state[k] = float(values[nm])
+
+
+def sil_f64_entry(graph: Graph, root: Path | None = None) -> tuple[int, int, int]:
+    """(step_address, init_address, state_size) of the fixed-point SIL library's double
+    adapter: `N_step_si_f64(const double *in, double *out_si, void *state)` (SI inputs in graph
+    order, quantized as the hook does; every output dequantized to SI, the motor commands as
+    their integers) and `N_init_si_f64(void *state)`; state_size in bytes (`N_state`)."""
+    from firmware_gen.cache import cached_build
+    from firmware_gen.sil import struct_types
+
+    built = cached_build(graph, root=root)
+    path = Path(built["library"])
+    lib = _load(path)
+    step = _address(lib, f"{graph.name}_step_si_f64", path)
+    init = _address(lib, f"{graph.name}_init_si_f64", path)
+    return step, init, ctypes.sizeof(struct_types(graph)[2])

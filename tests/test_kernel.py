@@ -1,0 +1,135 @@
+"""The C flight kernel equals the Python reference loop, bit for bit, on whole flights.
+
+The plant, sensors and loop half is checked with the Python FlightSoftware called back from C
+(`drone.kernel.entries.python_entry`), so a difference can only come from the kernel's C; the
+generated float flight software is checked separately (tests/test_firmware_f64.py) and then
+end to end with the default entries here.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+
+import numpy as np
+import pytest
+
+import drone.kernel as kernel_mod
+import drone.kernel.entries as entries
+from drone.flight import fly
+from drone.signals import ExitStatus
+
+
+def assert_same_flight(a, b) -> None:
+    assert a.summary["exit_status"] == b.summary["exit_status"]
+    assert a.summary["sim_time_s"] == b.summary["sim_time_s"]
+    assert a.events == b.events
+    assert a.arrays.keys() == b.arrays.keys()
+    for topic, cols in a.arrays.items():
+        for name, v in cols.items():
+            w = b.arrays[topic][name]
+            if getattr(v, "dtype", None) is not None and v.dtype.kind == "f":
+                same = len(v) == len(w) and np.array_equal(v, w, equal_nan=True)
+                if not same:
+                    n = min(len(v), len(w))
+                    bad = np.flatnonzero(~((v[:n] == w[:n]) | (np.isnan(v[:n]) & np.isnan(w[:n]))))
+                    pytest.fail(f"{topic}.{name}: lengths {len(v)}/{len(w)}, first differences "
+                                f"at rows {bad[:3]}: {v[bad[:1]]} vs {w[bad[:1]]}")
+            else:
+                assert list(v) == list(w), f"{topic}.{name}"
+
+
+@pytest.fixture
+def python_fsw_in_kernel(monkeypatch):
+    monkeypatch.setattr(entries, "fsw_entry", lambda cfg, rig: entries.python_entry(rig.fsw))
+
+
+SCENARIOS = {
+    "hover": dict(duration_s=8.0, seed=1),
+    "step_mission": dict(mission="step", duration_s=12.0, seed=2),
+    "p_controller_tumbles": dict(controller="p", duration_s=6.0, seed=0),
+    "no_noise_no_aero": dict(duration_s=5.0, sensor_noise=False, ground_effect=False, drag=False),
+    "wind_and_dropouts": dict(duration_s=8.0, seed=3, wind_sigma_m_s=0.5,
+                              sensor_options={"sonar_dropout_prob": 0.2}),
+    "weak_motor_cut": dict(duration_s=10.0, seed=1, plant_options={"motor_scale": (0.5, 1, 1, 1)}),
+    "battery_refusal": dict(duration_s=5.0, seed=1, battery_soc=0.45),
+    "sonar_stuck_heavier_drone": dict(duration_s=8.0, seed=4, sensor_options={"sonar_stuck_s": 3.0},
+                                      plant_options={"mass_scale": 1.1, "inertia_scale": 1.2}),
+}
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_kernel_plant_and_sensors_equal_the_python_loop(name, python_fsw_in_kernel):
+    kw = SCENARIOS[name]
+    assert_same_flight(fly(engine="python", **kw), fly(engine="kernel", **kw))
+
+
+def test_chunk_boundaries_do_not_change_the_flight(python_fsw_in_kernel, monkeypatch):
+    kw = dict(duration_s=5.0, seed=5, wind_sigma_m_s=0.3)
+    a = fly(engine="kernel", **kw)
+    monkeypatch.setattr(kernel_mod, "CHUNK", 7)
+    assert_same_flight(a, fly(engine="kernel", **kw))
+
+
+def test_simulator_divergence_in_the_kernel(monkeypatch):
+    """A NaN injected after MuJoCo's step (through the kernel's own step pointer) ends the
+    flight as SIM_DIVERGED at the same time as in the Python loop."""
+    import mujoco
+
+    init = kernel_mod.Kernel.__init__
+    keep = []
+
+    def patched(self, plant, *a, **kw):
+        init(self, plant, *a, **kw)
+        lib = kernel_mod._libmujoco()
+        real = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(
+            ctypes.cast(lib.mj_step, ctypes.c_void_p).value)
+        d = plant.mj_data
+
+        @ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
+        def poisoned(m, dd):
+            real(m, dd)
+            if d.time > 3.0:
+                d.qvel[0] = math.nan
+
+        keep.append(poisoned)
+        self.k.mj_step = ctypes.cast(poisoned, ctypes.c_void_p).value
+
+    monkeypatch.setattr(kernel_mod.Kernel, "__init__", patched)
+    r = fly(controller="pid", mission="hover", duration_s=5.0, seed=1, engine="kernel")
+    assert r.exit_status is ExitStatus.SIM_DIVERGED
+    assert 3.0 <= r.summary["sim_time_s"] <= 3.02
+    assert any("non-finite" in text for _, text in r.events)
+    del mujoco
+
+
+def test_engine_choice_is_validated():
+    from drone.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="--engine"):
+        fly(engine="fortran", duration_s=0.1)
+    with pytest.raises(ConfigError, match="pil"):
+        fly(engine="kernel", controller_impl="pil", duration_s=0.1)
+
+
+@pytest.mark.parametrize("impl,kw", [
+    ("float", dict(duration_s=10.0, seed=2)),
+    ("float", dict(mission="step", duration_s=6.0, seed=3, wind_sigma_m_s=0.3)),
+    ("float", dict(duration_s=5.0, seed=1, battery_soc=0.45)),
+    ("float", dict(duration_s=6.0, seed=1, plant_options={"motor_scale": (0.5, 1, 1, 1)})),
+    ("float", dict(controller="p", duration_s=4.0)),
+    ("sil", dict(duration_s=10.0, seed=2)),
+    ("sil", dict(duration_s=6.0, seed=1, plant_options={"motor_scale": (0.5, 1, 1, 1)})),
+])
+def test_default_kernel_flights_equal_the_python_loop(impl, kw):
+    """End to end: the kernel with the generated flight software (float: the f64 C; sil: the
+    fixed-point C) flies exactly the flight of the Python loop, events included."""
+    kw = dict(kw, controller_impl=impl)
+    assert_same_flight(fly(engine="python", **kw), fly(engine="kernel", **kw))
+
+
+def test_battery_landing_in_the_kernel_equals_the_python_loop():
+    kw = dict(duration_s=30.0, seed=1, battery_soc=0.55, model_params={"battery_capacity_ah": 0.01})
+    a, b = fly(engine="python", **kw), fly(engine="kernel", **kw)
+    assert a.summary["exit_status"] == "battery_low_landed"
+    assert_same_flight(a, b)
