@@ -33,6 +33,8 @@ FIGURES = ("bare_physics_rtf", "flight_rtf", "loop_cost_ratio", "fixed_rtf", "si
            "batch_flights_per_s", "batch_speedup", "log_write_msgs_per_s",
            "replay_s_per_flight_min", "startup_s", "firmware_instr_per_step_max",
            "firmware_text_bytes", "firmware_state_bytes", "firmware_stack_bytes")
+# Figures beside those of the issue, for context
+CONTEXT = ("flight_rtf_python_engine", "batch_ceiling_speedup", "batch_efficiency")
 # Peers at 1 kHz physics, 200 Hz control, one drone, this kind of machine (issue 6)
 PEERS_RTF = {"gym-pybullet-drones": 8.4, "RotorPy": 2.4}
 REPEATS = 3  # runs of each speed figure; the best is reported, all are in the JSON
@@ -88,6 +90,7 @@ def batch(n_flights: int, jobs: int, duration_s: float, rounds: int = 3) -> dict
 
     cfg = SweepConfig(flights=n_flights, vary=(), duration_s=duration_s)
     run_flight(cfg, 0)  # warm this process
+    _reference_work(10)
     ctx = multiprocessing.get_context("spawn")
     serial, parallel = [], []
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_warm_worker) as pool:
@@ -100,14 +103,51 @@ def batch(n_flights: int, jobs: int, duration_s: float, rounds: int = 3) -> dict
             t0 = time.perf_counter()
             list(pool.map(partial(run_flight, cfg), range(n_flights)))
             parallel.append(time.perf_counter() - t0)
+        # The machine's own ceiling, measured the same way: pure MuJoCo stepping, one equal
+        # share per worker (two vCPUs that share a physical core give far less than 2x)
+        ref_serial, ref_parallel = [], []
+        for _ in range(rounds):
+            t0 = time.perf_counter()
+            for _ in range(jobs):
+                _reference_work()
+            ref_serial.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            list(pool.map(_reference_work, [REFERENCE_STEPS] * jobs))
+            ref_parallel.append(time.perf_counter() - t0)
+    ceiling = min(ref_serial) / min(ref_parallel)
+    speedup = min(serial) / min(parallel)
     return {"batch_flights": n_flights, "batch_jobs": jobs, "batch_rounds": rounds,
+            "batch_ceiling_speedup": ceiling, "batch_efficiency": speedup / ceiling,
+            "batch_ceiling_serial_s_all": ref_serial, "batch_ceiling_parallel_s_all": ref_parallel,
             "batch_serial_s": min(serial), "batch_parallel_s": min(parallel),
             "batch_serial_s_all": serial, "batch_parallel_s_all": parallel,
             "batch_flights_per_s": n_flights / min(parallel),
-            "batch_speedup": min(serial) / min(parallel)}
+            "batch_speedup": speedup}
+
+
+REFERENCE_STEPS = 40000  # MuJoCo steps of the ceiling measurement (~0.15 s on one core)
+_REF_PLANT = []
+
+
+def _reference_work(n_steps: int = REFERENCE_STEPS) -> None:
+    """A fixed amount of pure MuJoCo stepping (the drone hovering in the air)."""
+    import mujoco
+
+    if not _REF_PLANT:
+        from drone.flight import FlightConfig
+        from drone.model import DroneModel, Plant
+
+        cfg = FlightConfig()
+        plant = Plant(DroneModel.load(cfg.model_dir), physics_dt_s=cfg.physics_dt_s, start="air")
+        _REF_PLANT.append(plant)
+    plant = _REF_PLANT[0]
+    plant.reset()
+    plant.set_commands((plant.hover_command,) * 4, True, 0.005)
+    mujoco.mj_step(plant.mj_model, plant.mj_data, nstep=n_steps)
 
 
 def _warm_worker() -> None:
+    _reference_work(10)
     from drone.sweep import SweepConfig, run_flight
 
     run_flight(SweepConfig(flights=1, vary=(), duration_s=0.0), 0)

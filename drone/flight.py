@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import subprocess
 import time
@@ -54,6 +55,7 @@ class FlightConfig:
     sensor_options: dict = field(default_factory=dict)  # extra keyword arguments for Sensors
     wind_sigma_m_s: float = 0.0  # Dryden gust intensity (horizontal std, drone.wind), m/s; 0: still air
     engine: str = "auto"  # kernel (the loop in C, drone.kernel) | python (the reference loop)
+    pace: float | None = None  # fly at this multiple of real time (1: real time); None: flat out
 
     def validate(self) -> None:
         if not (0.0 < self.power_gain <= 1.0):
@@ -71,6 +73,9 @@ class FlightConfig:
         if self.engine == "kernel" and self.controller_impl not in KERNEL_IMPLS:
             raise ConfigError("--engine", f"the C kernel cannot run --controller-impl "
                               f"{self.controller_impl}", "use --engine python (or auto)")
+        if self.pace is not None and not (self.pace > 0.0 and math.isfinite(self.pace)):
+            raise ConfigError("--pace", f"{self.pace} is not a positive multiple of real time",
+                              "give e.g. 1 (real time) or 10")
         ratio = self.control_dt_s / self.physics_dt_s
         if self.physics_dt_s <= 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError(f"control period {self.control_dt_s} s must be a whole multiple of "
@@ -94,7 +99,9 @@ class FlightResult:
         return ExitStatus(self.summary["exit_status"])
 
 
+@functools.lru_cache(maxsize=1)
 def git_revision() -> str:
+    """The source tree's commit (once per process: flights of a campaign share it)."""
     try:
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                              text=True, cwd=Path(__file__).parent, timeout=5)
@@ -137,6 +144,22 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
     return FlightResult(summary=summary, arrays=arrays, events=events)
 
 
+class _Pacer:
+    """Holds the simulation at `pace` x real time (sleeps while it runs ahead of the clock)."""
+
+    def __init__(self, pace: float | None) -> None:
+        self.pace, self.t0 = pace, time.monotonic()
+
+    def __call__(self, sim_s: float) -> None:
+        if self.pace is not None:
+            ahead = sim_s / self.pace - (time.monotonic() - self.t0)
+            if ahead > 0.0:
+                time.sleep(ahead)
+
+
+PACED_CHUNK = 10  # kernel cycles per call when paced (50 ms of flight)
+
+
 @dataclass
 class _LoopState:
     status: ExitStatus = ExitStatus.COMPLETED
@@ -161,7 +184,10 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
     next_progress = 0
     phase = None
     phases = st.phases
+    pace = _Pacer(cfg.pace) if cfg.pace else None
     for k in range(n_steps):
+        if pace is not None and k % PACED_CHUNK == 0:
+            pace(k * dt)
         st.k = k
         st.t = t = k * dt
         readings = sensors.step(truth)
@@ -228,7 +254,8 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
     from drone.fsw.supervisor import TRIP_STATUSES
     from drone.kernel import Stream, layout
 
-    CHUNK = kernel_mod.CHUNK
+    CHUNK = PACED_CHUNK if cfg.pace else kernel_mod.CHUNK
+    pace = _Pacer(cfg.pace)
     st.fsw_events = entry.events
     mission, rec = rig.mission, rig.recorder
     dt = cfg.control_dt_s
@@ -244,6 +271,7 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
     k = 0
     while k < n_steps:
         n = min(CHUNK, n_steps - k)
+        pace(k * dt)
         sp, chunk_phases = mission.setpoint_block(k, n, dt)
         kern.k.flags_changed = 0
         done, stop = kern.run(k, sp, None if gusts is None else gusts.take(n), rows[:n])
@@ -269,9 +297,9 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
         if code:
             st.status = TRIP_STATUSES[code]
             return
-        k += done
-        if progress is not None:
+        if progress is not None and (k + done) // 200 != k // 200:  # once per simulated second
             progress(st.t, duration)
+        k += done
     st.k = n_steps
 
 

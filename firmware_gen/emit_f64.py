@@ -51,7 +51,6 @@ class F64Emitter:
         self.g = graph
         self.N = f"{graph.name}_f64"
         self.U = self.N.upper()
-        self.ihash = graph.hash()
 
     # -- what the step computes ------------------------------------------------------------
     def roots(self) -> list[int]:

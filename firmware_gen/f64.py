@@ -57,10 +57,14 @@ def build_key(files: dict[str, tuple[str, str]]) -> str:
 
 def cached_f64_build(graph: Graph, root: Path | None = None) -> Path:
     """Path of lib<name>_f64.so for `graph`, compiled once per emitted C and toolchain."""
+    return _cached_build(graph, F64Emitter(graph).files(), root)
+
+
+def _cached_build(graph: Graph, files: dict, root: Path | None) -> Path:
     from firmware_gen import build
     from firmware_gen.cache import cache_root
 
-    files = F64Emitter(graph).files()  # no configuration numbers in them: see param_values
+    # (no configuration numbers in the files: see F64Emitter.param_values)
     root = Path(root) if root is not None else cache_root() / "f64"
     entry = root / f"{graph.name}-{build_key(files)}"
     lib = entry / f"lib{graph.name}_f64.so"
@@ -116,7 +120,8 @@ class F64Library:
 
     def __init__(self, graph: Graph, root: Path | None = None) -> None:
         self.graph = graph
-        self.path = cached_f64_build(graph, root)
+        emitter = F64Emitter(graph)
+        self.path = _cached_build(graph, emitter.files(), root)
         self.lib = _load(self.path)
         n = f"{graph.name}_f64"
         self.step_address = _address(self.lib, f"{n}_step", self.path)
@@ -126,7 +131,7 @@ class F64Library:
         self.state_names = [s.name for s in graph.states]
         self.n_in, self.n_out = len(self.input_names), len(self.output_names)
         self.n_state = len(self.state_names)
-        self.params = F64Emitter(graph).param_values()  # written into the state's tail
+        self.params = emitter.param_values()  # written into the state's tail
         self.n_param = len(self.params)
         self.state_size = 8 * max(self.n_state + self.n_param, 1)  # bytes
         proto = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)

@@ -88,8 +88,9 @@ def test_csv_mission_flies_its_setpoints(tmp_path):
 
 def test_sigkilled_flight_loses_at_most_the_last_second_after_recover(tmp_path):
     log, fixed = tmp_path / "killed.mcap", tmp_path / "fixed.mcap"
+    # paced at 20x real time, so the kill lands mid-flight however fast the machine is
     proc = subprocess.Popen([sys.executable, "-m", "drone", "fly", "--duration", "100000",
-                             "--log", str(log), "--heartbeat"], cwd=ROOT, text=True,
+                             "--pace", "20", "--log", str(log), "--heartbeat"], cwd=ROOT, text=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     beats = []  # (sim time, monotonic time) as the flight reported them
     t_kill = None

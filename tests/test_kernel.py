@@ -133,3 +133,18 @@ def test_battery_landing_in_the_kernel_equals_the_python_loop():
     a, b = fly(engine="python", **kw), fly(engine="kernel", **kw)
     assert a.summary["exit_status"] == "battery_low_landed"
     assert_same_flight(a, b)
+
+
+@pytest.mark.parametrize("engine", ["kernel", "python"])
+def test_pace_holds_the_flight_to_a_multiple_of_real_time(engine):
+    import time
+
+    t0 = time.perf_counter()
+    r = fly(duration_s=0.0, pace=20.0, engine=engine, mission="hover")  # 8.5 s of mission
+    wall = time.perf_counter() - t0
+    assert r.summary["exit_status"] == "completed"
+    assert wall >= r.summary["sim_time_s"] / 20.0 - 0.06  # never ahead of 20x real time
+    from drone.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="--pace"):
+        fly(duration_s=0.1, pace=0.0)

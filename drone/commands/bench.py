@@ -43,6 +43,11 @@ def run(args) -> int:
         text = "null" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v))
         unit = UNITS.get(key, "x real time" if key.endswith("rtf") else "")
         table.add_row(key, text, (unit + ("  " if unit and note else "") + note)[:100])
+    for key, unit in (("flight_rtf_python_engine", "x real time: the Python reference loop"),
+                      ("batch_ceiling_speedup", "pure MuJoCo stepping on the same workers"),
+                      ("batch_efficiency", "batch_speedup / batch_ceiling_speedup")):
+        if res.get(key) is not None:
+            table.add_row(f"({key})", f"{res[key]:.4g}", unit)
     for name, rtf in res["peers_rtf"].items():
         table.add_row(f"peer: {name}", f"{rtf:.3g}", "x real time (issue 6)")
     Console().print(table)

@@ -29,6 +29,9 @@ def add_arguments(p) -> None:
     p.add_argument("--engine", default="auto", choices=("auto", "kernel", "python"),
                    help="kernel: the 200 Hz loop in C (float and sil; bit-identical to python); "
                    "python: the reference loop; auto (default): kernel where available")
+    p.add_argument("--pace", type=float, default=None, metavar="X",
+                   help="fly at X times real time (1: real time, e.g. to watch it live); "
+                   "default: as fast as the machine allows")
     p.add_argument("--no-noise", action="store_true", help="ideal sensors (no noise or bias)")
     p.add_argument("--battery", type=float, default=100.0, metavar="PCT",
                    help="battery charge at start, percent (default 100)")
@@ -66,7 +69,7 @@ def run(args) -> int:
                        duration_s=args.duration, power_gain=args.power_gain, seed=args.seed,
                        log_path=log_path, sensor_noise=not args.no_noise,
                        battery_soc=args.battery / 100.0, controller_impl=args.controller_impl,
-                       gains=gains, engine=args.engine)
+                       gains=gains, engine=args.engine, pace=args.pace)
     if args.heartbeat:
         progress = _heartbeat
     else:

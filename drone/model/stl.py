@@ -9,6 +9,7 @@ normals (positive volume). Each failure raises `ModelError` naming the file.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import struct
 from pathlib import Path
@@ -60,13 +61,27 @@ def check_binary_stl(path: Path, data: bytes) -> int:
                      f"with {n} triangles)", "export the part as binary STL")
 
 
+_PARTS: dict[tuple[str, bytes], trimesh.Trimesh] = {}  # (path, content digest) -> checked mesh
+
+
 def load_part(path: str | Path) -> trimesh.Trimesh:
-    """Load and check one binary STL part (metres). Raises ModelError for any bad file."""
+    """Load and check one binary STL part (metres). Raises ModelError for any bad file.
+    A part already loaded with the same bytes comes from an in-process cache (a copy: callers
+    may change theirs), so campaigns do not parse the same STL for every flight."""
     path = Path(path)
     if not path.is_file():
         raise ModelError(path, "STL part not found",
                          "run `python models/rolling_spider/make_parts.py` or copy the part there")
     data = path.read_bytes()
+    key = (str(path.resolve()), hashlib.sha256(data).digest())
+    if key in _PARTS:
+        return _PARTS[key].copy()
+    mesh = _load_checked(path, data)
+    _PARTS[key] = mesh
+    return mesh.copy()
+
+
+def _load_checked(path: Path, data: bytes) -> trimesh.Trimesh:
     check_binary_stl(path, data)
     try:
         mesh = trimesh.load(io.BytesIO(data), file_type="stl", force="mesh", process=True)
