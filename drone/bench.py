@@ -8,10 +8,16 @@ not wired into the flight loop yet, a missing toolchain) is None with the reason
   bare_physics_rtf   MuJoCo stepping alone (the loop's physics calls, n substeps per control
                      period, hover thrust held): simulated s / wall s
   flight_rtf         the whole loop (sensors, estimator, float controller, mixer, supervisor,
-                     logging to an MCAP file): the flight's own real_time_factor (loop only)
+                     logging to an MCAP file) in the default engine, the C kernel
+                     (drone.kernel, bit-identical to the Python loop): the flight's own
+                     real_time_factor (loop only); best of REPEATS runs, interleaved with sil
+  flight_rtf_python_engine   the same flight in the Python reference loop (context)
   loop_cost_ratio    bare_physics_rtf / flight_rtf (1.0 = the loop costs nothing over physics)
   fixed/sil/pil_rtf  the same flight with --controller-impl fixed | sil | pil
-  batch_*            N nominal flights in one process vs across all cores (warm workers)
+  batch_*            N nominal flights in one process vs across all cores (warm workers),
+                     best of 3 alternating rounds; batch_ceiling_speedup: pure MuJoCo stepping
+                     measured the same way (what the machine's cores give), batch_efficiency:
+                     batch_speedup / batch_ceiling_speedup
   log_write_msgs_per_s   messages / (write calls + bulk encoding + close), synthetic flight
   replay_s_per_flight_min  read + Rerun conversion of the flight_rtf log, per simulated minute
   startup_s          `drone fly --duration 1 --json` as a subprocess, end to end
@@ -69,6 +75,17 @@ def flight(duration_s: float, folder: Path, impl: str = "float", log: bool = Tru
     path = str(folder / f"bench_{impl}_{engine}.mcap") if log else None
     return fly(mission="hover", duration_s=duration_s, controller_impl=impl, log_path=path,
                seed=0, engine=engine).summary
+
+
+def interleaved(repeats: int, duration_s: float, folder: Path, impls) -> dict:
+    """Flights of each implementation in turn (a b a b ...), so a slow spell of the shared
+    machine hits all alike; per implementation (the fastest run's summary, all RTFs)."""
+    runs = {impl: [] for impl in impls}
+    for _ in range(repeats):
+        for impl in impls:
+            runs[impl].append(flight(duration_s, folder, impl))
+    return {impl: (max(rs, key=lambda s: s["real_time_factor"]),
+                   [s["real_time_factor"] for s in rs]) for impl, rs in runs.items()}
 
 
 def best_of(repeats: int, fn, *args):
@@ -230,14 +247,14 @@ def run_bench(quick: bool = False, jobs: int | None = None,
                         lambda: [bare_physics_rtf(10.0 if quick else 30.0) for _ in range(reps)])
         if bare:
             out["bare_physics_rtf"], out["bare_physics_rtf_all"] = max(bare), bare
-        progress("flight (float, logging on)")
-        r = _attempt(out, notes, ["flight_rtf", "replay_s_per_flight_min"], best_of, reps,
-                     flight, dur, folder)
+        progress("flights (float and sil, interleaved, logging on)")
+        r = _attempt(out, notes, ["flight_rtf", "sil_rtf", "replay_s_per_flight_min"],
+                     interleaved, reps, dur, folder, ("float", "sil"))
         s = None
         if r is not None:
-            s, out["flight_rtf_all"] = r
-            out["flight_rtf"] = s["real_time_factor"]
-            out["flight_engine"] = "kernel"
+            (s, out["flight_rtf_all"]), (sil, out["sil_rtf_all"]) = r["float"], r["sil"]
+            out["flight_rtf"], out["sil_rtf"] = s["real_time_factor"], sil["real_time_factor"]
+            out["flight_engine"] = s["engine"]
             progress("flight (float, python reference loop)")
             py = _attempt(out, notes, ["flight_rtf_python_engine"], flight, dur, folder, "float",
                           True, "python")
@@ -253,7 +270,7 @@ def run_bench(quick: bool = False, jobs: int | None = None,
             out["loop_cost_ratio"] = out["bare_physics_rtf"] / out["flight_rtf"]
         else:
             notes["loop_cost_ratio"] = "needs bare_physics_rtf and flight_rtf"
-        for impl, d, n in (("fixed", dur, 1), ("sil", dur, reps), ("pil", 0.0 if quick else dur, 1)):
+        for impl, d, n in (("fixed", dur, 1), ("pil", 0.0 if quick else dur, 1)):
             progress(f"flight ({impl})")
             r = _attempt(out, notes, [f"{impl}_rtf"], best_of, n, flight, d, folder, impl)
             if r is not None:

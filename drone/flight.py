@@ -339,6 +339,7 @@ def _summary(cfg, rig, status, sim_time, wall, arrays, phases, log_path) -> dict
         "exit_reason": status.reason,
         "controller": cfg.controller,
         "controller_impl": cfg.controller_impl,
+        "engine": "kernel" if cfg.use_kernel else "python",
         "mission": cfg.mission,
         "seed": cfg.seed,
         "sim_time_s": round(sim_time, 6),

@@ -154,3 +154,16 @@ def test_gain_override_reaches_the_controller_and_the_log_metadata(tmp_path):
 def test_bad_gain_is_a_one_line_error_naming_it(arg, says):
     r = drone("fly", "--no-log", "--gain", arg)
     assert r.returncode == 2 and says in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("engine", ["kernel", "python"])
+def test_fly_engine_flag_picks_the_loop_and_reports_it(engine):
+    r = drone("fly", "--engine", engine, "--duration", "0", "--no-log", "--json")
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    assert s["engine"] == engine and s["exit_status"] == "completed"
+
+
+def test_fly_kernel_engine_refuses_an_implementation_it_cannot_run():
+    r = drone("fly", "--engine", "kernel", "--controller-impl", "pil", "--duration", "0", "--no-log")
+    assert r.returncode == 2 and "--engine" in r.stderr and len(r.stderr.strip().splitlines()) == 1
