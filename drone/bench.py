@@ -15,7 +15,7 @@ not wired into the flight loop yet, a missing toolchain) is None with the reason
   loop_cost_ratio    bare_physics_rtf / flight_rtf (1.0 = the loop costs nothing over physics)
   fixed/sil/pil_rtf  the same flight with --controller-impl fixed | sil | pil
   batch_*            N nominal flights in one process vs across all cores (warm workers),
-                     best of 3 alternating rounds; batch_ceiling_speedup: pure MuJoCo stepping
+                     best of 5 alternating rounds; batch_ceiling_speedup: pure MuJoCo stepping
                      measured the same way (what the machine's cores give), batch_efficiency:
                      batch_speedup / batch_ceiling_speedup
   log_write_msgs_per_s   messages / (write calls + bulk encoding + close), synthetic flight
@@ -96,7 +96,7 @@ def best_of(repeats: int, fn, *args):
     return best, [r["real_time_factor"] for r in runs]
 
 
-def batch(n_flights: int, jobs: int, duration_s: float, rounds: int = 3) -> dict:
+def batch(n_flights: int, jobs: int, duration_s: float, rounds: int = 5) -> dict:
     """Wall time of the same nominal flights serially in this process and on `jobs` workers,
     `rounds` times each, alternating; the best (least disturbed) round of each is compared."""
     import multiprocessing

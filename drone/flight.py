@@ -5,6 +5,12 @@
 
 `fly()` is the one call behind `drone fly`; it returns a `FlightResult` with the summary (the
 `--json` object) and the recorded arrays. Deterministic for a given seed.
+
+Two engines run that loop: `_python_loop` below, the reference, and `drone.kernel` (the same
+cycle transcribed into C, fed and read once per simulated second by `_kernel_loop`), the
+default wherever the flight software has a C form (`float`: the traced FlightSoftware as
+IEEE-double C; `sil`: the fixed-point firmware). They give the same flight bit for bit
+(tests/test_kernel.py); `fixed` and `pil` run in the Python loop.
 """
 
 from __future__ import annotations
