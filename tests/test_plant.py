@@ -294,3 +294,23 @@ def test_yaw_torque_mujoco_applies_matches_the_models_frd_coefficients(model):
     tau_z_flu = d.qfrc_actuator[dof + 5]  # body-frame torque about body up
     expected_frd = sum(k * t for k, t in zip(model.yaw_torque_per_thrust_frd_m, plant.thrust_n))
     assert -tau_z_flu == pytest.approx(expected_frd, rel=1e-6, abs=1e-12)
+
+
+def test_sensors_in_the_last_substep_only_change_nothing(model):
+    """advance() lets MuJoCo evaluate sensors in the last physics step of a period only: the
+    state and the sensor readings equal those of plain stepping, bit for bit."""
+    a, b = Plant(model), Plant(model)
+    rng = np.random.default_rng(3)
+    top = 0.0
+    for k in range(300):  # spin up, lift off the platform, tumble and hit the floor
+        cmds = tuple(float(c) for c in rng.uniform(200.0, 330.0, 4))
+        for p in (a, b):
+            p.set_commands(cmds, k > 20, 0.005)
+        a.advance(5)
+        mujoco.mj_step(b.mj_model, b.mj_data, nstep=5)
+        assert np.array_equal(a.mj_data.qpos, b.mj_data.qpos)
+        assert np.array_equal(a.mj_data.qvel, b.mj_data.qvel)
+        assert np.array_equal(a.mj_data.sensordata, b.mj_data.sensordata)
+        top = max(top, a.truth().alt_m)
+    assert a.mj_model.opt.disableflags == b.mj_model.opt.disableflags
+    assert top > 0.1 and a.mj_data.ncon > 0  # it flew, and came down onto a contact

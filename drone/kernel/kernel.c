@@ -273,7 +273,7 @@ static int health(Kernel *K, const mjModel *m, const mjData *d)
    drone.flight.FRAME_TOPICS order). Stops early after a cycle that changed an event flag
    (calibrated, armed, landing, supervisor code) or found the simulation unsound; returns the
    stop reason and the number of cycles run in *done. */
-int kernel_run(Kernel *K, const mjModel *m, mjData *d, int k0, int n, const double *sp,
+int kernel_run(Kernel *K, mjModel *m, mjData *d, int k0, int n, const double *sp,
                const double *wind, const double *noise, double *rows, int row_len, int *done)
 {
     step_fn step = (step_fn)K->mj_step;
@@ -317,8 +317,15 @@ int kernel_run(Kernel *K, const mjModel *m, mjData *d, int k0, int n, const doub
         *p++ = T[T_ROLL_RAD]; *p++ = T[T_PITCH_RAD]; *p++ = T[T_YAW_RAD];
         *p++ = T[T_P_RAD_S]; *p++ = T[T_Q_RAD_S]; *p++ = T[T_R_RAD_S];
         for (int i = 19; i < K->n_row_out; i++) *p++ = o[K->row_map[i]];
-        /* physics */
-        for (int i = 0; i < K->n_sub; i++) step(m, d);
+        /* physics: sensors are read once per cycle, so MuJoCo evaluates them in the last
+           step only (Plant.advance does the same; the state is the same either way) */
+        if (K->n_sub > 1) {
+            int base = m->opt.disableflags;
+            m->opt.disableflags = base | mjDSBL_SENSOR;
+            for (int i = 0; i < K->n_sub - 1; i++) step(m, d);
+            m->opt.disableflags = base;
+        }
+        step(m, d);
         kernel_truth(K, m, d);
         stop = health(K, m, d);
         {

@@ -39,6 +39,7 @@ GROUND_EFFECT_CEILING_M = 1.0  # CoG height above which ground effect is < 1e-4 
 SETTLE_STEPS = 200  # physics steps a resting start settles for before t = 0 (0.2 s at 1 kHz)
 WARNING_CHECK_EVERY = 10  # health() calls between reads of MuJoCo's warning counters
 _NO_GROUND_GROUPS = np.array([1, 1, 0, 0, 0, 0], dtype=np.uint8)  # world geoms; not the drone's
+_SENSOR_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 
 class Plant:
@@ -240,8 +241,16 @@ class Plant:
         return out
 
     def advance(self, n_substeps: int) -> None:
-        """Run n physics steps with the held controls (one MuJoCo call)."""
-        mujoco.mj_step(self.mj_model, self.mj_data, nstep=int(n_substeps))
+        """Run n physics steps with the held controls. Sensors are read once per control
+        period, so MuJoCo evaluates them in the last step only (the state is the same either
+        way; `sensordata` is as if they ran every step)."""
+        m, d, n = self.mj_model, self.mj_data, int(n_substeps)
+        if n > 1:
+            base = m.opt.disableflags
+            m.opt.disableflags = base | _SENSOR_OFF
+            mujoco.mj_step(m, d, nstep=n - 1)
+            m.opt.disableflags = base
+        mujoco.mj_step(m, d)
 
     # --- outputs -----------------------------------------------------------------------------
     def _kinematics(self):
