@@ -101,9 +101,13 @@ class Mission:
                 alt, roll, pitch, yaw = self.values[i]
                 out[lo:hi] = (alt, roll, pitch, yaw, 0.0 if phase in ("calibrate", "idle") else 1.0,
                               1.0 if phase in ("takeoff", "land") else 0.0)
-                if phase in ("takeoff", "land"):
-                    for j in range(lo, hi):
-                        out[j, 0] = self.setpoint(float(t[j])).alt_m
+                if phase in ("takeoff", "land"):  # the ramp, as `setpoint` computes it
+                    t0 = self.times[i]
+                    t1 = self.times[i + 1] if i + 1 < len(self.times) else self.duration_s
+                    a0 = self.values[i - 1][0] if phase == "land" else GROUND_ALT_M
+                    span = t1 - t0
+                    for j, tj in enumerate(t[lo:hi].tolist(), lo):
+                        out[j, 0] = _smooth(a0, alt, (tj - t0) / span)
                 if phase != prev:
                     changes.append((int(lo), float(t[lo]), phase))
                     prev = phase

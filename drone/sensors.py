@@ -140,13 +140,18 @@ class Sensors:
         """This cycle's noise row: 10 channels (acc xyz, gyro xyz, sonar, sonar junk, pressure:
         standard normal; dropout: uniform [0, 1)), drawn BLOCK rows at a time."""
         if self._i >= len(self._block):
-            self._block = self.rng.standard_normal((BLOCK, _N))
-            self._block[:, 9] = self.rng.random(BLOCK)
+            self._refill(as_rows=True)
+        elif len(self._rows) != len(self._block):  # the block came from noise_rows
             self._rows = self._block.tolist()
-            self._i = 0
         row = self._rows[self._i]
         self._i += 1
         return row
+
+    def _refill(self, as_rows: bool) -> None:
+        self._block = self.rng.standard_normal((BLOCK, _N))
+        self._block[:, 9] = self.rng.random(BLOCK)
+        self._rows = self._block.tolist() if as_rows else []
+        self._i = 0
 
     def noise_rows(self, n: int) -> np.ndarray:
         """The next n rows `_draw` would return, as one (n, 12) array (the C kernel's noise:
@@ -154,8 +159,7 @@ class Sensors:
         parts = []
         while n > 0:
             if self._i >= len(self._block):
-                self._draw()
-                self._i = 0
+                self._refill(as_rows=False)
             take = min(n, len(self._block) - self._i)
             parts.append(self._block[self._i:self._i + take])
             self._i += take

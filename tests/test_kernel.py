@@ -118,6 +118,10 @@ def test_engine_choice_is_validated():
     ("float", dict(duration_s=5.0, seed=1, battery_soc=0.45)),
     ("float", dict(duration_s=6.0, seed=1, plant_options={"motor_scale": (0.5, 1, 1, 1)})),
     ("float", dict(controller="p", duration_s=4.0)),
+    ("float", dict(mission="step", duration_s=3.0, wheels=True, power_gain=0.8,
+                   gains={"kp_alt_n_m": 1.3})),
+    ("float", dict(duration_s=3.0, control_dt_s=0.01, physics_dt_s=0.002,
+                   plant_options={"start": "air"})),
     ("sil", dict(duration_s=10.0, seed=2)),
     ("sil", dict(duration_s=6.0, seed=1, plant_options={"motor_scale": (0.5, 1, 1, 1)})),
 ])

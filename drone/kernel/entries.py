@@ -62,12 +62,29 @@ def python_entry(fsw: FlightSoftware) -> FswEntry:
                     note_events=lambda t, r, out: None, events=fsw.events, keep=(cb,))
 
 
+_GRAPHS: dict[bytes, object] = {}  # pickled FswConfig -> traced graph (this process)
+
+
+def _traced(fsw: FlightSoftware):
+    """`fsw_spec.trace_fsw(fsw)`, once per configuration in this process (a campaign's flights
+    share one; graphs are not changed after tracing)."""
+    import pickle
+
+    from firmware_gen import fsw_spec
+
+    key = pickle.dumps(fsw.cfg)
+    if key not in _GRAPHS:
+        if len(_GRAPHS) >= 16:
+            _GRAPHS.clear()
+        _GRAPHS[key] = fsw_spec.trace_fsw(fsw)
+    return _GRAPHS[key]
+
+
 def f64_entry(fsw: FlightSoftware) -> FswEntry:
     """The traced FlightSoftware as C double (bit-exact with Python)."""
-    from firmware_gen import fsw_spec
     from firmware_gen.f64 import F64Library
 
-    graph = fsw_spec.trace_fsw(fsw)
+    graph = _traced(fsw)
     lib = F64Library(graph)
     state = lib.new_state()
     states = lib.state_names
