@@ -147,3 +147,25 @@ def test_steady_state_gains_equal_the_limit_of_the_time_varying_filter():
     K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
     assert k_both == pytest.approx(K, rel=1e-6)
     assert k_p.shape == (2, 1)
+
+
+def test_kalman_gains_are_solved_once_per_configuration():
+    """The Riccati solve wakes OpenBLAS's threads, which then spin on the other cores and slowed
+    parallel flights by about 1.4x: it runs once per distinct configuration per process."""
+    import dataclasses
+
+    import numpy as np
+
+    from drone.fsw import estimator as est
+
+    cfg = est.EstimatorConfig()
+    est._gains.cache_clear()
+    a, b = est.Estimator(cfg), est.Estimator(dataclasses.replace(cfg, alt_on_ground_m=0.3))
+    info = est._gains.cache_info()
+    assert (info.misses, info.hits) == (1, 1)  # alt_on_ground does not enter the gains
+    assert a.k_both == b.k_both and a.k_p == b.k_p
+    kb, kp = est._solve_gains(cfg.dt_s, cfg.acc_sigma_m_s2,
+                              cfg.pressure_sigma_pa / cfg.pressure_gradient_pa_m, cfg.sonar_sigma_m)
+    assert np.array_equal(np.array(a.k_both), kb) and a.k_p == (kp[0, 0], kp[1, 0])
+    est.Estimator(dataclasses.replace(cfg, acc_sigma_m_s2=0.7))
+    assert est._gains.cache_info().misses == 2

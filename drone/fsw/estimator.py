@@ -27,6 +27,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,14 +77,31 @@ class EstimatorConfig:
 
 def steady_state_gains(cfg: EstimatorConfig) -> tuple[np.ndarray, np.ndarray]:
     """Steady-state Kalman gains (K_both 2x2 for [pressure alt, sonar alt], K_p 2x1 pressure only)
-    of x = [alt, vz_up], x+ = F x + B a, white acceleration error of std `acc_sigma_m_s2`."""
-    dt = cfg.dt_s
+    of x = [alt, vz_up], x+ = F x + B a, white acceleration error of std `acc_sigma_m_s2`.
+    Solved once per distinct set of the numbers it depends on, per process: LAPACK's solver
+    wakes OpenBLAS's thread pool, whose threads then spin for about 0.1 s of CPU on the other
+    cores: two flights in parallel processes each took about 1.4x as long (drone bench)."""
+    kb, kp = _gains(cfg.dt_s, cfg.acc_sigma_m_s2, cfg.pressure_sigma_pa,
+                    cfg.pressure_gradient_pa_m, cfg.sonar_sigma_m)
+    return np.array(kb), np.array(kp)
+
+
+@functools.lru_cache(maxsize=64)
+def _gains(dt_s: float, acc_sigma_m_s2: float, pressure_sigma_pa: float,
+           pressure_gradient_pa_m: float, sonar_sigma_m: float):
+    kb, kp = _solve_gains(dt_s, acc_sigma_m_s2, pressure_sigma_pa / pressure_gradient_pa_m,
+                          sonar_sigma_m)
+    return tuple(map(tuple, kb.tolist())), tuple(map(tuple, kp.tolist()))
+
+
+def _solve_gains(dt: float, acc_sigma: float, sp: float, sonar_sigma: float):
+    """The gains for time step dt, acceleration error std acc_sigma, pressure-altitude noise
+    std sp (m) and sonar noise std sonar_sigma (m)."""
     F = np.array([[1.0, dt], [0.0, 1.0]])
     Bw = np.array([[0.5 * dt * dt], [dt]])
-    Q = Bw @ Bw.T * cfg.acc_sigma_m_s2 ** 2
-    sp = cfg.pressure_sigma_pa / cfg.pressure_gradient_pa_m
+    Q = Bw @ Bw.T * acc_sigma ** 2
     out = []
-    for H, R in ((np.array([[1.0, 0.0], [1.0, 0.0]]), np.diag([sp ** 2, cfg.sonar_sigma_m ** 2])),
+    for H, R in ((np.array([[1.0, 0.0], [1.0, 0.0]]), np.diag([sp ** 2, sonar_sigma ** 2])),
                  (np.array([[1.0, 0.0]]), np.array([[sp ** 2]]))):
         P = solve_discrete_are(F.T, H.T, Q + 1e-15 * np.eye(2), R)  # a-priori covariance
         out.append(P @ H.T @ np.linalg.inv(H @ P @ H.T + R))
