@@ -12,6 +12,7 @@ not wired into the flight loop yet, a missing toolchain) is None with the reason
                      (drone.kernel, bit-identical to the Python loop): the flight's own
                      real_time_factor (loop only); best of REPEATS runs, interleaved with sil
   flight_rtf_python_engine   the same flight in the Python reference loop (context)
+  float/sil_step_ns  one flight-software step called from C (generated double / fixed point)
   loop_cost_ratio    bare_physics_rtf / flight_rtf (1.0 = the loop costs nothing over physics)
   fixed/sil/pil_rtf  the same flight with --controller-impl fixed | sil | pil
   batch_*            N nominal flights in one process vs across all cores (warm workers),
@@ -40,7 +41,8 @@ FIGURES = ("bare_physics_rtf", "flight_rtf", "loop_cost_ratio", "fixed_rtf", "si
            "replay_s_per_flight_min", "startup_s", "firmware_instr_per_step_max",
            "firmware_text_bytes", "firmware_state_bytes", "firmware_stack_bytes")
 # Figures beside those of the issue, for context
-CONTEXT = ("flight_rtf_python_engine", "batch_ceiling_speedup", "batch_efficiency")
+CONTEXT = ("flight_rtf_python_engine", "float_step_ns", "sil_step_ns", "batch_ceiling_speedup",
+           "batch_efficiency")
 # Peers at 1 kHz physics, 200 Hz control, one drone, this kind of machine (issue 6)
 PEERS_RTF = {"gym-pybullet-drones": 8.4, "RotorPy": 2.4}
 REPEATS = 3  # runs of each speed figure; the best is reported, all are in the JSON
@@ -86,6 +88,25 @@ def interleaved(repeats: int, duration_s: float, folder: Path, impls) -> dict:
             runs[impl].append(flight(duration_s, folder, impl))
     return {impl: (max(rs, key=lambda s: s["real_time_factor"]),
                    [s["real_time_factor"] for s in rs]) for impl, rs in runs.items()}
+
+
+def step_costs() -> dict:
+    """ns per flight-software step, float (generated double C) and sil (fixed-point C through
+    its SI adapter), called from C on hover-like inputs."""
+    from drone.flight import FlightConfig
+    from drone.flight_setup import build_flight
+    from drone.kernel import time_step
+    from drone.kernel.entries import f64_entry, sil_entry
+    from firmware_gen.stimulus import HOVER_SI
+
+    inputs = {k: v[0] for k, v in HOVER_SI.items()}
+    inputs.update(alt_sp_m=1.1, roll_sp_rad=0.0, pitch_sp_rad=0.0, yaw_sp_rad=0.0, armed=1.0,
+                  takeoff=0.0, x_m=0.0, y_m=0.0)
+    out = {}
+    for impl, make in (("float", f64_entry), ("sil", sil_entry)):
+        rig = build_flight(FlightConfig(controller_impl=impl, engine="kernel"))
+        out[f"{impl}_step_ns"] = time_step(make(rig.fsw), inputs)
+    return out
 
 
 def best_of(repeats: int, fn, *args):
@@ -270,6 +291,9 @@ def run_bench(quick: bool = False, jobs: int | None = None,
             out["loop_cost_ratio"] = out["bare_physics_rtf"] / out["flight_rtf"]
         else:
             notes["loop_cost_ratio"] = "needs bare_physics_rtf and flight_rtf"
+        sc = _attempt(out, notes, ["float_step_ns", "sil_step_ns"], step_costs)
+        if sc:
+            out.update(sc)
         for impl, d, n in (("fixed", dur, 1), ("pil", 0.0 if quick else dur, 1)):
             progress(f"flight ({impl})")
             r = _attempt(out, notes, [f"{impl}_rtf"], best_of, n, flight, d, folder, impl)

@@ -152,3 +152,20 @@ def test_pace_holds_the_flight_to_a_multiple_of_real_time(engine):
 
     with pytest.raises(ConfigError, match="--pace"):
         fly(duration_s=0.1, pace=0.0)
+
+
+def test_time_step_runs_the_entry_from_c():
+    from drone.flight import FlightConfig
+    from drone.flight_setup import build_flight
+    from drone.kernel import time_step
+    from drone.kernel.entries import f64_entry
+
+    rig = build_flight(FlightConfig(engine="kernel"))
+    entry = f64_entry(rig.fsw)
+    inputs = {name: 0.0 for name in entry.inputs}
+    inputs.update(acc_z=-9.81, pressure_pa=101325.0, battery_v=4.0, battery_pct=90.0)
+    ns = time_step(entry, inputs, n=2000, repeats=2)
+    assert math.isfinite(ns) and ns > 0.0
+    state = np.ctypeslib.as_array(entry.keep[1])
+    n_est = entry.keep[0].state_names.index("estimator.n")
+    assert state[n_est] > 0  # the calls really stepped the flight software

@@ -44,6 +44,8 @@ def run(args) -> int:
         unit = UNITS.get(key, "x real time" if key.endswith("rtf") else "")
         table.add_row(key, text, (unit + ("  " if unit and note else "") + note)[:100])
     for key, unit in (("flight_rtf_python_engine", "x real time: the Python reference loop"),
+                      ("float_step_ns", "ns: one float flight-software step, from C"),
+                      ("sil_step_ns", "ns: one fixed-point step with its SI adapter, from C"),
                       ("batch_ceiling_speedup", "pure MuJoCo stepping on the same workers"),
                       ("batch_efficiency", "batch_speedup / batch_ceiling_speedup")):
         if res.get(key) is not None:

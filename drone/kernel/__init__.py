@@ -118,6 +118,8 @@ def library() -> ctypes.CDLL:
     lib.kernel_run.restype = ctypes.c_int
     lib.kernel_truth.argtypes = [vp, vp, vp]
     lib.kernel_row_len.argtypes = [vp]
+    lib.kernel_time_step.argtypes = [vp, vp, vp, vp, ctypes.c_int]
+    lib.kernel_time_step.restype = ctypes.c_double
     _LIB = lib
     return lib
 
@@ -296,3 +298,14 @@ class Kernel:
     def outputs(self) -> np.ndarray:
         """The flight software's outputs of the last cycle (its output order)."""
         return np.ctypeslib.as_array(self.k.fsw_out)[:self.k.n_out].copy()
+
+
+def time_step(entry: FswEntry, inputs: dict[str, float], n: int = 20000, repeats: int = 5
+              ) -> float:
+    """ns per call of `entry`'s step function, called from C on fixed inputs (best of
+    `repeats` runs of n calls; the state evolves as it would)."""
+    lib = library()
+    ins = (ctypes.c_double * max(len(entry.inputs), 1))(*[float(inputs[k]) for k in entry.inputs])
+    out = (ctypes.c_double * max(len(entry.outputs), 1))()
+    return min(lib.kernel_time_step(entry.step_address, entry.state_address, ins, out, n)
+               for _ in range(repeats))

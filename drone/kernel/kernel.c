@@ -7,8 +7,10 @@
    Python's operation order, so with the same inputs it computes the same doubles
    (tests/test_kernel.py checks whole flights bit for bit). Change both together.
    Compiled without -ffast-math and with -ffp-contract=off (no fused multiply-adds). */
+#define _POSIX_C_SOURCE 199309L
 #include <math.h>
 #include <string.h>
+#include <time.h>
 #include <mujoco/mujoco.h>
 #include "kernel_layout.h"
 
@@ -340,6 +342,17 @@ int kernel_run(Kernel *K, mjModel *m, mjData *d, int k0, int n, const double *sp
     }
     *done = j;
     return stop;
+}
+
+/* Wall time of n calls of a flight-software step on the same inputs, ns per call (bench). */
+double kernel_time_step(const void *step, void *state, const double *in, double *out, int n)
+{
+    fsw_fn fsw = (fsw_fn)step;
+    struct timespec a, b;
+    clock_gettime(CLOCK_MONOTONIC, &a);
+    for (int i = 0; i < n; i++) fsw(in, out, state);
+    clock_gettime(CLOCK_MONOTONIC, &b);
+    return ((double)(b.tv_sec - a.tv_sec) * 1e9 + (double)(b.tv_nsec - a.tv_nsec)) / n;
 }
 
 int kernel_row_len(const Kernel *K) { return 1 + N_READ + 4 + 4 + 7 + 12 + K->n_row_out; }
