@@ -45,7 +45,22 @@ def model_hash(folder: str | Path) -> str:
     return h.hexdigest()
 
 
+def single_threaded_blas():
+    """A context in which BLAS/LAPACK use one thread. The set-up's LAPACK calls on tiny
+    matrices (the estimator's Riccati solve, the Dryden filters' matrix exponentials) otherwise
+    wake OpenBLAS's thread pool, whose threads then spin for about 0.1 s on the other cores:
+    that made two flights in parallel processes each 1.4x slower (drone bench, batch)."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def build_flight(cfg) -> FlightRig:
+    with single_threaded_blas():
+        return _build_flight(cfg)
+
+
+def _build_flight(cfg) -> FlightRig:
     from drone.flight import git_revision
 
     seeds = np.random.SeedSequence(cfg.seed).spawn(2)
