@@ -169,3 +169,25 @@ def test_time_step_runs_the_entry_from_c():
     state = np.ctypeslib.as_array(entry.keep[1])
     n_est = entry.keep[0].state_names.index("estimator.n")
     assert state[n_est] > 0  # the calls really stepped the flight software
+
+
+def test_flight_setup_runs_blas_on_one_thread_and_restores_it(monkeypatch):
+    """The set-up's LAPACK calls must not wake OpenBLAS's spinning thread pool (it slowed
+    parallel flights 1.4x); the caller's thread settings come back afterwards."""
+    from threadpoolctl import threadpool_info
+
+    from drone import flight_setup
+    from drone.flight import FlightConfig
+
+    seen = []
+    real = flight_setup.DroneModel.load
+
+    def load(*a, **kw):
+        seen.append([i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"])
+        return real(*a, **kw)
+
+    monkeypatch.setattr(flight_setup.DroneModel, "load", load)
+    before = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+    flight_setup.build_flight(FlightConfig(wind_sigma_m_s=0.3))
+    assert seen and all(n == 1 for n in seen[0])
+    assert [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"] == before
