@@ -196,7 +196,7 @@ class Kernel:
         k.n_in, k.n_out = len(fsw.inputs), len(fsw.outputs)
         for i, n in enumerate(fsw.inputs):
             k.in_map[i] = src[n]
-        k.n_row_out = len(wanted)
+        k.n_row_out, k.n_row_head = len(wanted), len(ROW_OUTPUTS)
         for i, n in enumerate(wanted):
             k.row_map[i] = out[n]
         k.o_armed, k.o_cal = out["sp_armed"], out["est_calibrated"]

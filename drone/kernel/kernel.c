@@ -309,7 +309,7 @@ int kernel_run(Kernel *K, mjModel *m, mjData *d, int k0, int n, const double *sp
         double *p = row;
         *p++ = t;
         memcpy(p, src, sizeof(double) * N_READ); p += N_READ;
-        for (int i = 0; i < 19 && i < K->n_row_out; i++) *p++ = o[K->row_map[i]];
+        for (int i = 0; i < K->n_row_head; i++) *p++ = o[K->row_map[i]];
         for (int i = 0; i < 4; i++) *p++ = cmd[i];
         for (int i = 0; i < 4; i++) *p++ = T[T_W1 + i];
         *p++ = T[T_X_M]; *p++ = -T[T_Y_M]; *p++ = -(-T[T_ALT_M]);
@@ -318,7 +318,7 @@ int kernel_run(Kernel *K, mjModel *m, mjData *d, int k0, int n, const double *sp
         *p++ = T[T_VX_M_S]; *p++ = T[T_VY_M_S]; *p++ = T[T_VZ_M_S];
         *p++ = T[T_ROLL_RAD]; *p++ = T[T_PITCH_RAD]; *p++ = T[T_YAW_RAD];
         *p++ = T[T_P_RAD_S]; *p++ = T[T_Q_RAD_S]; *p++ = T[T_R_RAD_S];
-        for (int i = 19; i < K->n_row_out; i++) *p++ = o[K->row_map[i]];
+        for (int i = K->n_row_head; i < K->n_row_out; i++) *p++ = o[K->row_map[i]];
         /* physics: sensors are read once per cycle, so MuJoCo evaluates them in the last
            step only (Plant.advance does the same; the state is the same either way) */
         if (K->n_sub > 1) {

@@ -44,6 +44,7 @@ FIELDS = [
     ("n_table", I, 1), ("warn_every", I, 1), ("health_calls", I, 1), ("warn0", I, N_WARNING),
     # --- flight-software wiring -----------------------------------------------------------
     ("n_in", I, 1), ("n_out", I, 1), ("in_map", I, MAX_IO), ("n_row_out", I, 1),
+    ("n_row_head", I, 1),  # of row_map: that many after the readings, the rest at the end
     ("row_map", I, MAX_IO), ("o_armed", I, 1), ("o_cal", I, 1), ("o_land", I, 1),
     ("o_code", I, 1), ("o_motor", I, 4),
     ("has_prev", I, 1), ("has_held", I, 1), ("flags", I, 4),  # calibrated, armed, land, code
