@@ -20,6 +20,11 @@ from __future__ import annotations
 import math
 
 
+# T's diagonal: the sign each MuJoCo axis takes in firmware axes. The C flight kernel
+# (drone/kernel/kernel.c) converts with these numbers, so this module stays the one place.
+FRD_SIGNS = (1.0, -1.0, -1.0)
+
+
 def vec_to_frd(x: float, y: float, z: float) -> tuple[float, float, float]:
     """A MuJoCo body-frame (FLU) or world-frame (z up) vector in firmware axes (FRD / NED)."""
     return x, -y, -z

@@ -191,3 +191,15 @@ def test_flight_setup_runs_blas_on_one_thread_and_restores_it(monkeypatch):
     flight_setup.build_flight(FlightConfig(wind_sigma_m_s=0.3))
     assert seen and all(n == 1 for n in seen[0])
     assert [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"] == before
+
+
+def test_the_kernel_takes_its_frame_convention_from_drone_frames(monkeypatch):
+    from drone import frames
+
+    assert frames.vec_to_frd(1.0, 1.0, 1.0) == frames.FRD_SIGNS
+    assert frames.quat_to_frd(1.0, 1.0, 1.0, 1.0)[1:] == frames.FRD_SIGNS
+    monkeypatch.setattr(frames, "FRD_SIGNS", (1.0, 1.0, 1.0))  # a (wrong) convention
+    b = fly(engine="kernel", duration_s=0.0, mission="hover")
+    a = fly(engine="python", duration_s=0.0, mission="hover")
+    ya, yb = a.arrays["/sensors/imu"]["acc_z"], b.arrays["/sensors/imu"]["acc_z"]
+    assert ya[0] < -9.0 < 9.0 < yb[0]  # gravity's sign follows the kernel's convention

@@ -212,7 +212,10 @@ class Kernel:
     def _load_plant(self, plant, dt_s: float) -> None:
         import math
 
+        from drone.frames import FRD_SIGNS
+
         k, p, m = self.k, plant.model.params, plant.model
+        k.frd_sign[:] = FRD_SIGNS  # the kernel's only frame convention, from drone.frames
         k.qadr, k.dadr, k.body = plant._qadr, plant._dadr, plant._body
         k.acc_adr, k.sonar_adr = plant._acc, plant._sonar
         for i in range(4):

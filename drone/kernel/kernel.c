@@ -132,21 +132,22 @@ void kernel_truth(Kernel *K, const mjModel *m, const mjData *d)
     const double *qp = d->qpos + K->qadr, *sd = d->sensordata;
     double *T = K->truth;
     double w = qp[3], x = qp[4], y = qp[5], z = qp[6];
+    const double *S = K->frd_sign;  /* drone.frames.FRD_SIGNS: MuJoCo axes -> firmware axes */
     T[T_T_S] = d->time;
-    T[T_X_M] = qp[0] + k.rx;
-    T[T_Y_M] = -(qp[1] + k.ry);
-    T[T_ALT_M] = -(-(qp[2] + k.rz));
-    T[T_VX_M_S] = k.vx; T[T_VY_M_S] = -k.vy; T[T_VZ_M_S] = -k.vz;
-    {   /* quat_to_euler_frd on quat_to_frd(w, x, y, z) = (w, x, -y, -z) */
-        double X = x, Y = -y, Z = -z;
+    T[T_X_M] = S[0] * (qp[0] + k.rx);
+    T[T_Y_M] = S[1] * (qp[1] + k.ry);
+    T[T_ALT_M] = -(S[2] * (qp[2] + k.rz));  /* altitude: up, the NED z negated */
+    T[T_VX_M_S] = S[0] * k.vx; T[T_VY_M_S] = S[1] * k.vy; T[T_VZ_M_S] = S[2] * k.vz;
+    {   /* quat_to_euler_frd on quat_to_frd(w, x, y, z) */
+        double X = S[0] * x, Y = S[1] * y, Z = S[2] * z;
         T[T_ROLL_RAD] = atan2(2.0 * (w * X + Y * Z), 1.0 - 2.0 * (X * X + Y * Y));
         T[T_PITCH_RAD] = asin(clamp1(2.0 * (w * Y - Z * X)));
         T[T_YAW_RAD] = atan2(2.0 * (w * Z + X * Y), 1.0 - 2.0 * (Y * Y + Z * Z));
     }
     T[T_QW] = w; T[T_QX] = x; T[T_QY] = y; T[T_QZ] = z;
-    T[T_P_RAD_S] = k.wl0; T[T_Q_RAD_S] = -k.wl1; T[T_R_RAD_S] = -k.wl2;
+    T[T_P_RAD_S] = S[0] * k.wl0; T[T_Q_RAD_S] = S[1] * k.wl1; T[T_R_RAD_S] = S[2] * k.wl2;
     int a = K->acc_adr;
-    T[T_FX_M_S2] = sd[a]; T[T_FY_M_S2] = -sd[a + 1]; T[T_FZ_M_S2] = -sd[a + 2];
+    T[T_FX_M_S2] = S[0] * sd[a]; T[T_FY_M_S2] = S[1] * sd[a + 1]; T[T_FZ_M_S2] = S[2] * sd[a + 2];
     double sonar = sd[K->sonar_adr];
     T[T_SONAR_RANGE_M] = sonar >= 0.0 ? sonar : INFINITY;
     T[T_BATTERY_V] = battery_voltage(K);
@@ -312,7 +313,9 @@ int kernel_run(Kernel *K, mjModel *m, mjData *d, int k0, int n, const double *sp
         for (int i = 0; i < K->n_row_head; i++) *p++ = o[K->row_map[i]];
         for (int i = 0; i < 4; i++) *p++ = cmd[i];
         for (int i = 0; i < 4; i++) *p++ = T[T_W1 + i];
-        *p++ = T[T_X_M]; *p++ = -T[T_Y_M]; *p++ = -(-T[T_ALT_M]);
+        /* pose in MuJoCo's world: vec_from_frd(x, y, -alt) */
+        *p++ = K->frd_sign[0] * T[T_X_M]; *p++ = K->frd_sign[1] * T[T_Y_M];
+        *p++ = K->frd_sign[2] * -T[T_ALT_M];
         *p++ = T[T_QW]; *p++ = T[T_QX]; *p++ = T[T_QY]; *p++ = T[T_QZ];
         *p++ = T[T_X_M]; *p++ = T[T_Y_M]; *p++ = T[T_ALT_M];
         *p++ = T[T_VX_M_S]; *p++ = T[T_VY_M_S]; *p++ = T[T_VZ_M_S];

@@ -50,6 +50,7 @@ FIELDS = [
     ("has_prev", I, 1), ("has_held", I, 1), ("flags", I, 4),  # calibrated, armed, land, code
     ("flags_changed", I, 1),
     # --- plant ------------------------------------------------------------------------------
+    ("frd_sign", D, 3),  # drone.frames.FRD_SIGNS
     ("dt", D, 1), ("prop_izz", D, 1), ("com_body", D, 3), ("sub_off", D, 3), ("spin", D, 4),
     ("motor_gain", D, 4), ("prop_radius", D, 1), ("ge_max", D, 1), ("ge_ceiling", D, 1),
     ("drag_xy", D, 1), ("drag_z", D, 1), ("wind", D, 3),
