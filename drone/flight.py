@@ -250,15 +250,15 @@ def _prepare_kernel(cfg, rig):
 
     entry = fsw_entry(cfg, rig)
     return entry, Kernel(rig.plant, rig.sensors, entry, rig.fsw.internal_fields,
-                         cfg.control_dt_s)
+                         cfg.control_dt_s, wind=rig.wind)
 
 
 def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
     """The same loop in C (`drone.kernel`), CHUNK cycles per call; Python feeds the chunk's
-    setpoints, gusts and noise, writes its frames in one block and handles the events."""
+    setpoints and noise, writes its frames in one block and handles the events."""
     from drone import kernel as kernel_mod
     from drone.fsw.supervisor import TRIP_STATUSES
-    from drone.kernel import Stream, layout
+    from drone.kernel import layout
 
     CHUNK = PACED_CHUNK if cfg.pace else kernel_mod.CHUNK
     pace = _Pacer(cfg.pace)
@@ -270,9 +270,6 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
     frame = rec.frame(FRAME_TOPICS)
     if frame.n + 1 != kern.row_len:
         raise AssertionError(f"kernel rows have {kern.row_len} values, the frame {frame.n + 1}")
-    wind = rig.wind
-    gusts = None if wind is None else Stream(
-        lambda n: np.array([vec_from_frd(*wind.step()) for _ in range(n)]), 3)
     rows = np.empty((CHUNK, kern.row_len))
     k = 0
     while k < n_steps:
@@ -280,9 +277,7 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
         pace(k * dt)
         sp, chunk_phases = mission.setpoint_block(k, n, dt)
         kern.k.flags_changed = 0
-        done, stop = kern.run(k, sp, None if gusts is None else gusts.take(n), rows[:n])
-        if gusts is not None:
-            gusts.consume(done)
+        done, stop = kern.run(k, sp, rows[:n])
         st.phases.extend((t, p) for j, t, p in chunk_phases if j < done)
         frame.write_block(rows[:done])
         st.k = k + done - 1

@@ -141,6 +141,20 @@ class DrydenWind:
         x[0] = k[0] * x0 + k[1] * x1 + k[4] * n1
         x[1] = k[2] * x0 + k[3] * x1 + k[5] * n1 + k[6] * n2
 
+    def noise_rows(self, n: int) -> np.ndarray:
+        """The next n rows of normals `step` would use, as one (n, 5) array (the C kernel runs
+        the same filters on them: the same generator, blocks and order)."""
+        parts = []
+        while n > 0:
+            if self._i >= len(self._block):
+                self._block = self.rng.standard_normal((BLOCK, 5))
+                self._i = 0
+            take = min(n, len(self._block) - self._i)
+            parts.append(self._block[self._i:self._i + take])
+            self._i += take
+            n -= take
+        return np.concatenate(parts) if parts else np.zeros((0, 5))
+
     def step(self) -> tuple[float, float, float]:
         """The gust for this period; advances the filters by one step."""
         if self._i >= len(self._block):

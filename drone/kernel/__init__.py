@@ -3,12 +3,14 @@
 `drone.flight.fly` has two engines with one behaviour:
   * `python`: the reference loop in `drone.flight` (plant, sensors and flight software in Python);
   * `kernel`: `kernel.c`, the same loop transcribed expression by expression into C (plant,
-    motors, battery, ground effect, drag, sensors, MuJoCo stepping, frame logging), with the
+    motors, battery, ground effect, drag, Dryden gusts, sensors, MuJoCo stepping, frame
+    logging), with the
     flight software as a generated C function: the traced `FlightSoftware` in IEEE double
     (`firmware_gen.f64`, equal to Python bit for bit) for `--controller-impl float`, or the
     fixed-point firmware through its SI adapter for `sil`.
 Python keeps everything per flight and per chunk: building the rig, the mission's setpoints,
-the noise draws (the same generator and order as `drone.sensors`), wind gusts, events, the log
+the noise draws (the same generators and order as `drone.sensors` and `drone.wind`), events, the
+log
 writer and the summary. The kernel runs up to `CHUNK` cycles per call and stops early after a
 cycle that changes an event flag (calibration done, armed, battery landing, motors cut) or finds
 the simulation unsound, so Python handles those exactly where the reference loop does.
@@ -165,7 +167,8 @@ class Stream:
 class Kernel:
     """The kernel state for one flight rig (plant + sensors + one flight software)."""
 
-    def __init__(self, plant, sensors, fsw: FswEntry, internal_fields, dt_s: float) -> None:
+    def __init__(self, plant, sensors, fsw: FswEntry, internal_fields, dt_s: float,
+                 wind=None) -> None:
         import mujoco
 
         self.lib = library()
@@ -183,6 +186,15 @@ class Kernel:
         k.fsw_step, k.fsw_state = fsw.step_address, fsw.state_address
         self._load_plant(plant, dt_s)
         self._load_sensors(sensors)
+        self.gust_noise = None
+        if wind is not None:  # drone.wind.DrydenWind: its filters run in the kernel
+            k.dryden = 1
+            k.dr_ua, k.dr_ul, k.dr_uc = wind._ua, wind._ul, wind._uc
+            k.dr_lat[:], k.dr_ver[:] = wind._lat, wind._ver
+            k.dr_xu = wind._xu
+            k.dr_xv[:], k.dr_xw[:] = wind._xv, wind._xw
+            k.dr_out[:] = wind.wind
+            self.gust_noise = Stream(wind.noise_rows, layout.GUST_NOISE_COLS)
         # flight-software wiring: inputs from the kernel's sources, outputs into the row
         src = {name: i for i, name in enumerate(layout.SOURCES)}
         out = {name: i for i, name in enumerate(fsw.outputs)}
@@ -280,21 +292,22 @@ class Kernel:
         k.has_held = 0 if s._sonar_held is None else 1
         k.held = s._sonar_held or 0.0
 
-    def run(self, k0: int, setpoints: np.ndarray, wind: np.ndarray | None,
-            rows: np.ndarray) -> tuple[int, int]:
+    def run(self, k0: int, setpoints: np.ndarray, rows: np.ndarray) -> tuple[int, int]:
         """Run len(setpoints) cycles from cycle k0 (or fewer: see the stop reason); the frame
         rows go into `rows`. Returns (cycles run, stop reason)."""
         n = len(setpoints)
         noise = self.noise.take(n) if self.k.noise else None
+        gusts = self.gust_noise.take(n) if self.gust_noise is not None else None
         done = ctypes.c_int(0)
         sp = np.ascontiguousarray(setpoints, dtype=np.float64)
-        w = None if wind is None else np.ascontiguousarray(wind, dtype=np.float64)
         stop = self.lib.kernel_run(ctypes.byref(self.k), self._m, self._d, k0, n,
-                                   sp.ctypes.data, None if w is None else w.ctypes.data,
+                                   sp.ctypes.data, None if gusts is None else gusts.ctypes.data,
                                    None if noise is None else noise.ctypes.data,
                                    rows.ctypes.data, self.row_len, ctypes.byref(done))
-        if self.k.noise:
+        if noise is not None:
             self.noise.consume(done.value)
+        if gusts is not None:
+            self.gust_noise.consume(done.value)
         return done.value, stop
 
     @property

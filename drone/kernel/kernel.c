@@ -255,6 +255,26 @@ static void set_commands(Kernel *K, const mjModel *m, mjData *d, const double *c
     }
 }
 
+/* --- Dryden gusts (DrydenWind.step): this period's gust, then the filters advance -------- */
+static void dryden_advance(double *x, const double *k, double n1, double n2)
+{
+    double x0 = x[0], x1 = x[1];
+    x[0] = k[0] * x0 + k[1] * x1 + k[4] * n1;
+    x[1] = k[2] * x0 + k[3] * x1 + k[5] * n1 + k[6] * n2;
+}
+
+static void dryden_step(Kernel *K, const double *n)
+{
+    const double *S = K->frd_sign;  /* the plant takes the air velocity in MuJoCo's axes */
+    for (int i = 0; i < 3; i++) K->wind[i] = S[i] * K->dr_out[i];
+    K->dr_xu = K->dr_ua * K->dr_xu + K->dr_ul * n[0];
+    dryden_advance(K->dr_xv, K->dr_lat, n[1], n[2]);
+    dryden_advance(K->dr_xw, K->dr_ver, n[3], n[4]);
+    K->dr_out[0] = K->dr_uc * K->dr_xu;
+    K->dr_out[1] = K->dr_lat[7] * K->dr_xv[0] + K->dr_lat[8] * K->dr_xv[1];
+    K->dr_out[2] = K->dr_ver[7] * K->dr_xw[0] + K->dr_ver[8] * K->dr_xw[1];
+}
+
 /* Plant.health: 0 sound, else the stop reason */
 static int health(Kernel *K, const mjModel *m, const mjData *d)
 {
@@ -271,13 +291,15 @@ static int health(Kernel *K, const mjModel *m, const mjData *d)
 }
 
 /* Run up to n control cycles from cycle k0. Per cycle j: setpoint row sp[j] (SETPOINT_COLS),
-   wind[j] (3, MuJoCo world; NULL: still air), noise[j] (NOISE_COLS; ignored without noise).
+   gust_noise[j] (GUST_NOISE_COLS normals of the Dryden filters; unused in still air),
+   noise[j] (NOISE_COLS; ignored without noise).
    Writes one frame row per cycle (row_len values: t, then the topics' fields in
    drone.flight.FRAME_TOPICS order). Stops early after a cycle that changed an event flag
    (calibrated, armed, landing, supervisor code) or found the simulation unsound; returns the
    stop reason and the number of cycles run in *done. */
 int kernel_run(Kernel *K, mjModel *m, mjData *d, int k0, int n, const double *sp,
-               const double *wind, const double *noise, double *rows, int row_len, int *done)
+               const double *gust_noise, const double *noise, double *rows, int row_len,
+               int *done)
 {
     step_fn step = (step_fn)K->mj_step;
     fsw_fn fsw = (fsw_fn)K->fsw_step;
@@ -304,7 +326,7 @@ int kernel_run(Kernel *K, mjModel *m, mjData *d, int k0, int n, const double *sp
         double cmd[4];
         for (int i = 0; i < 4; i++) cmd[i] = o[K->o_motor[i]];
         int armed = o[K->o_armed] > 0.5;
-        if (wind) memcpy(K->wind, wind + 3 * (size_t)j, 3 * sizeof(double));
+        if (K->dryden) dryden_step(K, gust_noise + (size_t)j * GUST_NOISE_COLS);
         set_commands(K, m, d, cmd, armed);
         /* the frame: what this cycle saw and did (time = the cycle's start) */
         double *p = row;

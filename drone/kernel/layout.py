@@ -29,6 +29,7 @@ SOURCES = ("acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z", "sonar_m", "
            "x_m", "y_m")
 SETPOINT_COLS = 6  # per cycle: alt, roll, pitch, yaw (rad, m), armed (0/1), near ground (0/1)
 NOISE_COLS = 12
+GUST_NOISE_COLS = 5  # drone.wind: u, lateral (2), vertical (2)
 
 # stop reasons of kernel_run
 STOP_DONE, STOP_EVENT, STOP_NONFINITE, STOP_WARNING = 0, 1, 2, 3
@@ -54,6 +55,9 @@ FIELDS = [
     ("dt", D, 1), ("prop_izz", D, 1), ("com_body", D, 3), ("sub_off", D, 3), ("spin", D, 4),
     ("motor_gain", D, 4), ("prop_radius", D, 1), ("ge_max", D, 1), ("ge_ceiling", D, 1),
     ("drag_xy", D, 1), ("drag_z", D, 1), ("wind", D, 3),
+    # Dryden gusts (drone.wind.DrydenWind): coefficients, filter states, present output (FRD)
+    ("dryden", I, 1), ("dr_ua", D, 1), ("dr_ul", D, 1), ("dr_uc", D, 1), ("dr_lat", D, 9),
+    ("dr_ver", D, 9), ("dr_xu", D, 1), ("dr_xv", D, 2), ("dr_xw", D, 2), ("dr_out", D, 3),
     ("omega", D, 4), ("tau", D, 1), ("table_v", D, 1), ("cmd_min", D, 1), ("cmd_max", D, 1),
     ("mot_a", D, 1), ("mot_m", D, 1), ("two_pi", D, 1),
     ("tab_cmd", D, MAX_TABLE), ("tab_thrust", D, MAX_TABLE), ("tab_hz", D, MAX_TABLE),
@@ -84,6 +88,7 @@ def c_header() -> str:
         lines.append(f"#define T_{name.upper()} {k}")
     lines += [f"#define N_READ {N_READ}", f"#define N_BAT {N_BAT}", f"#define N_TRUTH {N_TRUTH}", f"#define N_WARNING {N_WARNING}",
               f"#define SETPOINT_COLS {SETPOINT_COLS}", f"#define NOISE_COLS {NOISE_COLS}",
+              f"#define GUST_NOISE_COLS {GUST_NOISE_COLS}",
               f"#define STOP_DONE {STOP_DONE}", f"#define STOP_EVENT {STOP_EVENT}",
               f"#define STOP_NONFINITE {STOP_NONFINITE}", f"#define STOP_WARNING {STOP_WARNING}",
               ""]
