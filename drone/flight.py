@@ -19,13 +19,12 @@ import functools
 import math
 import subprocess
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from drone import __version__
 from drone.errors import ConfigError
 from drone.frames import vec_from_frd
 from drone.metrics import rms, stepinfo

@@ -307,8 +307,6 @@ def test_configurations_differing_in_numbers_share_one_library():
     """A campaign's airframes give the flight software other numbers (here the rest height
     and gains): one compiled library serves them all, each with its own parameters, and each
     still equals its Python FlightSoftware."""
-    import dataclasses
-
     from drone.flight import FlightConfig
     from drone.flight_setup import build_flight, with_gains
     from drone.fsw.flight_software import FlightSoftware

@@ -74,8 +74,6 @@ def test_chunk_boundaries_do_not_change_the_flight(python_fsw_in_kernel, monkeyp
 def test_simulator_divergence_in_the_kernel(monkeypatch):
     """A NaN injected after MuJoCo's step (through the kernel's own step pointer) ends the
     flight as SIM_DIVERGED at the same time as in the Python loop."""
-    import mujoco
-
     init = kernel_mod.Kernel.__init__
     keep = []
 
@@ -100,7 +98,6 @@ def test_simulator_divergence_in_the_kernel(monkeypatch):
     assert r.exit_status is ExitStatus.SIM_DIVERGED
     assert 3.0 <= r.summary["sim_time_s"] <= 3.02
     assert any("non-finite" in text for _, text in r.events)
-    del mujoco
 
 
 def test_engine_choice_is_validated():

@@ -63,7 +63,7 @@ def _mujoco_dir() -> Path:
 
 
 def _libmujoco() -> ctypes.CDLL:
-    import mujoco
+    import mujoco  # noqa: F401  (loads libmujoco first, so the CDLL below is that instance)
 
     d = _mujoco_dir()
     libs = sorted(d.glob("libmujoco.so*")) or sorted(d.glob("libmujoco*.dylib"))
