@@ -20,6 +20,7 @@ import shutil
 import subprocess
 import tempfile
 from pathlib import Path
+from typing import Callable
 
 from firmware_gen.ir import GENERATOR_VERSION, Graph
 
@@ -62,20 +63,16 @@ def build_key(files: dict[str, tuple[str, str]], arm: bool) -> str:
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:20]
 
 
-def cached_build(graph: Graph, arm: bool = False, root: Path | None = None) -> dict:
-    """Like `runtime.build_all(graph, dir, arm)`, in the cache; returns the same facts."""
-    from firmware_gen.emit_c import CEmitter
-
-    em = CEmitter(graph)
-    files = em.files()
-    root = Path(root) if root is not None else cache_root()
-    entry = root / f"{graph.name}-{build_key(files, arm)}"
+def build_once(entry: Path, build: Callable[[Path], None], note: str = "") -> Path:
+    """`entry`, a folder that `build(folder)` fills, built once: into a private temporary
+    folder beside it, then renamed into place in one step (`os.replace`), so parallel builders
+    never see half an entry and the first rename wins. `DONE` (holding `note`) marks it."""
     if not (entry / DONE).is_file():
-        root.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{entry.name}-", dir=root))
+        entry.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{entry.name}-", dir=entry.parent))
         try:
-            _build(graph, files, tmp, arm)
-            (tmp / DONE).write_text(graph.hash() + "\n")
+            build(tmp)
+            (tmp / DONE).write_text(note)
             try:
                 os.replace(tmp, entry)
             except OSError:  # another process renamed its copy first: use that one
@@ -83,6 +80,18 @@ def cached_build(graph: Graph, arm: bool = False, root: Path | None = None) -> d
                     raise
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
+    return entry
+
+
+def cached_build(graph: Graph, arm: bool = False, root: Path | None = None) -> dict:
+    """Like `runtime.build_all(graph, dir, arm)`, in the cache; returns the same facts."""
+    from firmware_gen.emit_c import CEmitter
+
+    em = CEmitter(graph)
+    files = em.files()
+    root = Path(root) if root is not None else cache_root()
+    entry = build_once(root / f"{graph.name}-{build_key(files, arm)}",
+                       lambda tmp: _build(graph, files, tmp, arm), graph.hash() + "\n")
     return _facts(graph, files, entry, arm)
 
 

@@ -17,16 +17,12 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import json
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 from drone.errors import FirmwareError
 from firmware_gen.emit_f64 import CFLAGS, F64Emitter
 from firmware_gen.ir import GENERATOR_VERSION, Graph
 
-DONE = "complete"
 _LOADED: dict[str, ctypes.CDLL] = {}  # loaded libraries stay loaded (the addresses stay valid)
 
 
@@ -62,37 +58,29 @@ def cached_f64_build(graph: Graph, root: Path | None = None) -> Path:
 
 def _cached_build(graph: Graph, files: dict, root: Path | None) -> Path:
     from firmware_gen import build
-    from firmware_gen.cache import cache_root
+    from firmware_gen.cache import build_once, cache_root
 
     # (no configuration numbers in the files: see F64Emitter.param_values)
     root = Path(root) if root is not None else cache_root() / "f64"
-    entry = root / f"{graph.name}-{build_key(files)}"
-    lib = entry / f"lib{graph.name}_f64.so"
-    if not (entry / DONE).is_file():
-        root.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{entry.name}-", dir=root))
+    name = f"lib{graph.name}_f64.so"
+
+    def compile_into(tmp: Path) -> None:
+        for fname, text in files.values():
+            (tmp / fname).write_text(text)
+        src = tmp / files["f64_source"][0]
+        cmd = compile_command(src, tmp / name)  # (raises if zig is missing)
         try:
-            for fname, text in files.values():
-                (tmp / fname).write_text(text)
-            src = tmp / files["f64_source"][0]
-            cmd = compile_command(src, tmp / lib.name)  # (raises if zig is missing)
-            try:
-                build.run(cmd, "f64 library")
-            except FirmwareError as exc:
-                raise FirmwareError(str(src.name), "the double-precision step does not "
-                                    f"compile: {exc.problem}",
-                                    "check the zig toolchain (pip install ziglang); a C error "
-                                    "is a generator bug in firmware_gen/emit_f64.py: report "
-                                    f"the IR hash {graph.hash()}") from None
-            (tmp / DONE).write_text(graph.hash() + "\n")
-            try:
-                os.replace(tmp, entry)
-            except OSError:  # another process renamed its copy first: use that one
-                if not (entry / DONE).is_file():
-                    raise
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
-    return lib
+            build.run(cmd, "f64 library")
+        except FirmwareError as exc:
+            raise FirmwareError(str(src.name), "the double-precision step does not "
+                                f"compile: {exc.problem}",
+                                "check the zig toolchain (pip install ziglang); a C error "
+                                "is a generator bug in firmware_gen/emit_f64.py: report "
+                                f"the IR hash {graph.hash()}") from None
+
+    entry = build_once(root / f"{graph.name}-{build_key(files)}", compile_into,
+                       graph.hash() + "\n")
+    return entry / name
 
 
 def _load(path: Path) -> ctypes.CDLL:

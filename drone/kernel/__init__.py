@@ -28,7 +28,6 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -43,6 +42,7 @@ SOURCE = HERE / "kernel.c"
 FLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math", "-fno-builtin",
          "-Wall", "-Wextra", "-Werror"]
 CHUNK = 200  # cycles per kernel call (1 s of flight at 200 Hz)
+CACHE_FORMAT = "2"  # entries made by firmware_gen.cache.build_once (complete marker)
 
 
 class KernelError(DroneError):
@@ -84,32 +84,27 @@ def library() -> ctypes.CDLL:
     import mujoco
 
     from firmware_gen import build
+    from firmware_gen.cache import build_once
 
     header = layout.c_header()
     src = SOURCE.read_text()
     cc = build.host_cc()
-    key = hashlib.sha256("\n".join([src, header, " ".join(cc + FLAGS), mujoco.__version__])
-                         .encode()).hexdigest()[:16]
-    out = cache_root() / key / "libdrone_kernel.so"
-    if not out.exists():
-        out.parent.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f"{key}.", dir=out.parent.parent))
+    key = hashlib.sha256("\n".join([CACHE_FORMAT, src, header, " ".join(cc + FLAGS),
+                                    mujoco.__version__]).encode()).hexdigest()[:16]
+
+    def compile_into(tmp: Path) -> None:
         (tmp / "kernel_layout.h").write_text(header)
         (tmp / "kernel.c").write_text(src)
         try:
             build.run(cc + FLAGS + [f"-I{_mujoco_dir() / 'include'}", f"-I{tmp}",
-                                    str(tmp / "kernel.c"), "-o", str(tmp / out.name), "-lm"],
-                      str(SOURCE))
+                                    str(tmp / "kernel.c"), "-o", str(tmp / "libdrone_kernel.so"),
+                                    "-lm"], str(SOURCE))
         except DroneError as exc:
             raise KernelError(str(SOURCE), f"the flight kernel does not compile: {exc.problem}",
                               "install a C compiler (gcc or clang), or fly with --engine python"
                               ) from None
-        try:
-            os.replace(tmp, out.parent)  # atomic: parallel builders never see half an entry
-        except OSError:  # another process won the race: use its entry
-            import shutil
 
-            shutil.rmtree(tmp, ignore_errors=True)
+    out = build_once(cache_root() / key, compile_into) / "libdrone_kernel.so"
     lib = ctypes.CDLL(str(out))
     if lib.kernel_sizeof() != ctypes.sizeof(layout.KernelStruct):
         raise KernelError(str(out), "struct layout differs between C and ctypes",
