@@ -1,9 +1,10 @@
-/* The flight loop in C: plant (motors, battery, ground effect, drag) + MuJoCo stepping +
-   sensors + the flight software (a generated function) + the frame logged each cycle.
+/* The flight loop in C: plant (motors, battery, ground effect, drag, Dryden gusts) + MuJoCo
+   stepping + sensors + the flight software (a generated function) + the frame logged each cycle.
 
    This is a transcription of the Python reference loop (drone/flight.py with drone/model/plant.py,
    drone/model/motors.py, drone/model/battery.py, drone/model/aero.py,
-   drone/model/thrust_table.py, drone/sensors.py and drone/frames.py): every expression keeps
+   drone/model/thrust_table.py, drone/wind.py, drone/sensors.py and drone/frames.py, whose axis
+   signs it takes from the Kernel struct): every expression keeps
    Python's operation order, so with the same inputs it computes the same doubles
    (tests/test_kernel.py checks whole flights bit for bit). Change both together.
    Compiled without -ffast-math and with -ffp-contract=off (no fused multiply-adds). */
