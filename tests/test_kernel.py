@@ -183,11 +183,16 @@ def test_flight_setup_runs_blas_on_one_thread_and_restores_it(monkeypatch):
         seen.append([i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"])
         return real(*a, **kw)
 
+    from threadpoolctl import threadpool_limits
+
     monkeypatch.setattr(flight_setup.DroneModel, "load", load)
-    before = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
-    flight_setup.build_flight(FlightConfig(wind_sigma_m_s=0.3))
+    with threadpool_limits(limits=2, user_api="blas"):  # the caller's setting: 2 threads
+        before = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+        flight_setup.build_flight(FlightConfig(wind_sigma_m_s=0.3))
+        after = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+    assert before and all(n == 2 for n in before)
     assert seen and all(n == 1 for n in seen[0])
-    assert [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"] == before
+    assert after == before
 
 
 def test_the_kernel_takes_its_frame_convention_from_drone_frames(monkeypatch):

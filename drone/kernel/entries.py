@@ -91,35 +91,17 @@ def f64_entry(fsw: FlightSoftware) -> FswEntry:
     pos = {n: i for i, n in enumerate(lib.output_names)}
     entry = FswEntry(step_address=lib.step_address, state_address=ctypes.addressof(state),
                      inputs=list(lib.input_names), outputs=list(lib.output_names),
-                     note_events=lambda t, r, out: None, keep=(lib, state))
-    prev = {"cal": False, "flown": 0.0, "land": False, "code": 0}
-    inv_n = fsw.estimator.inv_n
-    battery_flight_pct = fsw.supervisor.cfg.battery_flight_pct
-    from drone.fsw.supervisor import TRIP_STATUSES
+                     note_events=lambda t, r, out: None, events=fsw.events, keep=(lib, state))
+    comps = fsw.components  # "component.field" -> (component object, field)
+    fields = [(comps[n.split(".", 1)[0]], n.split(".", 1)[1]) for n in states]
+    i_cal = pos["est_calibrated"]
 
     def note(t: float, r: tuple, out: np.ndarray) -> None:
-        """FlightSoftware._note_events on the C state (same texts, same values)."""
-        st = {n: state[i] for i, n in enumerate(states)}
-        cal = out[pos["est_calibrated"]] > 0.5
-        flown = st["supervisor.flown"]
-        land = st["supervisor.land"] > 0.5
-        code = int(out[pos["sup_code"]])
-        pct = r[9]
-        if cal and not prev["cal"]:
-            entry.events.append((t, "calibration done: gyro bias ({:.4f}, {:.4f}, {:.4f}) rad/s, "
-                                    "reference pressure {:.1f} Pa".format(
-                                        st["estimator.sum_gx"] * inv_n,
-                                        st["estimator.sum_gy"] * inv_n,
-                                        st["estimator.sum_gz"] * inv_n,
-                                        st["estimator.sum_p"] * inv_n)))
-        if flown > 0.5 and not prev["flown"] > 0.5:
-            entry.events.append((t, f"takeoff: battery {pct:.0f} %"))
-        if land and not prev["land"]:
-            entry.events.append((t, f"battery {pct:.1f} % < {battery_flight_pct:g} % in "
-                                    "flight: landing"))
-        if code and not prev["code"]:
-            entry.events.append((t, f"motors cut: {TRIP_STATUSES[code].reason}"))
-        prev.update(cal=cal, flown=flown, land=land, code=code)
+        """FlightSoftware's own _note_events, on the C state loaded into its components."""
+        for (comp, name), v in zip(fields, state[:len(states)]):
+            setattr(comp, name, v)
+        fsw.estimator.estimate.calibrated = out[i_cal] > 0.5
+        fsw._note_events(t, SensorReadings(*r))
 
     entry.note_events = note
     return entry
