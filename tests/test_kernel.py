@@ -71,33 +71,64 @@ def test_chunk_boundaries_do_not_change_the_flight(python_fsw_in_kernel, monkeyp
     assert_same_flight(a, fly(engine="kernel", **kw))
 
 
-def test_simulator_divergence_in_the_kernel(monkeypatch):
-    """A NaN injected after MuJoCo's step (through the kernel's own step pointer) ends the
-    flight as SIM_DIVERGED at the same time as in the Python loop."""
-    init = kernel_mod.Kernel.__init__
-    keep = []
+POISON_AFTER_S = 3.0  # sim time after which every MuJoCo step leaves a NaN velocity
 
-    def patched(self, plant, *a, **kw):
-        init(self, plant, *a, **kw)
-        lib = kernel_mod._libmujoco()
-        real = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(
-            ctypes.cast(lib.mj_step, ctypes.c_void_p).value)
-        d = plant.mj_data
 
-        @ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
-        def poisoned(m, dd):
-            real(m, dd)
-            if d.time > 3.0:
+def _poisoned_flight(monkeypatch, engine: str):
+    """A hover whose MuJoCo state turns non-finite in the middle of a control period (after
+    the first physics step past POISON_AFTER_S), in either engine."""
+    if engine == "kernel":
+        init = kernel_mod.Kernel.__init__
+        keep = []
+
+        def patched(self, plant, *a, **kw):
+            init(self, plant, *a, **kw)
+            lib = kernel_mod._libmujoco()
+            real = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(
+                ctypes.cast(lib.mj_step, ctypes.c_void_p).value)
+            d = plant.mj_data
+
+            @ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
+            def poisoned(m, dd):
+                real(m, dd)
+                if d.time > POISON_AFTER_S:
+                    d.qvel[0] = math.nan
+
+            keep.append(poisoned)
+            self.k.mj_step = ctypes.cast(poisoned, ctypes.c_void_p).value
+
+        monkeypatch.setattr(kernel_mod.Kernel, "__init__", patched)
+    else:
+        import mujoco
+
+        real_step = mujoco.mj_step
+
+        def poisoned(m, d, *a, **kw):
+            real_step(m, d, *a, **kw)
+            if d.time > POISON_AFTER_S:
                 d.qvel[0] = math.nan
 
-        keep.append(poisoned)
-        self.k.mj_step = ctypes.cast(poisoned, ctypes.c_void_p).value
+        monkeypatch.setattr(mujoco, "mj_step", poisoned)
+    r = fly(controller="pid", mission="hover", duration_s=5.0, seed=1, engine=engine)
+    monkeypatch.undo()
+    return r
 
-    monkeypatch.setattr(kernel_mod.Kernel, "__init__", patched)
-    r = fly(controller="pid", mission="hover", duration_s=5.0, seed=1, engine="kernel")
-    assert r.exit_status is ExitStatus.SIM_DIVERGED
-    assert 3.0 <= r.summary["sim_time_s"] <= 3.02
-    assert any("non-finite" in text for _, text in r.events)
+
+def test_simulator_divergence_ends_both_engines_at_the_same_cycle(monkeypatch, tmp_path):
+    """A NaN that appears between two physics steps of a cycle is never stepped (MuJoCo 4.1
+    crashes in its collision code on one): both engines end as SIM_DIVERGED in the same
+    cycle with the same events, and MuJoCo's warnings do not land in MUJOCO_LOG.TXT."""
+    monkeypatch.chdir(tmp_path)
+    k = _poisoned_flight(monkeypatch, "kernel")
+    monkeypatch.chdir(tmp_path)
+    p = _poisoned_flight(monkeypatch, "python")
+    for r in (k, p):
+        assert r.exit_status is ExitStatus.SIM_DIVERGED
+        assert POISON_AFTER_S <= r.summary["sim_time_s"] <= POISON_AFTER_S + 0.02
+        assert any("non-finite" in text for _, text in r.events)
+    assert k.summary["sim_time_s"] == p.summary["sim_time_s"]
+    assert k.events == p.events
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
 
 def test_engine_choice_is_validated():

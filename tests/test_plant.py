@@ -314,3 +314,24 @@ def test_sensors_in_the_last_substep_only_change_nothing(model):
         top = max(top, a.truth().alt_m)
     assert a.mj_model.opt.disableflags == b.mj_model.opt.disableflags
     assert top > 0.1 and a.mj_data.ncon > 0  # it flew, and came down onto a contact
+
+
+def test_mujoco_warnings_become_flight_text_not_a_log_file_in_the_working_folder(
+        model, tmp_path, monkeypatch):
+    """MuJoCo's default warning handler appends to MUJOCO_LOG.TXT in the working folder; a
+    Plant routes the warnings to its own report (and never steps the non-finite state)."""
+    from drone.model import plant as plant_mod
+
+    monkeypatch.chdir(tmp_path)
+    plant = Plant(model)
+    d = plant.mj_data
+    d.qpos[2] = 1e12  # huge but finite: MuJoCo warns (BADQPOS) and resets the state
+    for _ in range(plant_mod.WARNING_CHECK_EVERY):
+        plant.advance(5)
+        why = plant.health()
+    assert why is not None and "BADQPOS" in why and "QPOS" in plant_mod.MUJOCO_WARNINGS[-1]
+    d.qvel[0] = math.nan
+    t0 = d.time
+    plant.advance(5)
+    assert d.time == t0 and "non-finite" in plant.health()
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

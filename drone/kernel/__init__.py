@@ -164,13 +164,8 @@ class Kernel:
 
     def __init__(self, plant, sensors, fsw: FswEntry, internal_fields, dt_s: float,
                  wind=None) -> None:
-        import mujoco
-
         self.lib = library()
         self.plant, self.sensors, self.fsw = plant, sensors, fsw
-        if int(mujoco.mjtWarning.mjNWARNING) != layout.N_WARNING:
-            raise KernelError("drone/kernel/layout.py", "MuJoCo's warning count changed",
-                              "set N_WARNING to mujoco.mjtWarning.mjNWARNING")
         if plant._thrust != [0, 1, 2, 3] or plant._spin != [4, 5, 6, 7]:
             raise KernelError("model actuators", "expected thrust1..4 then spin1..4",
                               "rebuild the model with `drone model export`")

@@ -15,9 +15,10 @@
 #include <mujoco/mujoco.h>
 #include "kernel_layout.h"
 
-typedef void (*step_fn)(const mjModel *, mjData *);
-typedef mjtNum (*ray_fn)(const mjModel *, const mjData *, const mjtNum *, const mjtNum *,
-                         const mjtByte *, mjtBool, int, int *, mjtNum *);
+/* MuJoCo's entry points, typed from its installed header (no re-typed signatures) */
+typedef __typeof__(mj_step) *step_fn;
+typedef __typeof__(mj_ray) *ray_fn;
+_Static_assert(N_WARNING == mjNWARNING, "kernel_layout.h's N_WARNING is not mujoco.h's mjNWARNING");
 typedef void (*fsw_fn)(const double *in, double *out, void *state);
 
 /* ThrustTable._interp / ops.interp: bisect_right, end segments extended */
@@ -276,13 +277,19 @@ static void dryden_step(Kernel *K, const double *n)
     K->dr_out[2] = K->dr_ver[7] * K->dr_xw[0] + K->dr_ver[8] * K->dr_xw[1];
 }
 
-/* Plant.health: 0 sound, else the stop reason */
-static int health(Kernel *K, const mjModel *m, const mjData *d)
+/* Plant.state_finite: the sum of qpos and qvel is finite */
+static int state_finite(const mjModel *m, const mjData *d)
 {
     double s = 0.0;
     for (int i = 0; i < m->nq; i++) s += d->qpos[i];
     for (int i = 0; i < m->nv; i++) s += d->qvel[i];
-    if (!isfinite(s)) return STOP_NONFINITE;
+    return isfinite(s);
+}
+
+/* Plant.health: 0 sound, else the stop reason */
+static int health(Kernel *K, const mjModel *m, const mjData *d)
+{
+    if (!state_finite(m, d)) return STOP_NONFINITE;
     if (++K->health_calls >= K->warn_every) {
         K->health_calls = 0;
         for (int i = 0; i < N_WARNING; i++)
@@ -345,15 +352,17 @@ int kernel_run(Kernel *K, mjModel *m, mjData *d, int k0, int n, const double *sp
         *p++ = T[T_ROLL_RAD]; *p++ = T[T_PITCH_RAD]; *p++ = T[T_YAW_RAD];
         *p++ = T[T_P_RAD_S]; *p++ = T[T_Q_RAD_S]; *p++ = T[T_R_RAD_S];
         for (int i = K->n_row_head; i < K->n_row_out; i++) *p++ = o[K->row_map[i]];
-        /* physics: sensors are read once per cycle, so MuJoCo evaluates them in the last
-           step only (Plant.advance does the same; the state is the same either way) */
-        if (K->n_sub > 1) {
+        /* physics (Plant.advance): sensors are read once per cycle, so MuJoCo evaluates them
+           in the last step only (the state is the same either way); a non-finite state is
+           never stepped (MuJoCo 4.1 can crash in collision on one): health() then stops */
+        {
             int base = m->opt.disableflags;
-            m->opt.disableflags = base | mjDSBL_SENSOR;
-            for (int i = 0; i < K->n_sub - 1; i++) step(m, d);
+            for (int i = 0; i < K->n_sub && state_finite(m, d); i++) {
+                m->opt.disableflags = i < K->n_sub - 1 ? base | mjDSBL_SENSOR : base;
+                step(m, d);
+            }
             m->opt.disableflags = base;
         }
-        step(m, d);
         kernel_truth(K, m, d);
         stop = health(K, m, d);
         {

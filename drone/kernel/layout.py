@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import ctypes
 
+import mujoco
+
 MAX_TABLE = 64  # thrust-stand rows
 MAX_IO = 160  # flight-software inputs / outputs
 MAX_ROW = 256  # values in one logged frame
-N_WARNING = 7  # mjNWARNING in MuJoCo 4 (checked against mujoco.mjtWarning at load)
+N_WARNING = int(mujoco.mjtWarning.mjNWARNING)  # MuJoCo's own count (kernel.c asserts mujoco.h's)
 N_TRUTH = 30
 N_READ = 13  # SensorReadings fields
 N_BAT = 12  # rows of the battery discharge curve (drone.model.battery)

@@ -19,6 +19,7 @@ Total yaw reaction on the body: -(I_p dw/dt + k w^2) per rotor, as on the real d
 
 from __future__ import annotations
 
+import collections
 import math
 
 import mujoco
@@ -40,6 +41,14 @@ SETTLE_STEPS = 200  # physics steps a resting start settles for before t = 0 (0.
 WARNING_CHECK_EVERY = 10  # health() calls between reads of MuJoCo's warning counters
 _NO_GROUND_GROUPS = np.array([1, 1, 0, 0, 0, 0], dtype=np.uint8)  # world geoms; not the drone's
 _SENSOR_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+# MuJoCo's warning texts, newest last. MuJoCo's own handler prints them and appends them to
+# MUJOCO_LOG.TXT in the working directory; the flights report them as events instead
+# (Plant.warnings), in either engine (the C kernel calls the same libmujoco).
+MUJOCO_WARNINGS: collections.deque = collections.deque(maxlen=16)
+
+
+def _collect_warning(text: str) -> None:
+    MUJOCO_WARNINGS.append(text)
 
 
 class Plant:
@@ -57,6 +66,7 @@ class Plant:
         if len(motor_scale) != 4 or not all(math.isfinite(s) and s >= 0 for s in motor_scale):
             raise ConfigError("plant.motor_scale", f"{motor_scale!r} must be 4 values >= 0",
                               "e.g. (1, 1, 1, 1)")
+        mujoco.set_mju_user_warning(_collect_warning)
         self.model = model
         self.physics_dt_s = float(physics_dt_s)
         self.ground_effect = bool(ground_effect)
@@ -245,12 +255,20 @@ class Plant:
         period, so MuJoCo evaluates them in the last step only (the state is the same either
         way; `sensordata` is as if they ran every step)."""
         m, d, n = self.mj_model, self.mj_data, int(n_substeps)
-        if n > 1:
-            base = m.opt.disableflags
-            m.opt.disableflags = base | _SENSOR_OFF
-            mujoco.mj_step(m, d, nstep=n - 1)
-            m.opt.disableflags = base
-        mujoco.mj_step(m, d)
+        base = m.opt.disableflags
+        # A non-finite state is never stepped (MuJoCo 4.1 can crash in collision on one):
+        # the steps stop and health() reports it, in the same cycle as the C kernel.
+        for i in range(n):
+            if not self.state_finite():
+                break
+            m.opt.disableflags = base | _SENSOR_OFF if i < n - 1 else base
+            mujoco.mj_step(m, d)
+        m.opt.disableflags = base
+
+    def state_finite(self) -> bool:
+        """The sum of MuJoCo's qpos and qvel is finite (the C kernel's `state_finite`)."""
+        d = self.mj_data
+        return math.isfinite(sum(d.qpos.tolist()) + sum(d.qvel.tolist()))
 
     # --- outputs -----------------------------------------------------------------------------
     def _kinematics(self):
@@ -311,7 +329,7 @@ class Plant:
         on every call, MuJoCo's warning counters every
         `WARNING_CHECK_EVERY` calls (a warning without a non-finite state is rare and not urgent)."""
         d = self.mj_data
-        if not math.isfinite(sum(d.qpos.tolist()) + sum(d.qvel.tolist())):
+        if not self.state_finite():
             return f"non-finite MuJoCo state at t = {d.time:.3f} s"
         self._health_calls += 1
         if self._health_calls >= WARNING_CHECK_EVERY:
@@ -326,7 +344,8 @@ class Plant:
             n = d.warning[i].number
             if n > n0:
                 name = mujoco.mjtWarning(i).name
-                return f"MuJoCo warning {name} ({n - n0} times) by t = {d.time:.3f} s"
+                text = f": {MUJOCO_WARNINGS[-1]}" if MUJOCO_WARNINGS else ""
+                return f"MuJoCo warning {name} ({n - n0} times) by t = {d.time:.3f} s{text}"
         return None
 
     @property
