@@ -19,8 +19,9 @@ PANELS = (  # (title, unit, [(label, topic, field)])
 
 def figure(log: FlightLog):
     """The figure (matplotlib Figure) of a read log. LogError if a needed topic is empty."""
-    import matplotlib
+    from drone.extras import require
 
+    matplotlib = require("matplotlib", "drone plot", "plotting")
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 

@@ -29,7 +29,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm, solve_continuous_lyapunov
+from drone.linalg import expm, solve_continuous_lyapunov
 
 from drone.errors import ConfigError
 

@@ -47,11 +47,9 @@ SECTIONS
 
 
 def zig() -> list[str]:
-    try:
-        import ziglang  # noqa: F401
-    except ImportError:
-        raise FirmwareError("ziglang", "the ARM toolchain is not installed",
-                            "pip install ziglang (make installs it with the test extras)") from None
+    from drone.extras import require
+
+    require("ziglang", "firmware build", "the ARM926 cross-compiler (zig cc)", FirmwareError)
     return [sys.executable, "-m", "ziglang"]
 
 
@@ -159,6 +157,9 @@ def load_arm(name: str, out_dir: Path) -> ArmBuild:
 
 def elf_summary(obj: Path) -> tuple[int, int, list[str]]:
     """(.text bytes, .rodata bytes, undefined symbol names) of an ELF object."""
+    from drone.extras import require
+
+    require("elftools", "firmware build", "reading the ELF sizes", FirmwareError)
     from elftools.elf.elffile import ELFFile
 
     with open(obj, "rb") as f:

@@ -30,13 +30,12 @@ PATTERN = b"\xa5"
 
 class PilTarget:
     def __init__(self, graph: Graph, elf_path: Path) -> None:
-        try:
-            from unicorn import UC_ARCH_ARM, UC_HOOK_BLOCK, UC_MODE_ARM, Uc, arm_const
-        except ImportError:
-            raise FirmwareError("unicorn", "the emulator is not installed",
-                                "pip install unicorn (make installs it with the test extras)"
-                                ) from None
+        from drone.extras import require
+
+        require("unicorn", "--controller-impl pil", "the ARM926 emulator", FirmwareError)
+        require("elftools", "--controller-impl pil", "reading the ARM image", FirmwareError)
         from elftools.elf.elffile import ELFFile
+        from unicorn import UC_ARCH_ARM, UC_HOOK_BLOCK, UC_MODE_ARM, Uc, arm_const
 
         self.graph = graph
         self.arm = arm_const

@@ -23,6 +23,23 @@ def test_committed_parts_equal_a_fresh_run_of_the_parametric_script():
     assert ns["main"](["--check"]) == 0, "run python models/rolling_spider/make_parts.py"
 
 
+def test_the_check_flags_a_part_that_is_another_solid(tmp_path, capsys):
+    """Triangulation may differ between manifold3d releases; a different solid may not."""
+    import shutil
+
+    ns = runpy.run_path(str(MAKE_PARTS))
+    for p in ASSETS.glob("*.stl"):
+        shutil.copy(p, tmp_path / p.name)
+    assert ns["main"](["--check", "--out", str(tmp_path)]) == 0
+    motor = trimesh.load(tmp_path / "motor.stl", file_type="stl")
+    motor.apply_translation((0.0, 0.0, 1e-4))  # 0.1 mm off: another part
+    (tmp_path / "motor.stl").write_bytes(motor.export(file_type="stl"))
+    (tmp_path / "wheel.stl").unlink()
+    assert ns["main"](["--check", "--out", str(tmp_path)]) == 1
+    out = capsys.readouterr().out
+    assert "motor.stl" in out and "wheel.stl" in out and "frame.stl" not in out
+
+
 @pytest.mark.parametrize("name", ["frame", "battery", "motor", "propeller", "wheel"])
 def test_every_committed_part_loads_watertight_with_positive_volume(name):
     mesh = load_part(ASSETS / f"{name}.stl")

@@ -31,7 +31,7 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_discrete_are
+from drone.linalg import solve_discrete_are
 
 from drone.fsw import ops
 from drone.fsw.approx import cos_approx, sin_approx

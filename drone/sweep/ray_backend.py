@@ -9,19 +9,14 @@ from __future__ import annotations
 
 import os
 
-from drone.errors import ConfigError
 
 LOCAL_OBJECT_STORE_BYTES = 100 * 1024 * 1024  # records are small; keep /dev/shm use low
 
 
 def _ray():
-    try:
-        import ray
-    except ImportError:
-        raise ConfigError("--backend ray", "Ray is not installed",
-                          "pip install 'drone[ray]' (or pip install ray), or use --backend process"
-                          ) from None
-    return ray
+    from drone.extras import require
+
+    return require("ray", "--backend ray", "a Ray campaign (or use --backend process)")
 
 
 def run_on_ray(cfg, jobs: int, tick, address: str | None = None) -> list[dict]:

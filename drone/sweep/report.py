@@ -92,8 +92,9 @@ def _default(o):
 def plot(path: str | Path, records: list[dict], vary: tuple[str, ...], title: str = "sweep") -> Path:
     """One panel per variation (drawn value vs hover altitude RMS error, failures in red) and
     a bar chart of the exit statuses."""
-    import matplotlib
+    from drone.extras import require
 
+    matplotlib = require("matplotlib", "drone sweep", "the sweep's figure")
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

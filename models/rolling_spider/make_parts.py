@@ -1,7 +1,7 @@
 """Parametric CAD of the Rolling Spider's parts: writes binary STL files into `assets/`.
 
     python models/rolling_spider/make_parts.py          # (re)write every part
-    python models/rolling_spider/make_parts.py --check  # fail if a committed part differs
+    python models/rolling_spider/make_parts.py --check  # fail if a committed part is another solid
 
 Sized to the real drone: about 95 x 96 x 34 mm without wheels, 66 mm propellers, rotor hubs at
 +-44.12 mm in x and y, rotor plane 15.9 mm above the centre of gravity. The shapes are simple
@@ -18,6 +18,7 @@ the same frame and units (metres):
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -136,6 +137,19 @@ def stl_bytes(mesh: trimesh.Trimesh) -> bytes:
     return mesh.export(file_type="stl")  # binary STL
 
 
+def same_solid(a: trimesh.Trimesh, b: trimesh.Trimesh) -> bool:
+    """The same solid up to triangulation and STL's float32 vertices: bounds, volume, centre of
+    mass and inertia agree. manifold3d's releases triangulate a union differently (4.0 merges
+    coplanar faces otherwise than 3.x) while the solid, all the model takes from it, is one."""
+    scale = float(np.abs(b.bounds).max())
+    return (a.is_watertight and b.is_watertight
+            and np.allclose(a.bounds, b.bounds, rtol=0, atol=1e-6 * scale)
+            and math.isclose(a.volume, b.volume, rel_tol=1e-5)
+            and np.allclose(a.center_mass, b.center_mass, rtol=0, atol=1e-6 * scale)
+            and np.allclose(a.moment_inertia, b.moment_inertia, rtol=0,
+                            atol=1e-5 * float(np.abs(b.moment_inertia).max())))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="compare with the committed parts")
@@ -147,7 +161,7 @@ def main(argv=None) -> int:
         path = args.out / f"{name}.stl"
         data = stl_bytes(mesh)
         if args.check:
-            if not path.is_file() or path.read_bytes() != data:
+            if not path.is_file() or not same_solid(mesh, trimesh.load(path, file_type="stl")):
                 stale.append(str(path))
         else:
             path.write_bytes(data)
