@@ -57,6 +57,12 @@ def host_cc() -> list[str]:
     for cc in ("cc", "gcc", "clang"):
         if shutil.which(cc):
             return [cc]
+    try:
+        import ziglang  # noqa: F401
+    except ImportError:
+        raise FirmwareError("C compiler", "no cc, gcc or clang on PATH, and no ziglang",
+                            "install one (e.g. apt-get install gcc), or the 'firmware' extra "
+                            "for zig cc: pip install 'drone[firmware]'") from None
     return zig() + ["cc"]
 
 

@@ -5,10 +5,12 @@
     out = lib.step(st, inputs)          # inputs: graph input order (or a dict by name)
     lib.step_address, lib.init_address  # void (*)(const double *, double *, void *), void (*)(void *)
 
-The library is compiled with zig's clang (the project's toolchain, `firmware_gen.build.zig`)
-with -O2 -ffp-contract=off and without -ffast-math, linked to the system libm, in the build
-cache (`firmware_gen.cache`, private folder `f64/`), keyed by the emitted C, the flags and the
-zig version. `sil_f64_entry(graph)` gives the same calling convention for the fixed-point SIL
+The library is compiled with the host C compiler (`firmware_gen.build.host_cc`: cc, gcc or
+clang, else zig's clang; the same as the flight kernel's, so flying needs no ARM toolchain)
+with -O2 -ffp-contract=off and without -ffast-math (IEEE double, no fused multiply-adds: the
+same doubles as Python whatever the compiler), linked to the system libm, in the build cache
+(`firmware_gen.cache`, private folder `f64/`), keyed by the emitted C, the flags and the
+compiler's identity. `sil_f64_entry(graph)` gives the same calling convention for the fixed-point SIL
 library: its `N_step_si_f64` (double SI in, every output dequantized to SI) and `N_init_si_f64`.
 """
 
@@ -26,26 +28,18 @@ from firmware_gen.ir import GENERATOR_VERSION, Graph
 _LOADED: dict[str, ctypes.CDLL] = {}  # loaded libraries stay loaded (the addresses stay valid)
 
 
-def _zig_version() -> str | None:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("ziglang")
-    except PackageNotFoundError:
-        return None
-
-
 def compile_command(src: Path, out: Path) -> list[str]:
     from firmware_gen import build
 
-    return build.zig() + ["cc", *build.WARNINGS, *CFLAGS, "-fPIC", "-shared", str(src),
-                          "-o", str(out), "-lm"]
+    return build.host_cc() + [*build.WARNINGS, *CFLAGS, "-fPIC", "-shared", str(src),
+                              "-o", str(out), "-lm"]
 
 
 def build_key(files: dict[str, tuple[str, str]]) -> str:
     from firmware_gen import build
+    from firmware_gen.cache import _toolchains
 
-    doc = {"generator": GENERATOR_VERSION, "zig": _zig_version(), "flags": build.WARNINGS + CFLAGS,
+    doc = {"generator": GENERATOR_VERSION, "cc": _toolchains(False), "flags": build.WARNINGS + CFLAGS,
            "files": sorted((name, hashlib.sha256(text.encode()).hexdigest())
                            for name, text in files.values())}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:20]
@@ -68,13 +62,13 @@ def _cached_build(graph: Graph, files: dict, root: Path | None) -> Path:
         for fname, text in files.values():
             (tmp / fname).write_text(text)
         src = tmp / files["f64_source"][0]
-        cmd = compile_command(src, tmp / name)  # (raises if zig is missing)
+        cmd = compile_command(src, tmp / name)  # (raises if no compiler at all)
         try:
             build.run(cmd, "f64 library")
         except FirmwareError as exc:
             raise FirmwareError(str(src.name), "the double-precision step does not "
                                 f"compile: {exc.problem}",
-                                "check the zig toolchain (pip install ziglang); a C error "
+                                "check the C compiler (cc --version); a C error "
                                 "is a generator bug in firmware_gen/emit_f64.py: report "
                                 f"the IR hash {graph.hash()}") from None
 
