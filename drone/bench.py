@@ -1,6 +1,6 @@
 """`drone bench`: every speed and size figure of issue 6, measured in one run on the same model.
 
-    figures = run_bench(quick=False)   # dict: FIGURES keys (value or None) + "notes" + "machine"
+    figures = run_bench(FULL)   # or QUICK; dict: every REPORT key (value or None) + "notes"
 
 Each figure is measured by its own function; one that cannot be measured here (an implementation
 not wired into the flight loop yet, a missing toolchain) is None with the reason in
@@ -10,15 +10,15 @@ not wired into the flight loop yet, a missing toolchain) is None with the reason
   flight_rtf         the whole loop (sensors, estimator, float controller, mixer, supervisor,
                      logging to an MCAP file) in the default engine, the C kernel
                      (drone.kernel, bit-identical to the Python loop): the flight's own
-                     real_time_factor (loop only); best of REPEATS runs, interleaved with sil
+                     real_time_factor (loop only); best of `repeats` runs, interleaved with sil
   flight_rtf_python_engine   the same flight in the Python reference loop (context)
   float/sil_step_ns  one flight-software step called from C (generated double / fixed point)
   loop_cost_ratio    bare_physics_rtf / flight_rtf (1.0 = the loop costs nothing over physics)
   fixed/sil/pil_rtf  the same flight with --controller-impl fixed | sil | pil
   batch_*            N nominal flights in one process vs across all cores (warm workers),
-                     best of 5 alternating rounds; batch_ceiling_speedup: pure MuJoCo stepping
-                     measured the same way (what the machine's cores give), batch_efficiency:
-                     batch_speedup / batch_ceiling_speedup
+                     best of `batch_rounds` alternating rounds; batch_ceiling_speedup: pure
+                     MuJoCo stepping measured the same way (what the machine's cores give),
+                     batch_efficiency: batch_speedup / batch_ceiling_speedup
   log_write_msgs_per_s   messages / (write calls + bulk encoding + close), synthetic flight
   replay_s_per_flight_min  read + Rerun conversion of the flight_rtf log, per simulated minute
   startup_s          `drone fly --duration 1 --json` as a subprocess, end to end
@@ -34,6 +34,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 FIGURES = ("bare_physics_rtf", "flight_rtf", "loop_cost_ratio", "fixed_rtf", "sil_rtf", "pil_rtf",
@@ -45,7 +46,39 @@ CONTEXT = ("flight_rtf_python_engine", "float_step_ns", "sil_step_ns", "batch_ce
            "batch_efficiency")
 # Peers at 1 kHz physics, 200 Hz control, one drone, this kind of machine (issue 6)
 PEERS_RTF = {"gym-pybullet-drones": 8.4, "RotorPy": 2.4}
-REPEATS = 3  # runs of each speed figure; the best is reported, all are in the JSON
+NUMBER = (int, float)
+# Every key of a report and its type. FIGURES and CONTEXT: a number, or None with notes[key]
+# saying why; the detail keys of a measurement are None (with the same note) when it failed.
+REPORT = {**{k: NUMBER for k in FIGURES + CONTEXT},
+          "bare_physics_rtf_all": list, "flight_rtf_all": list, "sil_rtf_all": list,
+          "fixed_rtf_all": list, "pil_rtf_all": list, "flight_engine": str,
+          "batch_flights": int, "batch_jobs": int, "batch_rounds": int,
+          "batch_serial_s": float, "batch_parallel_s": float, "batch_serial_s_all": list,
+          "batch_parallel_s_all": list, "batch_ceiling_serial_s_all": list,
+          "batch_ceiling_parallel_s_all": list, "logging_detail": dict, "firmware_budgets": dict,
+          "notes": dict, "peers_rtf": dict, "machine": dict, "quick": bool, "config": dict,
+          "bench_wall_s": float}
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """How long and how often one run measures: the same figures by the same code, only their
+    noise differs between FULL and QUICK."""
+    repeats: int = 3  # runs of each speed figure; the best is reported, all are in the JSON
+    hover_s: float = 30.0  # hover phase of the measured flights (+8.5 s: calibrate, take off, land)
+    bare_physics_s: float = 30.0  # simulated time of each bare-physics run
+    pil_hover_s: float = 30.0  # hover phase of the pil flight (the ARM emulator is slow)
+    batch_flights_per_job: int = 4
+    batch_hover_s: float = 10.0
+    batch_rounds: int = 5
+    ceiling_steps: int = 40000  # MuJoCo steps per worker of the batch ceiling (~0.15 s)
+    log_s: float = 60.0  # synthetic flight of the logging figure
+
+
+FULL = BenchConfig()
+QUICK = BenchConfig(repeats=1, hover_s=2.0, bare_physics_s=2.0, pil_hover_s=0.0,
+                    batch_flights_per_job=1, batch_hover_s=0.5, batch_rounds=2, ceiling_steps=10000,
+                    log_s=5.0)
 
 
 def bare_physics_rtf(sim_s: float = 20.0) -> float:
@@ -117,7 +150,7 @@ def best_of(repeats: int, fn, *args):
     return best, [r["real_time_factor"] for r in runs]
 
 
-def batch(n_flights: int, jobs: int, duration_s: float, rounds: int = 5) -> dict:
+def batch(n_flights: int, jobs: int, duration_s: float, rounds: int, ceiling_steps: int) -> dict:
     """Wall time of the same nominal flights serially in this process and on `jobs` workers,
     `rounds` times each, alternating; the best (least disturbed) round of each is compared."""
     import multiprocessing
@@ -147,10 +180,10 @@ def batch(n_flights: int, jobs: int, duration_s: float, rounds: int = 5) -> dict
         for _ in range(rounds):
             t0 = time.perf_counter()
             for _ in range(jobs):
-                _reference_work()
+                _reference_work(ceiling_steps)
             ref_serial.append(time.perf_counter() - t0)
             t0 = time.perf_counter()
-            list(pool.map(_reference_work, [REFERENCE_STEPS] * jobs))
+            list(pool.map(_reference_work, [ceiling_steps] * jobs))
             ref_parallel.append(time.perf_counter() - t0)
     ceiling = min(ref_serial) / min(ref_parallel)
     speedup = min(serial) / min(parallel)
@@ -163,11 +196,10 @@ def batch(n_flights: int, jobs: int, duration_s: float, rounds: int = 5) -> dict
             "batch_speedup": speedup}
 
 
-REFERENCE_STEPS = 40000  # MuJoCo steps of the ceiling measurement (~0.15 s on one core)
 _REF_PLANT = []
 
 
-def _reference_work(n_steps: int = REFERENCE_STEPS) -> None:
+def _reference_work(n_steps: int) -> None:
     """A fixed amount of pure MuJoCo stepping (the drone hovering in the air)."""
     import mujoco
 
@@ -252,33 +284,34 @@ def _attempt(out: dict, notes: dict, keys, fn, *args):
         return None
 
 
-def run_bench(quick: bool = False, jobs: int | None = None,
+def run_bench(cfg: BenchConfig = FULL, jobs: int | None = None,
               progress=lambda what: None) -> dict:
-    """All FIGURES in one run (None + notes[key] where unavailable), plus machine facts."""
+    """Every REPORT key in one run (None + notes[key] where unavailable), plus machine facts."""
     t_start = time.perf_counter()
     jobs = jobs or os.cpu_count() or 1
-    out: dict = {k: None for k in FIGURES}
+    out: dict = {k: None for k in REPORT}
     notes: dict = {}
-    dur = 10.0 if quick else 30.0  # hover phase of the measured flight, s (+8.5 s)
     with tempfile.TemporaryDirectory(prefix="drone-bench-") as tmp:
         folder = Path(tmp)
-        reps = 1 if quick else REPEATS
+        reps = cfg.repeats
         progress("bare physics")
-        bare = _attempt(out, notes, ["bare_physics_rtf"],
-                        lambda: [bare_physics_rtf(10.0 if quick else 30.0) for _ in range(reps)])
+        bare = _attempt(out, notes, ["bare_physics_rtf", "bare_physics_rtf_all"],
+                        lambda: [bare_physics_rtf(cfg.bare_physics_s) for _ in range(reps)])
         if bare:
             out["bare_physics_rtf"], out["bare_physics_rtf_all"] = max(bare), bare
         progress("flights (float and sil, interleaved, logging on)")
-        r = _attempt(out, notes, ["flight_rtf", "sil_rtf", "replay_s_per_flight_min"],
-                     interleaved, reps, dur, folder, ("float", "sil"))
+        r = _attempt(out, notes, ["flight_rtf", "sil_rtf", "flight_rtf_all", "sil_rtf_all",
+                                  "flight_engine", "replay_s_per_flight_min",
+                                  "flight_rtf_python_engine"],
+                     interleaved, reps, cfg.hover_s, folder, ("float", "sil"))
         s = None
         if r is not None:
             (s, out["flight_rtf_all"]), (sil, out["sil_rtf_all"]) = r["float"], r["sil"]
             out["flight_rtf"], out["sil_rtf"] = s["real_time_factor"], sil["real_time_factor"]
             out["flight_engine"] = s["engine"]
             progress("flight (float, python reference loop)")
-            py = _attempt(out, notes, ["flight_rtf_python_engine"], flight, dur, folder, "float",
-                          True, "python")
+            py = _attempt(out, notes, ["flight_rtf_python_engine"], flight, cfg.hover_s, folder,
+                          "float", True, "python")
             if py is not None:
                 out["flight_rtf_python_engine"] = py["real_time_factor"]
             if s["exit_status"] != "completed":
@@ -294,24 +327,27 @@ def run_bench(quick: bool = False, jobs: int | None = None,
         sc = _attempt(out, notes, ["float_step_ns", "sil_step_ns"], step_costs)
         if sc:
             out.update(sc)
-        for impl, d, n in (("fixed", dur, 1), ("pil", 0.0 if quick else dur, 1)):
+        for impl, d in (("fixed", cfg.hover_s), ("pil", cfg.pil_hover_s)):
             progress(f"flight ({impl})")
-            r = _attempt(out, notes, [f"{impl}_rtf"], best_of, n, flight, d, folder, impl)
+            r = _attempt(out, notes, [f"{impl}_rtf", f"{impl}_rtf_all"], best_of, 1, flight, d,
+                         folder, impl)
             if r is not None:
                 out[f"{impl}_rtf"], out[f"{impl}_rtf_all"] = r[0]["real_time_factor"], r[1]
         progress(f"batch ({jobs} workers)")
-        b = _attempt(out, notes, ["batch_flights_per_s", "batch_speedup"], batch,
-                     jobs if quick else 4 * jobs, jobs, 2.0 if quick else 10.0)
+        b = _attempt(out, notes, [k for k in REPORT if k.startswith("batch_")], batch,
+                     cfg.batch_flights_per_job * jobs, jobs, cfg.batch_hover_s, cfg.batch_rounds,
+                     cfg.ceiling_steps)
         if b:
             out.update(b)
         progress("logging")
-        lg = _attempt(out, notes, ["log_write_msgs_per_s"], logging_rate, 20.0 if quick else 60.0)
+        lg = _attempt(out, notes, ["log_write_msgs_per_s", "logging_detail"], logging_rate,
+                      cfg.log_s)
         if lg:
             out.update(lg)
         progress("startup")
         out["startup_s"] = _attempt(out, notes, ["startup_s"], startup, folder)
         progress("firmware")
-        fw = _attempt(out, notes, [k for k in FIGURES if k.startswith("firmware_")],
+        fw = _attempt(out, notes, [k for k in REPORT if k.startswith("firmware_")],
                       firmware_figures, folder)
         if fw:
             out.update(fw)
@@ -326,6 +362,7 @@ def run_bench(quick: bool = False, jobs: int | None = None,
                       "processor": platform.processor() or platform.machine(),
                       "python": platform.python_version(), "mujoco": mujoco.__version__,
                       "load_avg_1min": os.getloadavg()[0]}
-    out["quick"] = quick
+    out["quick"] = cfg == QUICK
+    out["config"] = asdict(cfg)
     out["bench_wall_s"] = time.perf_counter() - t_start
     return out

@@ -1,14 +1,17 @@
-"""`drone bench`: one run reports every figure of issue 6 (a number, or null with the reason),
-and its ratios come from figures of the same run. Speed itself is never asserted."""
+"""`drone bench`: one run reports every figure (a number, or null with the reason), and its
+ratios come from figures of the same run. The tests run the QUICK configuration (the same code
+as the full run, with short flights and few repeats); speed itself is never asserted."""
 
 from __future__ import annotations
 
 import json
 import math
+import os
+from dataclasses import asdict
 
 import pytest
 
-from drone.bench import FIGURES, _attempt
+from drone.bench import FIGURES, NUMBER, QUICK, REPORT, _attempt
 from drone.cli import main
 
 
@@ -17,6 +20,31 @@ def bench_json(tmp_path_factory):
     path = tmp_path_factory.mktemp("bench") / "bench.json"
     assert main(["bench", "--quick", "--json", str(path)]) == 0
     return json.loads(path.read_text())
+
+
+def test_the_report_has_every_key_of_the_full_report_with_its_type(bench_json):
+    assert set(bench_json) == set(REPORT)
+    for key, kind in REPORT.items():
+        v = bench_json[key]
+        if v is None:
+            assert bench_json["notes"].get(key), key
+        else:
+            assert isinstance(v, kind) and (kind is bool or not isinstance(v, bool)), (key, v)
+
+
+def test_the_quick_run_measures_its_own_configuration(bench_json):
+    b = bench_json
+    assert b["quick"] is True and b["config"] == asdict(QUICK)
+    assert len(b["bare_physics_rtf_all"]) == len(b["flight_rtf_all"]) == QUICK.repeats
+    assert max(b["bare_physics_rtf_all"]) == b["bare_physics_rtf"]
+    assert max(b["flight_rtf_all"]) == b["flight_rtf"] and b["flight_engine"] == "kernel"
+    assert b["batch_jobs"] == os.cpu_count() and b["batch_rounds"] == QUICK.batch_rounds
+    assert b["batch_flights"] == QUICK.batch_flights_per_job * b["batch_jobs"]
+    assert len(b["batch_serial_s_all"]) == len(b["batch_parallel_s_all"]) == QUICK.batch_rounds
+    assert min(b["batch_serial_s_all"]) == b["batch_serial_s"] > 0
+    log = b["logging_detail"]
+    assert log["log_sim_s"] == pytest.approx(QUICK.log_s) and log["log_messages"] > 0
+    assert all(isinstance(v, NUMBER) and v > 0 for v in b["firmware_budgets"]["measured"].values())
 
 
 def test_every_figure_is_a_positive_number_or_null_with_a_reason(bench_json):

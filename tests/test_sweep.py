@@ -116,11 +116,11 @@ def test_same_seed_gives_the_same_table_serially_and_on_two_processes():
     assert _without_wall(other) != _without_wall(serial)
 
 
-def test_ray_backend_gives_the_same_table_as_processes():
-    pytest.importorskip("ray")
+def test_ray_backend_gives_the_same_table_as_processes(ray_session):
     cfg = SweepConfig(flights=2, seed=11, duration_s=0.5)
     assert (_without_wall(run_campaign(cfg, jobs=2, backend="ray"))
             == _without_wall(run_campaign(cfg, jobs=1)))
+    assert ray_session.is_initialized()  # the running instance was used and left running
 
 
 def test_unknown_backend_is_a_config_error():

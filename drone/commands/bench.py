@@ -18,7 +18,9 @@ UNITS = {"startup_s": "s", "replay_s_per_flight_min": "s / flight min",
 
 def add_arguments(p) -> None:
     p.add_argument("--json", default=None, metavar="PATH", help="also write the figures as JSON")
-    p.add_argument("--quick", action="store_true", help="shorter flights and batches (a smoke run)")
+    p.add_argument("--quick", action="store_true",
+                   help="every figure from short flights, one run each and small batches "
+                        "(a smoke run: noisier figures)")
     p.add_argument("--jobs", type=int, default=None, metavar="J",
                    help="workers of the batch figure (default: all cores)")
 
@@ -27,11 +29,11 @@ def run(args) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from drone.bench import FIGURES, run_bench
+    from drone.bench import FIGURES, FULL, QUICK, run_bench
 
     err = Console(stderr=True)
     show = (lambda what: err.print(f"bench: {what} ...")) if sys.stderr.isatty() else (lambda w: None)
-    res = run_bench(quick=args.quick, jobs=args.jobs, progress=show)
+    res = run_bench(QUICK if args.quick else FULL, jobs=args.jobs, progress=show)
     table = Table(title=f"drone bench ({res['machine']['cpus']} cores, "
                         f"{res['bench_wall_s']:.0f} s{', quick' if args.quick else ''})")
     table.add_column("figure")

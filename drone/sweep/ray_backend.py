@@ -24,6 +24,14 @@ def _ray():
     return ray
 
 
+def init_local(num_cpus: int) -> None:
+    """Start a quiet local Ray instance with `num_cpus` CPUs in this process (no dashboard,
+    a small object store). `run_on_ray` uses one already running and leaves it running."""
+    _ray().init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False,
+                object_store_memory=LOCAL_OBJECT_STORE_BYTES, logging_level="warning",
+                configure_logging=True)
+
+
 def run_on_ray(cfg, jobs: int, tick, address: str | None = None) -> list[dict]:
     ray = _ray()
     from drone.sweep.campaign import run_flight
@@ -34,9 +42,7 @@ def run_on_ray(cfg, jobs: int, tick, address: str | None = None) -> list[dict]:
         if address:
             ray.init(address=address, log_to_driver=False)
         else:
-            ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False,
-                     object_store_memory=LOCAL_OBJECT_STORE_BYTES,
-                     logging_level="warning", configure_logging=True)
+            init_local(jobs)
     try:
         task = ray.remote(num_cpus=1)(run_flight)
         pending = [task.remote(cfg, i) for i in range(cfg.flights)]
