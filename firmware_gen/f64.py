@@ -15,8 +15,6 @@ library: its `N_step_si_f64` (double SI in, every output dequantized to SI) and 
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import json
 from pathlib import Path
 
 from drone.errors import FirmwareError
@@ -44,11 +42,10 @@ def compile_command(src: Path, out: Path) -> list[str]:
 
 def build_key(files: dict[str, tuple[str, str]]) -> str:
     from firmware_gen import build
+    from firmware_gen.cache import content_key, file_hashes
 
-    doc = {"generator": GENERATOR_VERSION, "zig": _zig_version(), "flags": build.WARNINGS + CFLAGS,
-           "files": sorted((name, hashlib.sha256(text.encode()).hexdigest())
-                           for name, text in files.values())}
-    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:20]
+    return content_key({"generator": GENERATOR_VERSION, "zig": _zig_version(),
+                        "flags": build.WARNINGS + CFLAGS, "files": file_hashes(files)})
 
 
 def cached_f64_build(graph: Graph, root: Path | None = None) -> Path:
@@ -84,22 +81,21 @@ def _cached_build(graph: Graph, files: dict, root: Path | None) -> Path:
 
 
 def _load(path: Path) -> ctypes.CDLL:
+    from firmware_gen.cache import load_library
+
     key = str(path)
     if key not in _LOADED:
-        try:
-            _LOADED[key] = ctypes.CDLL(key)
-        except OSError as exc:
-            raise FirmwareError(key, f"cannot load the library ({exc})",
-                                f"delete {path.parent} to rebuild it") from None
+        _LOADED[key] = load_library(path)
     return _LOADED[key]
 
 
 def _address(lib: ctypes.CDLL, name: str, path: Path) -> int:
+    from firmware_gen.cache import remedy
+
     try:
         fn = getattr(lib, name)
     except AttributeError:
-        raise FirmwareError(str(path), f"has no function {name}",
-                            f"delete {path.parent} to rebuild it") from None
+        raise FirmwareError(str(path), f"has no function {name}", remedy(path)) from None
     return ctypes.cast(fn, ctypes.c_void_p).value
 
 

@@ -34,11 +34,9 @@ def struct_types(graph: Graph) -> tuple[type, type, type]:
 class SilLibrary:
     def __init__(self, graph: Graph, path: Path) -> None:
         self.graph = graph
-        try:
-            self.lib = ctypes.CDLL(str(path))
-        except OSError as exc:
-            raise FirmwareError(str(path), f"cannot load the host library ({exc})",
-                                "run `drone firmware --out DIR` to build it") from None
+        from firmware_gen.cache import load_library
+
+        self.lib = load_library(Path(path))
         self.Inputs, self.Outputs, self.State = struct_types(graph)
         n = graph.name
         self._init = getattr(self.lib, f"{n}_initialize")

@@ -17,17 +17,16 @@ the simulation unsound, so Python handles those exactly where the reference loop
 Same seed, same flight: `tests/test_kernel.py` checks every logged value of whole flights
 against the Python engine with ==.
 
-The C is built once per content with the host C compiler into the user cache
-(`~/.cache/drone/kernel/`, `DRONE_KERNEL_CACHE` overrides), against MuJoCo's own headers from
-its wheel; MuJoCo's functions are called through addresses looked up in the loaded libmujoco,
-so the library links to nothing.
+The C is built once per content with the host C compiler into the build cache
+(`firmware_gen.cache`, folder `kernel/`: `~/.cache/drone/firmware/kernel/`, checked on every
+load and rebuilt when damaged), against MuJoCo's own headers from its wheel; MuJoCo's
+functions are called through addresses looked up in the loaded libmujoco, so the library links
+to nothing.
 """
 
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -42,18 +41,10 @@ SOURCE = HERE / "kernel.c"
 FLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math", "-fno-builtin",
          "-Wall", "-Wextra", "-Werror"]
 CHUNK = 200  # cycles per kernel call (1 s of flight at 200 Hz)
-CACHE_FORMAT = "2"  # entries made by firmware_gen.cache.build_once (complete marker)
 
 
 class KernelError(DroneError):
     pass
-
-
-def cache_root() -> Path:
-    if os.environ.get("DRONE_KERNEL_CACHE"):
-        return Path(os.environ["DRONE_KERNEL_CACHE"])
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "drone" / "kernel"
 
 
 def _mujoco_dir() -> Path:
@@ -81,16 +72,35 @@ def library() -> ctypes.CDLL:
     global _LIB
     if _LIB is not None:
         return _LIB
+    from firmware_gen import cache
+
+    out = library_path()
+    lib = cache.load_library(out, KernelError)
+    if lib.kernel_sizeof() != ctypes.sizeof(layout.KernelStruct):
+        raise KernelError(str(out), "struct layout differs between C and ctypes",
+                          cache.remedy(out))
+    vp = ctypes.c_void_p
+    lib.kernel_run.argtypes = [vp, vp, vp, ctypes.c_int, ctypes.c_int, vp, vp, vp, vp,
+                               ctypes.c_int, ctypes.POINTER(ctypes.c_int)]
+    lib.kernel_run.restype = ctypes.c_int
+    lib.kernel_truth.argtypes = [vp, vp, vp]
+    lib.kernel_row_len.argtypes = [vp]
+    lib.kernel_time_step.argtypes = [vp, vp, vp, vp, ctypes.c_int]
+    lib.kernel_time_step.restype = ctypes.c_double
+    _LIB = lib
+    return lib
+
+
+def library_path() -> Path:
+    """libdrone_kernel.so in the build cache, (re)built when absent or damaged; not loaded."""
     import mujoco
 
-    from firmware_gen import build
-    from firmware_gen.cache import build_once
+    from firmware_gen import build, cache
 
     header = layout.c_header()
     src = SOURCE.read_text()
     cc = build.host_cc()
-    key = hashlib.sha256("\n".join([CACHE_FORMAT, src, header, " ".join(cc + FLAGS),
-                                    mujoco.__version__]).encode()).hexdigest()[:16]
+    key = cache.content_key([src, header, cc + FLAGS, mujoco.__version__], 16)
 
     def compile_into(tmp: Path) -> None:
         (tmp / "kernel_layout.h").write_text(header)
@@ -104,21 +114,8 @@ def library() -> ctypes.CDLL:
                               "install a C compiler (gcc or clang), or fly with --engine python"
                               ) from None
 
-    out = build_once(cache_root() / key, compile_into) / "libdrone_kernel.so"
-    lib = ctypes.CDLL(str(out))
-    if lib.kernel_sizeof() != ctypes.sizeof(layout.KernelStruct):
-        raise KernelError(str(out), "struct layout differs between C and ctypes",
-                          f"delete {out.parent} and rebuild")
-    vp = ctypes.c_void_p
-    lib.kernel_run.argtypes = [vp, vp, vp, ctypes.c_int, ctypes.c_int, vp, vp, vp, vp,
-                               ctypes.c_int, ctypes.POINTER(ctypes.c_int)]
-    lib.kernel_run.restype = ctypes.c_int
-    lib.kernel_truth.argtypes = [vp, vp, vp]
-    lib.kernel_row_len.argtypes = [vp]
-    lib.kernel_time_step.argtypes = [vp, vp, vp, vp, ctypes.c_int]
-    lib.kernel_time_step.restype = ctypes.c_double
-    _LIB = lib
-    return lib
+    entry = cache.build_once(cache.cache_root() / "kernel" / key, compile_into)
+    return entry / "libdrone_kernel.so"
 
 
 @dataclass
