@@ -16,9 +16,10 @@ instead of compiling for a second). Entries live under `$XDG_CACHE_HOME/drone/fi
   * its completion marker (`DONE`, written last) records the SHA-256 of every file built, and
     every use checks them: an entry whose marker is missing or whose files are missing, empty
     or changed is rebuilt (with a one-line warning naming it), never loaded;
-  * a cache folder that cannot be written (read-only, a file in the way, no permission) falls
-    back to a private temporary folder for the rest of the process, with one warning per
-    process naming the remedy. A valid entry in a read-only cache is still used.
+  * a cache folder that cannot be written (read-only, a file in the way, no permission, full)
+    falls back to a private temporary folder for the rest of the run (worker processes share
+    it), with one warning per run naming the remedy. A valid entry in a read-only cache is
+    still used.
 Warnings go to the `drone.cache` logger (stderr when logging is not configured).
 """
 
@@ -26,6 +27,7 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import errno
 import hashlib
 import json
 import logging
@@ -40,13 +42,15 @@ from drone.errors import DroneError, FirmwareError
 from firmware_gen.ir import GENERATOR_VERSION, Graph
 
 ENV = "DRONE_FIRMWARE_CACHE"  # overrides the cache folder
+FALLBACK_ENV = "DRONE_FIRMWARE_CACHE_FALLBACK"  # a parent's private folder, for its children
 DONE = "complete"  # marker file written last inside an entry: JSON, see _seal
 FORMAT = "3"  # layout of an entry and its marker (part of every key)
 ABSENT = "does not exist"
 log = logging.getLogger("drone.cache")
 
 _REDIRECT: dict[Path, Path] = {}  # unusable cache folder -> its private stand-in (this process)
-_PRIVATE: list[Path] = []  # this process's private fallback folder, made on first need
+_PRIVATE: list[Path] = []  # this run's private fallback folder, made on first need
+_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)  # build errors that mean "cannot write here"
 _WARNED: set[str] = set()
 
 
@@ -115,7 +119,15 @@ def _warn_once(key: str, message: str) -> None:
 
 
 def _private_root() -> Path:
+    """This run's private folder: the parent process's (FALLBACK_ENV: worker processes reuse
+    its builds, and the parent gave the notice), else a new one, deleted when this process
+    exits and named in FALLBACK_ENV for its children."""
     if not _PRIVATE:
+        inherited = os.environ.get(FALLBACK_ENV)
+        if inherited and os.path.isdir(inherited):
+            _PRIVATE.append(Path(inherited))
+            _WARNED.add("fallback")
+            return _PRIVATE[0]
         try:
             _PRIVATE.append(Path(tempfile.mkdtemp(prefix="drone-cache-")))
         except OSError as exc:
@@ -123,6 +135,7 @@ def _private_root() -> Path:
                                 f"temporary folder can be written ({exc.strerror or exc})",
                                 f"set {ENV} to a writable folder") from None
         atexit.register(shutil.rmtree, _PRIVATE[0], True)
+        os.environ[FALLBACK_ENV] = str(_PRIVATE[0])
     return _PRIVATE[0]
 
 
@@ -137,8 +150,8 @@ def _fall_back(entry: Path, exc: OSError) -> Path:
         private = _private_root()
         _REDIRECT[folder] = private / folder.name
         _warn_once("fallback", f"the build cache {folder} cannot be written "
-                   f"({exc.strerror or exc}); building in {private} for this process only, "
-                   f"so every run compiles again (set {ENV} to a writable folder)")
+                   f"({exc.strerror or exc}); building in {private}, deleted when this run "
+                   f"ends, so every run compiles again (set {ENV} to a writable folder)")
     return _REDIRECT[folder] / entry.name
 
 
@@ -183,8 +196,13 @@ def build_once(entry: Path, build: Callable[[Path], None], note: str = "") -> Pa
     except OSError as exc:
         return build_once(_fall_back(entry, exc), build, note)
     try:
-        build(tmp)
-        _seal(tmp, note)
+        try:
+            build(tmp)
+            _seal(tmp, note)
+        except OSError as exc:
+            if exc.errno not in _FULL:
+                raise
+            return build_once(_fall_back(entry, exc), build, note)
         try:
             _place(tmp, entry)
         except OSError as exc:

@@ -5,14 +5,21 @@ private temporary folder with one notice per process naming the remedy."""
 
 from __future__ import annotations
 
+import ctypes
+import errno
 import logging
 import random
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
+import drone.kernel
+from drone.errors import FirmwareError
 from drone.fsw import ops
+from drone.kernel import layout
 from firmware_gen import cache, fixed
 from firmware_gen.cache import DONE, cached_build, check
 from firmware_gen.capture import OutputDecl, trace_controller
@@ -52,13 +59,13 @@ def _fresh_process_state(monkeypatch):
     """Each test sees the cache as a new process would (no fallback, no notice given yet)."""
     monkeypatch.setattr(cache, "_REDIRECT", {})
     monkeypatch.setattr(cache, "_WARNED", set())
+    monkeypatch.setattr(cache, "_PRIVATE", [])
+    monkeypatch.delenv(cache.FALLBACK_ENV, raising=False)
 
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     """One build of each cache's entry (not loaded), copied into every test's own cache."""
-    import drone.kernel
-
     root = tmp_path_factory.mktemp("cache")
     g = _graph()
     with pytest.MonkeyPatch.context() as mp:
@@ -97,11 +104,6 @@ def _works_f64(g) -> Path:
 
 
 def _works_kernel(monkeypatch) -> Path:
-    import ctypes
-
-    import drone.kernel
-    from drone.kernel import layout
-
     monkeypatch.setattr(drone.kernel, "_LIB", None)  # load it as a new process would
     lib = drone.kernel.library()  # (raises unless the loaded C's struct matches ctypes')
     assert lib.kernel_sizeof() == ctypes.sizeof(layout.KernelStruct)
@@ -150,19 +152,31 @@ def test_a_marker_from_an_older_cache_format_means_rebuild(built, tmp_path, monk
     assert _works_firmware(built[1]) == lib and check(lib.parent) is None
 
 
-def test_a_cache_folder_under_a_file_falls_back_to_a_private_folder_with_one_notice(
-        built, tmp_path, monkeypatch, caplog):
+def _unwritable_cache(tmp_path, monkeypatch) -> Path:
+    """DRONE_FIRMWARE_CACHE under a regular file: mkdir fails (even for root, unlike chmod)."""
     blocker = tmp_path / "a_file"
     blocker.write_text("")
-    monkeypatch.setenv(cache.ENV, str(blocker / "sub"))  # mkdir fails even for root
+    monkeypatch.setenv(cache.ENV, str(blocker / "sub"))
+    return blocker / "sub"
+
+
+def _write_lib(folder: Path) -> None:
+    (folder / "lib.so").write_bytes(b"built")
+
+
+def test_a_cache_folder_under_a_file_falls_back_to_a_private_folder_with_one_notice(
+        built, tmp_path, monkeypatch, caplog):
+    root = _unwritable_cache(tmp_path, monkeypatch)
     with caplog.at_level(logging.WARNING, logger="drone.cache"):
         fw = _works_firmware(built[1])
         f64 = _works_f64(built[1])
+        kernel = _works_kernel(monkeypatch)
         again = _works_firmware(built[1])
-    assert again == fw and not fw.is_relative_to(blocker) and not f64.is_relative_to(blocker)
-    assert check(fw.parent) is None and check(f64.parent) is None
+    assert again == fw and check(fw.parent) is None
+    assert check(f64.parent) is None and check(kernel.parent) is None
+    assert not any(p.is_relative_to(tmp_path) for p in (fw, f64, kernel))
     (notice,) = [r.getMessage() for r in caplog.records]  # once per process, not per build
-    assert str(blocker / "sub") in notice and f"set {cache.ENV} to a writable folder" in notice
+    assert str(root) in notice and f"set {cache.ENV} to a writable folder" in notice
     assert len(notice.splitlines()) == 1
 
 
@@ -190,9 +204,48 @@ def test_a_read_only_cache_folder_falls_back_and_still_uses_its_intact_entries(
 
 
 def test_a_library_that_does_not_load_names_the_entry_to_delete(built, tmp_path, monkeypatch):
-    from drone.errors import FirmwareError
-
     lib = _copy_of(built, tmp_path, monkeypatch, "firmware")
     lib.write_bytes(b"garbage")
     with pytest.raises(FirmwareError, match=f"delete {lib.parent}"):
         cache.load_library(lib)  # loaded without build_once's check
+
+
+def test_worker_processes_of_the_run_reuse_the_private_folder_without_a_notice(
+        tmp_path, monkeypatch, caplog):
+    root = _unwritable_cache(tmp_path, monkeypatch)
+    with caplog.at_level(logging.WARNING, logger="drone.cache"):
+        entry = cache.build_once(root / "demo-1", _write_lib)
+    assert len(caplog.records) == 1 and (entry / "lib.so").read_bytes() == b"built"
+    child = ("from pathlib import Path; from firmware_gen import cache\n"
+             "def fail(folder): raise SystemExit('rebuilt')\n"
+             f"print(cache.build_once(Path({str(root / 'demo-1')!r}), fail))")
+    out = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True,
+                         timeout=60)  # (inherits this process's environment)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == str(entry) and out.stderr == ""
+
+
+def test_a_full_disk_during_the_build_falls_back_to_the_private_folder(
+        tmp_path, monkeypatch, caplog):
+    monkeypatch.setenv(cache.ENV, str(tmp_path / "cache"))
+
+    def build(folder: Path) -> None:
+        if folder.is_relative_to(tmp_path):
+            raise OSError(errno.ENOSPC, "No space left on device")
+        _write_lib(folder)
+
+    with caplog.at_level(logging.WARNING, logger="drone.cache"):
+        entry = cache.build_once(tmp_path / "cache" / "demo-2", build)
+    assert not entry.is_relative_to(tmp_path) and check(entry) is None
+    (notice,) = [r.getMessage() for r in caplog.records]
+    assert "No space left on device" in notice and f"set {cache.ENV} to a writable" in notice
+    assert list((tmp_path / "cache").iterdir()) == []  # the half-built folder is gone
+
+
+def test_a_build_error_that_is_not_about_the_folder_is_raised_not_hidden(tmp_path):
+    def build(folder: Path) -> None:
+        raise FileNotFoundError(2, "No such file or directory", "cc")
+
+    with pytest.raises(FileNotFoundError):
+        cache.build_once(tmp_path / "demo-3", build)
+    assert list(tmp_path.iterdir()) == []
