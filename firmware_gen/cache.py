@@ -183,13 +183,14 @@ def build_once(entry: Path, build: Callable[[Path], None], note: str = "") -> Pa
     built (again): in a temporary folder beside it, sealed (`DONE` records `note` and every
     file's SHA-256), then renamed into place. Returns the entry's path: `entry`, or its
     stand-in in a private temporary folder when `entry`'s folder cannot be written."""
-    entry = _REDIRECT.get(entry.parent, entry.parent) / entry.name
     problem = check(entry)
     if problem is None:
         return entry
     if problem != ABSENT:
         _warn_once(f"damaged {entry}", f"the build cache entry {entry} {problem}; rebuilding it "
                    f"(if this repeats, delete {entry})")
+    if entry.parent in _REDIRECT:  # its folder could not be written before in this process
+        return build_once(_REDIRECT[entry.parent] / entry.name, build, note)
     try:
         entry.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{entry.name}-", dir=entry.parent))

@@ -180,17 +180,26 @@ def test_a_cache_folder_under_a_file_falls_back_to_a_private_folder_with_one_not
     assert len(notice.splitlines()) == 1
 
 
+def _read_only(folder: Path, monkeypatch) -> None:
+    """Nothing can be created under `folder` (tests run as root: chmod would not stop it)."""
+    real_mkdtemp = cache.tempfile.mkdtemp
+
+    def mkdtemp(*args, dir=None, **kw):
+        if dir is not None and Path(dir).is_relative_to(folder):
+            raise PermissionError(errno.EACCES, "Permission denied", str(dir))
+        return real_mkdtemp(*args, dir=dir, **kw)
+
+    monkeypatch.setattr(cache.tempfile, "mkdtemp", mkdtemp)
+
+
+def _must_not_build(folder: Path) -> None:
+    raise AssertionError("rebuilt an intact entry")
+
+
 def test_a_read_only_cache_folder_falls_back_and_still_uses_its_intact_entries(
         built, tmp_path, monkeypatch, caplog):
     lib = _copy_of(built, tmp_path, monkeypatch, "firmware")
-    real_mkdtemp = cache.tempfile.mkdtemp
-
-    def read_only(*args, dir=None, **kw):  # (tests run as root: chmod would not stop writes)
-        if dir is not None and Path(dir).is_relative_to(tmp_path / "cache"):
-            raise PermissionError(13, "Permission denied", str(dir))
-        return real_mkdtemp(*args, dir=dir, **kw)
-
-    monkeypatch.setattr(cache.tempfile, "mkdtemp", read_only)
+    _read_only(tmp_path / "cache", monkeypatch)
     with caplog.at_level(logging.WARNING, logger="drone.cache"):
         assert _works_firmware(built[1]) == lib  # intact: read, not rebuilt
         assert not caplog.records
@@ -217,7 +226,7 @@ def test_worker_processes_of_the_run_reuse_the_private_folder_without_a_notice(
         entry = cache.build_once(root / "demo-1", _write_lib)
     assert len(caplog.records) == 1 and (entry / "lib.so").read_bytes() == b"built"
     child = ("from pathlib import Path; from firmware_gen import cache\n"
-             "def fail(folder): raise SystemExit('rebuilt')\n"
+             "def fail(folder): raise SystemExit('rebuilt an intact entry')\n"
              f"print(cache.build_once(Path({str(root / 'demo-1')!r}), fail))")
     out = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True,
                          timeout=60)  # (inherits this process's environment)
@@ -249,3 +258,16 @@ def test_a_build_error_that_is_not_about_the_folder_is_raised_not_hidden(tmp_pat
     with pytest.raises(FileNotFoundError):
         cache.build_once(tmp_path / "demo-3", build)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_after_a_fallback_the_intact_entries_of_the_read_only_folder_are_still_used(
+        tmp_path, monkeypatch):
+    folder = tmp_path / "cache"
+    good = cache.build_once(folder / "good-1", _write_lib)
+    bad = cache.build_once(folder / "bad-1", _write_lib)
+    (bad / "lib.so").write_bytes(b"")
+    _read_only(folder, monkeypatch)
+    healed = cache.build_once(bad, _write_lib)
+    assert not healed.is_relative_to(tmp_path) and check(healed) is None
+    assert cache.build_once(good, _must_not_build) == good
+    assert cache.build_once(bad, _must_not_build) == healed  # the stand-in, built once
