@@ -9,9 +9,13 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import signal
 import sys
+import threading
 
-from drone.errors import DroneError
+from drone.errors import DroneError, Interrupted
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)  # both end a command the same way (Interrupted)
 
 # Sub-command name -> module in drone.commands. Imported lazily: `drone model info` must not pay
 # for rerun or matplotlib.
@@ -52,17 +56,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _interrupt(signum, frame) -> None:
+    raise Interrupted(signum)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        previous = {sig: signal.signal(sig, _interrupt) for sig in STOP_SIGNALS}
     try:
         return int(args._run(args) or 0)
     except DroneError as exc:
         print(f"drone: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("drone: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        print(f"drone: interrupted by {signal.Signals(signum).name}", file=sys.stderr)
+        return 128 + signum
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

@@ -38,3 +38,16 @@ class LogError(DroneError):
 
 class FirmwareError(DroneError):
     """Firmware generation or build failure."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT (Ctrl-C) or SIGTERM arrived: raised by the CLI's one signal handler for both, so
+    a terminated flight unwinds like a Ctrl-C one (the log is closed complete) and the process
+    exits 128 + signum (130, 143)."""
+
+    def __init__(self, signum: int) -> None:
+        import signal
+
+        self.signum = int(signum)
+        self.name = signal.Signals(self.signum).name
+        super().__init__(self.name)

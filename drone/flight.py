@@ -131,15 +131,16 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
             _kernel_loop(cfg, rig, st, progress, *kern)
         else:
             _python_loop(cfg, rig, st, progress)
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM (drone.errors.Interrupted)
+        st.events.append((st.t + cfg.control_dt_s,
+                          f"flight interrupted by {getattr(exc, 'name', 'SIGINT')}"))
+        raise
     finally:
         dt = cfg.control_dt_s
         sim_time = st.k * dt if st.status is ExitStatus.COMPLETED else st.t + dt
-        events = st.events
-        events.extend(st.fsw_events)
+        st.log_events(rig.recorder)  # the last ones (the loop logs the others as they happen)
+        events = st.events + st.fsw_events
         events.sort(key=lambda ev: ev[0])
-        for ev_t, text in events:  # what stopped the flight is an error, the rest information
-            rig.recorder.event(ev_t, "error" if ("motors cut" in text or "diverged" in text)
-                               else "info", text)
         wall = time.perf_counter() - wall0
         if progress is not None:
             progress(rig.mission.duration_s, rig.mission.duration_s)
@@ -173,6 +174,20 @@ class _LoopState:
     events: list = field(default_factory=list)  # (t_s, text) of the loop
     fsw_events: list = field(default_factory=list)  # (t_s, text) of the flight software
     phases: list = field(default_factory=list)  # (start time, mission phase)
+    logged: list = field(default_factory=lambda: [0, 0])  # events of each list already logged
+
+    def log_events(self, rec) -> None:
+        """Hand the events not yet logged to the recorder, so its next flush writes them with
+        the frames of the same cycles (a killed flight keeps both up to its last flush)."""
+        for i, evs in enumerate((self.events, self.fsw_events)):
+            for ev_t, text in evs[self.logged[i]:]:
+                rec.event(ev_t, event_level(text), text)
+            self.logged[i] = len(evs)
+
+
+def event_level(text: str) -> str:
+    """What stopped the flight is an error, the rest information."""
+    return "error" if ("motors cut" in text or "diverged" in text) else "info"
 
 
 def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
@@ -211,6 +226,8 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
         r, e, sp_eff, u, w = readings, fsw.estimate, fsw.setpoint, fsw.control, truth
         px, py, pz = vec_from_frd(w.x_m, w.y_m, -w.alt_m)  # MuJoCo world, for Foxglove/Rerun
         om = w.rotor_speed_rad_s
+        if len(fsw.events) > st.logged[1]:
+            st.log_events(rec)  # before the frame, whose write may flush
         frame(t, (r.acc_x, r.acc_y, r.acc_z, r.gyro_x, r.gyro_y, r.gyro_z, r.sonar_m,
                   r.pressure_pa, r.battery_v, r.battery_pct,
                   r.flow_vx_m_s, r.flow_vy_m_s, r.flow_valid,
@@ -278,12 +295,13 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
         kern.k.flags_changed = 0
         done, stop = kern.run(k, sp, rows[:n])
         st.phases.extend((t, p) for j, t, p in chunk_phases if j < done)
-        frame.write_block(rows[:done])
         st.k = k + done - 1
         st.t = st.k * dt
         last = rows[done - 1]
         if kern.k.flags_changed:
             entry.note_events(st.t, tuple(last[1:1 + layout.N_READ]), kern.outputs)
+        st.log_events(rec)  # before the block, whose write may flush
+        frame.write_block(rows[:done])
         if stop == layout.STOP_NONFINITE:
             st.status = ExitStatus.SIM_DIVERGED
             st.events.append((st.t + dt, "simulator diverged: non-finite MuJoCo state at "

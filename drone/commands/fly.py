@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -48,8 +50,24 @@ def add_arguments(p) -> None:
 
 
 def _default_log(controller: str, mission: str) -> str:
+    """logs/<controller>_<mission>_<time>.mcap, created empty and exclusively (O_EXCL), so two
+    flights started in the same second never share a log: the later one gets a -2, -3, ..."""
+    from drone.errors import LogError
+
     stem = Path(mission).stem if mission.endswith(".csv") else mission
-    return f"logs/{controller}_{stem}_{time.strftime('%Y%m%d-%H%M%S')}.mcap"
+    base = f"logs/{controller}_{stem}_{time.strftime('%Y%m%d-%H%M%S')}"
+    try:
+        Path("logs").mkdir(exist_ok=True)
+        for n in itertools.count(1):
+            path = f"{base}.mcap" if n == 1 else f"{base}-{n}.mcap"
+            try:
+                os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+                return path
+            except FileExistsError:
+                continue
+    except OSError as exc:
+        raise LogError(Path(base).parent, f"cannot create the log: {exc.strerror}",
+                       "give --log PATH or --no-log") from None
 
 
 def run(args) -> int:
@@ -74,7 +92,13 @@ def run(args) -> int:
         progress = _heartbeat
     else:
         progress = None if args.json or not sys.stderr.isatty() else _progress_bar()
-    result = fly(cfg, progress=progress)
+    try:
+        result = fly(cfg, progress=progress)
+    except BaseException:
+        reserved = Path(log_path) if log_path and not args.log else None
+        if reserved is not None and reserved.is_file() and reserved.stat().st_size == 0:
+            reserved.unlink()  # the name reserved above, never written: leave nothing behind
+        raise
     s = result.summary
     if args.replay and s.get("log_path"):
         from drone.replay import replay

@@ -1,9 +1,13 @@
-"""Scan an MCAP file record by record, keeping every complete record, tolerant of truncation.
+"""Scan an MCAP file record by record, keeping every complete record, tolerant of truncation
+and of damage.
 
 The data section is walked from the start (the summary is not needed), so a file cut anywhere,
-e.g. by a SIGKILL, yields everything complete before the cut. Record contents are parsed with
-the `mcap` library's record classes; chunk contents are indexed with numpy when the chunk holds
-uniform message records (ours do) and walked record by record otherwise.
+e.g. by a SIGKILL, yields everything complete before the cut. A damaged record (bad CRC, an
+unknown opcode, a length running past the end) does not end the scan: it resynchronises on the
+next record that validates (a chunk whose CRC matches, a schema, channel or metadata record
+that parses exactly, ...) and notes the skipped bytes in `Contents.skipped`. Record contents are
+parsed with the `mcap` library's record classes; chunk contents are indexed with numpy when the
+chunk holds uniform message records (ours do) and walked record by record otherwise.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import zstandard
-from mcap.data_stream import ReadDataStream
+from mcap.data_stream import ReadDataStream, RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Header, Metadata, Schema
 from mcap.writer import MCAP0_MAGIC
@@ -51,6 +55,37 @@ class Contents:
     complete: bool = False  # DataEnd, footer and closing magic present
     stopped: str = ""  # why the scan stopped early ("" when the data section ended normally)
     kept_bytes: int = 0  # offset after the last complete record of the data section
+    truncated_at: int | None = None  # file size, when the file ends inside the data section
+    skipped: list[tuple[int, int, str]] = field(default_factory=list)  # damaged (start, end, why)
+
+    @property
+    def intact(self) -> bool:
+        """Complete and without damaged stretches: nothing of the file was lost."""
+        return self.complete and not self.skipped
+
+    @property
+    def condition(self) -> str:
+        """One word: complete, damaged, truncated or incomplete."""
+        if self.skipped:
+            return "damaged"
+        if self.truncated_at is not None:
+            return "truncated"
+        return "complete" if self.complete else "incomplete"
+
+    @property
+    def state(self) -> str:
+        """One line: what is wrong with the file ("" if intact), naming the fix."""
+        parts = []
+        if self.skipped:
+            lost = sum(b - a for a, b, _ in self.skipped)
+            first = self.skipped[0]
+            parts.append(f"DAMAGED: {len(self.skipped)} stretch(es), {lost} bytes skipped, the "
+                         f"first at bytes {first[0]}-{first[1]} ({first[2]})")
+        if self.truncated_at is not None:
+            parts.append(f"TRUNCATED at byte {self.truncated_at} ({self.stopped})")
+        elif not self.complete:
+            parts.append(f"INCOMPLETE ({self.stopped or 'no footer'})")
+        return "; ".join(parts)
 
 
 def _parse(cls, content) -> object:
@@ -106,8 +141,8 @@ def _decompress(content: memoryview) -> bytes:
     pos += clen
     (dlen,) = struct.unpack_from("<Q", content, pos)
     pos += 8
-    if pos + dlen > len(content):
-        raise ValueError("chunk data overruns its record")
+    if pos + dlen != len(content):
+        raise ValueError("chunk data does not fill its record")
     raw = bytes(content[pos:pos + dlen])
     if compression == "zstd":
         data = zstandard.ZstdDecompressor().decompress(raw, max_output_size=usize)
@@ -124,8 +159,60 @@ def _decompress(content: memoryview) -> bytes:
     return data
 
 
+# Opcodes a scan may resynchronise on after damage, each checked by `_valid_at`.
+_RESYNC = {int(o) for o in (Opcode.HEADER, Opcode.SCHEMA, Opcode.CHANNEL, Opcode.CHUNK,
+                            Opcode.MESSAGE_INDEX, Opcode.ATTACHMENT, Opcode.METADATA,
+                            Opcode.DATA_END)}
+_KNOWN = {int(o) for o in Opcode}
+_ROUND_TRIP = {Opcode.HEADER: Header, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel,
+               Opcode.METADATA: Metadata, Opcode.ATTACHMENT: Attachment}
+RESYNC_WINDOW = 1 << 20  # bytes examined per numpy pass while looking for the next record
+
+
+def _valid_at(buf: bytes, pos: int, end: int) -> bool:
+    """Whether a complete record that checks out starts at `pos` (strict: used after damage)."""
+    op, ln = _REC.unpack_from(buf, pos)
+    if op not in _RESYNC or pos + 9 + ln > end:
+        return False
+    content = memoryview(buf)[pos + 9:pos + 9 + ln]
+    try:
+        if op == Opcode.CHUNK:
+            if ln < _CHUNK.size + 8:
+                return False
+            clen = _CHUNK.unpack_from(content, 0)[4]
+            if clen > 16 or _CHUNK.size + clen + 8 > ln:
+                return False
+            _decompress(content)  # exact length, size and CRC
+            return True
+        if op == Opcode.MESSAGE_INDEX:
+            return ln >= 6 and struct.unpack_from("<I", content, 2)[0] == ln - 6 \
+                and (ln - 6) % 16 == 0
+        if op == Opcode.DATA_END:
+            return ln == 4
+        record = _parse(_ROUND_TRIP[op], content)
+        b = RecordBuilder()
+        record.write(b)
+        return b.end() == buf[pos:pos + 9 + ln]  # parses, and to exactly these bytes
+    except Exception:  # noqa: BLE001 - anything that does not parse is not a record
+        return False
+
+
+def _resync(buf: bytes, start: int, end: int) -> int | None:
+    """Offset of the next valid record at or after `start`, None if there is none."""
+    pos = start
+    while pos + 9 <= end:
+        stop = min(end - 8, pos + RESYNC_WINDOW)
+        window = np.frombuffer(buf, dtype=np.uint8, count=stop - pos, offset=pos)
+        for i in np.flatnonzero((window >= 1) & (window <= 0x10)).tolist():
+            if _valid_at(buf, pos + i, end):
+                return pos + i
+        pos = stop
+    return None
+
+
 def scan(path: str | Path) -> Contents:
-    """Every complete record of the file. Raises LogError if it is not an MCAP file at all."""
+    """Every complete, undamaged record of the file. Raises LogError if it is not an MCAP file
+    at all."""
     path = Path(path)
     try:
         buf = path.read_bytes()
@@ -142,43 +229,59 @@ def scan(path: str | Path) -> Contents:
     loose: list[bytes] = []
     while True:
         if pos + 9 > end:
-            out.stopped = f"file ends at byte {end} inside a record header (truncated)"
+            out.stopped = (f"the file ends at byte {end} inside a record header" if pos < end
+                           else f"the file ends at byte {end} before the end of its data")
+            out.truncated_at = end
             break
         op, ln = _REC.unpack_from(buf, pos)
-        if pos + 9 + ln > end:
-            out.stopped = f"record at byte {pos} is cut at byte {end} (truncated)"
-            break
-        content = view[pos + 9:pos + 9 + ln]
-        try:
-            if op == Opcode.CHUNK:
-                data = _decompress(content)
-                chunk = _index_uniform(data) or _index_walk(data, out)
-                out.chunks.append(chunk)
-            elif op == Opcode.MESSAGE:
-                loose.append(bytes(view[pos:pos + 9 + ln]))
-            elif op == Opcode.HEADER:
-                out.header = _parse(Header, content)
-            elif op == Opcode.SCHEMA:
-                s = _parse(Schema, content)
-                out.schemas[s.id] = s
-            elif op == Opcode.CHANNEL:
-                c = _parse(Channel, content)
-                out.channels[c.id] = c
-            elif op == Opcode.METADATA:
-                out.metadata.append(_parse(Metadata, content))
-            elif op == Opcode.ATTACHMENT:
-                a = _parse(Attachment, content)
-                (crc,) = struct.unpack_from("<I", content, len(content) - 4)
-                if crc and zlib.crc32(content[:-4]) != crc:
-                    raise ValueError("attachment CRC mismatch")
-                out.attachments.append(a)
-        except Exception as exc:  # noqa: BLE001 - any damage ends the readable part
-            out.stopped = f"record at byte {pos} is damaged ({exc})"
-            break
+        problem = ""
+        if op not in _KNOWN:
+            problem = f"unknown opcode 0x{op:02x}"
+        elif pos + 9 + ln > end:
+            problem = f"its length {ln} runs past the end of the file"
+        else:
+            content = view[pos + 9:pos + 9 + ln]
+            try:
+                if op == Opcode.CHUNK:
+                    data = _decompress(content)
+                    chunk = _index_uniform(data) or _index_walk(data, out)
+                    out.chunks.append(chunk)
+                elif op == Opcode.MESSAGE:
+                    loose.append(bytes(view[pos:pos + 9 + ln]))
+                elif op == Opcode.HEADER:
+                    out.header = _parse(Header, content)
+                elif op == Opcode.SCHEMA:
+                    s = _parse(Schema, content)
+                    out.schemas[s.id] = s
+                elif op == Opcode.CHANNEL:
+                    c = _parse(Channel, content)
+                    out.channels[c.id] = c
+                elif op == Opcode.METADATA:
+                    out.metadata.append(_parse(Metadata, content))
+                elif op == Opcode.ATTACHMENT:
+                    a = _parse(Attachment, content)
+                    (crc,) = struct.unpack_from("<I", content, len(content) - 4)
+                    if crc and zlib.crc32(content[:-4]) != crc:
+                        raise ValueError("attachment CRC mismatch")
+                    out.attachments.append(a)
+            except Exception as exc:  # noqa: BLE001 - a damaged record is skipped below
+                problem = str(exc) or type(exc).__name__
+        if problem:
+            nxt = _resync(buf, pos + 1, end)
+            if nxt is None:  # nothing valid follows: the file was cut (or is garbage) here
+                out.stopped = f"record at byte {pos}: {problem}"
+                out.truncated_at = end
+                break
+            out.skipped.append((pos, nxt, problem))
+            pos = nxt
+            continue
         pos += 9 + ln
         out.kept_bytes = pos
         if op == Opcode.DATA_END:
             out.complete = buf[-8:] == MCAP0_MAGIC
+            if not out.complete:  # the summary or footer is cut: every message is there
+                out.stopped = "the summary after the data is cut; all data is intact"
+                out.truncated_at = end
             break
     if loose:
         out.chunks.append(_index_walk(b"".join(loose), out))

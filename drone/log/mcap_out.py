@@ -10,6 +10,10 @@ attachment and metadata indexes, summary offsets), Footer, magic.
 
 from __future__ import annotations
 
+import errno
+import fcntl
+import os
+import stat
 import struct
 import zlib
 from pathlib import Path
@@ -31,16 +35,38 @@ ZSTD_LEVEL = 1  # fastest; on these records it also compresses as well as 3
 
 class McapOut:
     """Append-only MCAP file; every `add_*` call leaves complete records in the OS's hands after
-    `flush()`, so a killed process leaves a file whose complete records can be recovered."""
+    `flush()`, so a killed process leaves a file whose complete records can be recovered.
+
+    The file is locked (`flock`) while it is written: a second writer of the same path gets a
+    LogError before it touches the file. The header is written and flushed at once, so a path
+    that cannot take data (a full disk, /dev/full) fails here, before the flight starts. Any
+    write error becomes a LogError; after one, nothing more is written (`close` only releases
+    the file), so what was flushed before stays recoverable."""
 
     def __init__(self, path: str | Path, library: str) -> None:
         self.path = Path(path)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._f = open(self.path, "wb")
+            # no O_TRUNC yet: truncating before the lock would wipe another writer's log
+            fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o666)
         except OSError as exc:
             raise LogError(self.path, f"cannot write the log: {exc.strerror}",
                            "choose a writable path") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            os.close(fd)
+            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                raise LogError(self.path, "is being written by another flight right now",
+                               "give this flight another --log path") from None
+            raise LogError(self.path, f"cannot lock the log: {exc.strerror}",
+                           "choose a path on a local file system") from None
+        self._fd: int | None = fd
+        self._regular = stat.S_ISREG(os.fstat(fd).st_mode)
+        self.failed: LogError | None = None  # the write error that stopped this file
+        self._buf = bytearray()  # records not yet handed to the OS
+        if self._regular:
+            os.ftruncate(fd, 0)
         self._pos = 0
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
@@ -53,10 +79,39 @@ class McapOut:
         self._zstd = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
         self._raw(MCAP0_MAGIC)
         self._record(Header(profile="", library=f"{library}; mcap-python {MCAP_VERSION}"))
+        # True while the file holds no flight data: a write error then removes it and names no
+        # recovery; the owner clears it once data starts (FlightRecorder, after its set-up).
+        self.opening = True
+        try:
+            self.flush()  # a path that takes no data fails now, not at the first flush
+        except LogError:
+            self.discard()
+            raise
 
     def _raw(self, data: bytes) -> None:
-        self._f.write(data)
+        self._buf += data
         self._pos += len(data)
+
+    def _sys_write(self, data: memoryview) -> int:
+        """One write(2) of the file (a seam for tests that fill the disk)."""
+        return os.write(self._fd, data)
+
+    def _write_error(self, exc: OSError) -> LogError:
+        if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+            if self.opening:
+                return LogError(self.path, "no space left to write the log",
+                                "free space or choose another --log path")
+            return LogError(self.path, f"disk full after {self.written} bytes of the log",
+                            f"free space, then `drone log recover {self.path} FIXED.mcap` "
+                            "keeps what was written")
+        return LogError(self.path, f"cannot write the log: {exc.strerror}",
+                        "choose a writable path" if self.opening else
+                        f"then `drone log recover {self.path} FIXED.mcap` keeps what was written")
+
+    @property
+    def written(self) -> int:
+        """Bytes handed to the OS so far."""
+        return self._pos - len(self._buf)
 
     def _record(self, record) -> tuple[int, int]:
         b = RecordBuilder()
@@ -129,11 +184,45 @@ class McapOut:
         self._end_ns = max(self._end_ns, t1)
 
     def flush(self) -> None:
-        """Hand every complete record to the OS (survives SIGKILL; not fsync)."""
-        self._f.flush()
+        """Hand every complete record to the OS (survives SIGKILL; not fsync). Raises the
+        LogError of a failed write (and keeps raising it: the file takes nothing more)."""
+        if self.failed is not None:
+            raise self.failed
+        view = memoryview(self._buf)
+        done = 0
+        try:
+            while done < len(view):
+                done += self._sys_write(view[done:])
+        except OSError as exc:
+            self.failed = self._write_error(exc)
+            raise self.failed from None
+        finally:
+            view.release()
+            del self._buf[:done]
+
+    def discard(self) -> None:
+        """Stop without writing anything more and remove the file (a path that failed at open,
+        or a recovered file that could not be finished)."""
+        self._release()
+        if self._regular:
+            self.path.unlink(missing_ok=True)
+
+    def _release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # also drops the lock
+            self._fd = None
+
+    @property
+    def closed(self) -> bool:
+        return self._fd is None
 
     def close(self) -> Path:
-        if self._f.closed:
+        """Write DataEnd, the summary and the footer. After a write error only releases the
+        file (what was flushed stays for `drone log recover`) and raises nothing new."""
+        if self._fd is None:
+            return self.path
+        if self.failed is not None:
+            self._release()
             return self.path
         self._record(DataEnd(data_section_crc=0))
         summary_start = self._pos
@@ -170,5 +259,8 @@ class McapOut:
         self._record(Footer(summary_start=summary_start, summary_offset_start=offset_start,
                             summary_crc=crc))
         self._raw(MCAP0_MAGIC)
-        self._f.close()
+        try:
+            self.flush()
+        finally:
+            self._release()
         return self.path

@@ -27,9 +27,10 @@ class FlightLog:
     metadata: dict  # as given to FlightRecorder
     schema_version: int
     attachments: list[tuple[str, bytes, str]]  # (name, data, media_type)
-    complete: bool  # False: truncated (read up to the last complete record)
-    stopped: str  # why reading stopped early, "" if complete
+    complete: bool  # False: truncated or damaged (read every complete, undamaged record)
+    stopped: str  # what is wrong with the file, one line naming the fix; "" if complete
     library: str = ""
+    condition: str = "complete"  # complete | damaged | truncated | incomplete
     extra: dict[str, dict[str, str]] = field(default_factory=dict)  # other metadata records
 
     def count(self, topic: str) -> int:
@@ -47,7 +48,7 @@ class FlightLog:
             if self.count(name) == 0:
                 raise LogError(self.path, f"no messages on {name}, which {needed_by} needs",
                                "record it in the flight loop"
-                               + ("" if self.complete else "; the log is truncated"))
+                               + ("" if self.complete else f"; the log is {self.stopped}"))
 
 
 def _decode_topic(topic: Topic, cls, pieces: list[tuple[bytes, np.ndarray, np.ndarray]]):
@@ -99,12 +100,19 @@ def _events(cls, pieces) -> dict[str, np.ndarray]:
             "text": np.array([r[2] for r in rows], dtype=object)}
 
 
+def _state(contents: Contents) -> str:
+    if contents.intact:
+        return ""
+    return (f"{contents.state}; `drone log recover {contents.path} FIXED.mcap` rebuilds a "
+            "valid file of everything readable")
+
+
 def decode_contents(contents: Contents) -> FlightLog:
     path = contents.path
     raw_meta = next((m.metadata for m in contents.metadata if m.name == METADATA_NAME), None)
     if raw_meta is None:
         raise LogError(path, f"no '{METADATA_NAME}' metadata record: not a drone flight log"
-                       + ("" if contents.complete else f" ({contents.stopped})"),
+                       + ("" if contents.intact else f" ({_state(contents)})"),
                        "give a log written by `drone fly`")
     version, metadata = decode_metadata(path, raw_meta)
     pieces: dict[int, list] = {}
@@ -135,8 +143,9 @@ def decode_contents(contents: Contents) -> FlightLog:
     return FlightLog(path=path, topics=topics, declarations=decls, metadata=metadata,
                      schema_version=version,
                      attachments=[(a.name, a.data, a.media_type) for a in contents.attachments],
-                     complete=contents.complete, stopped=contents.stopped,
-                     library=contents.header.library if contents.header else "", extra=extra)
+                     complete=contents.intact, stopped=_state(contents),
+                     library=contents.header.library if contents.header else "", extra=extra,
+                     condition=contents.condition)
 
 
 def read_log(path: str | Path) -> FlightLog:

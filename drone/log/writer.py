@@ -22,6 +22,7 @@ from drone.log.meta import METADATA_NAME, channel_metadata, encode_metadata
 from drone.log.topics import TOPICS, Topic, doubles_topic
 
 CHECK_EVERY = 64  # writes between wall-clock checks (~40 ms of flight at real time)
+FLUSH_INTERVAL_S = 1.0  # wall time between flushes: what a SIGKILL may lose at most
 
 
 class _Channel:
@@ -106,10 +107,11 @@ class FlightRecorder:
     """
 
     def __init__(self, path: str | Path | None, metadata: dict | None = None,
-                 attachments=(), flush_interval_s: float = 1.0, topics=()) -> None:
+                 attachments=(), flush_interval_s: float | None = None, topics=()) -> None:
         self.path = Path(path) if path is not None else None
         self.metadata = dict(metadata or {})
-        self.flush_interval_s = float(flush_interval_s)
+        self.flush_interval_s = float(FLUSH_INTERVAL_S if flush_interval_s is None
+                                      else flush_interval_s)
         self._live: dict[str, _Channel] = {}  # writable topics; emptied by close()
         self._chan: dict[str, _Channel] = {}
         self._tf: _Channel | None = None
@@ -132,7 +134,12 @@ class FlightRecorder:
         for topic in list(TOPICS.values()) + list(topics):
             self._add(topic)
         if self._out is not None:
-            self._out.flush()
+            try:
+                self._out.flush()  # a disk too full for the model fails now, before the flight
+            except LogError:
+                self._out.discard()
+                raise
+            self._out.opening = False  # from now on a write error keeps a recoverable log
 
     # -- declaration -------------------------------------------------------------------------
     def _add(self, topic: Topic) -> None:
@@ -293,11 +300,14 @@ class FlightRecorder:
         """Flush and write the summary; the file is then a complete, indexed MCAP."""
         if self._closed:
             return self.path
-        self.flush()
-        self._closed = True
-        self._live = {}
-        if self._out is not None:
-            self._out.close()
+        try:
+            if self._out is None or self._out.failed is None:
+                self.flush()
+        finally:  # after a write error (a full disk) this only releases the file
+            self._closed = True
+            self._live = {}
+            if self._out is not None:
+                self._out.close()
         return self.path
 
     def __enter__(self) -> FlightRecorder:
@@ -326,7 +336,7 @@ class FlightRecorder:
         pose = next((n for n, c in self._chan.items() if c.topic.kind == "pose"), None)
         if self._tf is not None and pose in out:
             out[self._tf.topic.name] = out[pose]  # /tf carries the same pose
-        ev = self._event_blocks + self._events
+        ev = sorted(self._event_blocks + self._events, key=lambda e: e[0])  # logged as they came
         out["/events"] = {"t_s": np.array([e[0] for e in ev], dtype=np.float64),
                           "level": np.array([e[1] for e in ev], dtype=object),
                           "text": np.array([e[2] for e in ev], dtype=object)}
