@@ -188,17 +188,15 @@ class McapOut:
         LogError of a failed write (and keeps raising it: the file takes nothing more)."""
         if self.failed is not None:
             raise self.failed
-        view = memoryview(self._buf)
-        done = 0
+        data, self._buf = self._buf, bytearray()
+        view, done = memoryview(data), 0
         try:
-            while done < len(view):
+            while done < len(data):
                 done += self._sys_write(view[done:])
         except OSError as exc:
+            self._buf = data[done:]  # never written (the file takes nothing more)
             self.failed = self._write_error(exc)
             raise self.failed from None
-        finally:
-            view.release()
-            del self._buf[:done]
 
     def discard(self) -> None:
         """Stop without writing anything more and remove the file (a path that failed at open,
