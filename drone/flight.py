@@ -124,7 +124,11 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
 
     rig = build_flight(cfg)
     st = _LoopState()
-    kern = _prepare_kernel(cfg, rig) if cfg.use_kernel else None  # setup, before the clock
+    try:
+        kern = _prepare_kernel(cfg, rig) if cfg.use_kernel else None  # setup, before the clock
+    except BaseException:
+        rig.recorder.discard()  # nothing was flown: no log
+        raise
     wall0 = time.perf_counter()
     try:
         if kern is not None:

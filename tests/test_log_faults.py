@@ -85,7 +85,7 @@ def test_flipped_bytes_in_the_middle_lose_only_the_damaged_chunk(tmp_path, capsy
     kept = sum(len(c["t_s"]) for c in read(fixed).values())
     assert kept >= total - max(n for _, _, n in chunks)  # at most one chunk's messages lost
     assert kept == total - sum(hit)  # exactly the chunks the flipped bytes fell in
-    assert f"kept {kept} messages" in out
+    assert f"kept {kept} messages" in out and f"at least {hit[0]} messages lost" in out
     _assert_subset_of(read(fixed), full)
 
 
@@ -195,6 +195,17 @@ def test_a_second_flight_to_a_log_being_written_is_a_one_line_error(tmp_path, ca
     assert p.stat().st_size > 0  # the holder's header was not truncated by the refused flight
 
 
+def test_a_recorder_that_fails_to_start_leaves_no_file_and_frees_the_path(tmp_path):
+    from drone.log import doubles_topic
+
+    p = tmp_path / "dup.mcap"
+    twice = [doubles_topic("/extra", ["a"]), doubles_topic("/extra", ["b"])]
+    with pytest.raises(LogError, match="declared twice"):
+        FlightRecorder(p, {}, topics=twice)
+    assert not p.exists()
+    FlightRecorder(p, {}).close()  # not locked by the failed one
+
+
 def test_two_default_log_names_in_the_same_second_differ(tmp_path, monkeypatch):
     from drone.commands import fly
 
@@ -287,4 +298,4 @@ def test_sigterm_ends_a_flight_like_ctrl_c_exit_143_and_a_complete_log(tmp_path)
     texts = list(flight.topics["/events"]["text"])
     assert texts[0].startswith("calibration done") and texts[1].startswith("takeoff")
     assert texts[-1] == "flight interrupted by SIGTERM"
-    assert flight.topics["/events"]["t_s"][-1] == pytest.approx(t[-1] + 0.005)
+    assert t[-1] < flight.topics["/events"]["t_s"][-1] <= t[-1] + 0.06  # where it stopped

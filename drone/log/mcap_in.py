@@ -57,6 +57,7 @@ class Contents:
     kept_bytes: int = 0  # offset after the last complete record of the data section
     truncated_at: int | None = None  # file size, when the file ends inside the data section
     skipped: list[tuple[int, int, str]] = field(default_factory=list)  # damaged (start, end, why)
+    lost_messages: int = 0  # messages of damaged chunks, from the message indexes that survive
 
     @property
     def intact(self) -> bool:
@@ -79,8 +80,9 @@ class Contents:
         if self.skipped:
             lost = sum(b - a for a, b, _ in self.skipped)
             first = self.skipped[0]
-            parts.append(f"DAMAGED: {len(self.skipped)} stretch(es), {lost} bytes skipped, the "
-                         f"first at bytes {first[0]}-{first[1]} ({first[2]})")
+            msgs = f" (at least {self.lost_messages} messages)" if self.lost_messages else ""
+            parts.append(f"DAMAGED: {len(self.skipped)} stretch(es), {lost} bytes{msgs} skipped, "
+                         f"the first at bytes {first[0]}-{first[1]} ({first[2]})")
         if self.truncated_at is not None:
             parts.append(f"TRUNCATED at byte {self.truncated_at} ({self.stopped})")
         elif not self.complete:
@@ -227,6 +229,7 @@ def scan(path: str | Path) -> Contents:
     view = memoryview(buf)
     pos, end = 8, len(buf)
     loose: list[bytes] = []
+    orphan_index = False  # message indexes read now describe a chunk that was skipped
     while True:
         if pos + 9 > end:
             out.stopped = (f"the file ends at byte {end} inside a record header" if pos < end
@@ -243,9 +246,13 @@ def scan(path: str | Path) -> Contents:
             content = view[pos + 9:pos + 9 + ln]
             try:
                 if op == Opcode.CHUNK:
+                    orphan_index = False
                     data = _decompress(content)
                     chunk = _index_uniform(data) or _index_walk(data, out)
                     out.chunks.append(chunk)
+                elif op == Opcode.MESSAGE_INDEX:
+                    if orphan_index:  # 2 B channel, 4 B length, 16 B per message
+                        out.lost_messages += struct.unpack_from("<I", content, 2)[0] // 16
                 elif op == Opcode.MESSAGE:
                     loose.append(bytes(view[pos:pos + 9 + ln]))
                 elif op == Opcode.HEADER:
@@ -273,6 +280,7 @@ def scan(path: str | Path) -> Contents:
                 out.truncated_at = end
                 break
             out.skipped.append((pos, nxt, problem))
+            orphan_index = True
             pos = nxt
             continue
         pos += 9 + ln

@@ -55,12 +55,11 @@ class McapOut:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
-            os.close(fd)
             if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                os.close(fd)
                 raise LogError(self.path, "is being written by another flight right now",
                                "give this flight another --log path") from None
-            raise LogError(self.path, f"cannot lock the log: {exc.strerror}",
-                           "choose a path on a local file system") from None
+            # a file system without locks (ENOLCK, EOPNOTSUPP, ...): write unlocked
         self._fd: int | None = fd
         self._regular = stat.S_ISREG(os.fstat(fd).st_mode)
         self.failed: LogError | None = None  # the write error that stopped this file

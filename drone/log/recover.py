@@ -26,6 +26,7 @@ class Recovery:
     stopped: str  # what was wrong with the source, "" if it was intact
     skipped: list = field(default_factory=list)  # (start, end, why) of each damaged stretch
     has_metadata: bool = True  # the source's drone metadata record survived
+    lost_messages: int = 0  # messages of the damaged chunks, as far as their indexes tell
 
     def summary(self) -> str:
         state = "complete" if self.was_complete else self.stopped
@@ -35,7 +36,8 @@ class Recovery:
         if self.skipped:
             text += f" ({len(self.skipped)} damaged stretch(es) skipped: " + ", ".join(
                 f"bytes {a}-{b}" for a, b, _ in self.skipped[:5]) + (
-                ", ..." if len(self.skipped) > 5 else "") + ")"
+                ", ..." if len(self.skipped) > 5 else "") + (
+                f"; at least {self.lost_messages} messages lost" if self.lost_messages else "") + ")"
         if not self.has_metadata:
             text += f"; the '{METADATA_NAME}' metadata record was lost, so `drone log info` " \
                     "and replay will not accept the result"
@@ -81,4 +83,5 @@ def recover(source: str | Path, target: str | Path) -> Recovery:
         dropped = size - contents.kept_bytes + sum(b - a for a, b, _ in contents.skipped)
     return Recovery(source, target, messages, len(contents.chunks), end_ns / 1e9,
                     contents.intact, dropped, contents.state, list(contents.skipped),
-                    any(m.name == METADATA_NAME for m in contents.metadata))
+                    any(m.name == METADATA_NAME for m in contents.metadata),
+                    contents.lost_messages)

@@ -128,17 +128,20 @@ class FlightRecorder:
             from drone.log.mcap_out import McapOut
 
             self._out = McapOut(self.path, f"drone {__version__}")
-            self._out.add_metadata(METADATA_NAME, encoded)
-            for name, data, media_type in attachments:
-                self._out.add_attachment(str(name), str(media_type), bytes(data))
-        for topic in list(TOPICS.values()) + list(topics):
-            self._add(topic)
-        if self._out is not None:
-            try:
+        try:
+            if self._out is not None:
+                self._out.add_metadata(METADATA_NAME, encoded)
+                for name, data, media_type in attachments:
+                    self._out.add_attachment(str(name), str(media_type), bytes(data))
+            for topic in list(TOPICS.values()) + list(topics):
+                self._add(topic)
+            if self._out is not None:
                 self._out.flush()  # a disk too full for the model fails now, before the flight
-            except LogError:
-                self._out.discard()
-                raise
+        except BaseException:
+            if self._out is not None:
+                self._out.discard()  # no half-made log, and the path is free again
+            raise
+        if self._out is not None:
             self._out.opening = False  # from now on a write error keeps a recoverable log
 
     # -- declaration -------------------------------------------------------------------------
@@ -309,6 +312,14 @@ class FlightRecorder:
             if self._out is not None:
                 self._out.close()
         return self.path
+
+    def discard(self) -> None:
+        """Drop the log without writing it (the flight never started): close and remove the
+        file, so a refused flight leaves nothing behind."""
+        self._closed = True
+        self._live = {}
+        if self._out is not None:
+            self._out.discard()
 
     def __enter__(self) -> FlightRecorder:
         return self
