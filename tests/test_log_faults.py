@@ -1,5 +1,5 @@
 """Faults around a flight log: damaged bytes, garbage, a full disk, two writers of one path,
-colliding default names, SIGTERM. Each ends cleanly: a recoverable log, or one-line error."""
+colliding default names, SIGTERM and Ctrl-C. Each ends cleanly: a recoverable log, or one-line error."""
 
 from __future__ import annotations
 
@@ -237,8 +237,10 @@ def test_log_to_dev_full_is_refused_before_the_flight(capsys):
 DISK_BYTES = 700_000  # the simulated disk: the model attachments (~200 kB) and some flight
 
 
+@pytest.mark.parametrize("engine", ["kernel", "python"])
 def test_disk_full_mid_flight_is_one_line_exit_2_and_the_log_recovers(tmp_path, monkeypatch,
-                                                                      capsys):
+                                                                      capsys, engine):
+    from drone.flight import fly
     from drone.log import writer
 
     written = {"n": 0}
@@ -254,7 +256,7 @@ def test_disk_full_mid_flight_is_one_line_exit_2_and_the_log_recovers(tmp_path, 
     monkeypatch.setattr(McapOut, "_sys_write", write_until_full)
     monkeypatch.setattr(writer, "FLUSH_INTERVAL_S", 0.0)  # flush throughout the flight
     log, fixed = tmp_path / "full_disk.mcap", tmp_path / "fixed.mcap"
-    assert main(["fly", "--duration", "2", "--log", str(log)]) == 2
+    assert main(["fly", "--duration", "2", "--log", str(log), "--engine", engine]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1, err
     assert err.startswith(f"drone: error: {log}: disk full")
@@ -263,13 +265,18 @@ def test_disk_full_mid_flight_is_one_line_exit_2_and_the_log_recovers(tmp_path, 
     monkeypatch.undo()
     r = recover(log, fixed)
     assert not r.was_complete and r.messages > 0
-    t = read(fixed)["/motors"]["t_s"]
-    assert t[0] == 0.0 and 0.5 < t[-1] < 10.0  # the flight up to the full disk
+    data = read(fixed)
+    t = data["/motors"]["t_s"]
+    assert t[0] == 0.0 and 2.5 < t[-1] < 10.0  # the flight up to the full disk
     np.testing.assert_allclose(np.diff(t), 0.005, atol=1e-9)  # no gaps
+    # the events went out with the frames: those up to the last frame kept are all there
+    ref = [(ev_t, text) for ev_t, text in fly(duration_s=2.0).events if ev_t <= t[-1]]
+    assert len(ref) >= 2 and list(zip(data["/events"]["t_s"], data["/events"]["text"])) == ref
 
 
-# -- SIGTERM -------------------------------------------------------------------------------------
-def test_sigterm_ends_a_flight_like_ctrl_c_exit_143_and_a_complete_log(tmp_path):
+# -- SIGTERM, SIGINT----------------------------------------------------------------------------------
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_sigterm_ends_a_flight_like_ctrl_c_exit_143_and_a_complete_log(tmp_path, sig):
     log = tmp_path / "term.mcap"
     proc = subprocess.Popen([sys.executable, "-m", "drone", "fly", "--duration", "100000",
                              "--pace", "20", "--log", str(log), "--heartbeat"], cwd=ROOT,
@@ -280,7 +287,7 @@ def test_sigterm_ends_a_flight_like_ctrl_c_exit_143_and_a_complete_log(tmp_path)
             if line.startswith("heartbeat"):
                 last_beat = float(line.split()[1])
                 if last_beat >= 4.0:  # calibrated and in the air
-                    proc.send_signal(signal.SIGTERM)
+                    proc.send_signal(sig)
                     break
             else:
                 other.append(line)
@@ -288,14 +295,14 @@ def test_sigterm_ends_a_flight_like_ctrl_c_exit_143_and_a_complete_log(tmp_path)
         proc.wait(timeout=60)
     finally:
         proc.kill()
-    assert proc.returncode == 143, other
+    assert proc.returncode == 128 + sig, other  # 143 for SIGTERM, 130 for SIGINT
     assert [line for line in other if not line.startswith("heartbeat")] == [
-        "drone: interrupted by SIGTERM\n"]
+        f"drone: interrupted by {sig.name}\n"]
     flight = read_log(log)
     assert flight.complete
     t = flight.topics["/motors"]["t_s"]
     assert t[-1] >= last_beat and np.all(np.diff(t) > 0)
     texts = list(flight.topics["/events"]["text"])
     assert texts[0].startswith("calibration done") and texts[1].startswith("takeoff")
-    assert texts[-1] == "flight interrupted by SIGTERM"
+    assert texts[-1] == f"flight interrupted by {sig.name}"
     assert t[-1] < flight.topics["/events"]["t_s"][-1] <= t[-1] + 0.06  # where it stopped
