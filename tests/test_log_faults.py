@@ -1,5 +1,6 @@
 """Faults around a flight log: damaged bytes, garbage, a full disk, two writers of one path,
-colliding default names, SIGTERM and Ctrl-C. Each ends cleanly: a recoverable log, or one-line error."""
+colliding default names, SIGTERM and Ctrl-C. Each ends cleanly: a recoverable log, or a
+one-line error."""
 
 from __future__ import annotations
 
@@ -274,7 +275,7 @@ def test_disk_full_mid_flight_is_one_line_exit_2_and_the_log_recovers(tmp_path, 
     assert len(ref) >= 2 and list(zip(data["/events"]["t_s"], data["/events"]["text"])) == ref
 
 
-# -- SIGTERM, SIGINT----------------------------------------------------------------------------------
+# -- SIGTERM and SIGINT --------------------------------------------------------------------------
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_sigterm_ends_a_flight_like_ctrl_c_exit_143_and_a_complete_log(tmp_path, sig):
     log = tmp_path / "term.mcap"

@@ -143,8 +143,8 @@ def _decompress(content: memoryview) -> bytes:
     pos += clen
     (dlen,) = struct.unpack_from("<Q", content, pos)
     pos += 8
-    if pos + dlen != len(content):
-        raise ValueError("chunk data does not fill its record")
+    if pos + dlen > len(content):
+        raise ValueError("chunk data overruns its record")
     raw = bytes(content[pos:pos + dlen])
     if compression == "zstd":
         data = zstandard.ZstdDecompressor().decompress(raw, max_output_size=usize)
@@ -161,40 +161,54 @@ def _decompress(content: memoryview) -> bytes:
     return data
 
 
-# Opcodes a scan may resynchronise on after damage, each checked by `_valid_at`.
+# Records a scan may resynchronise on after damage, each checked strictly by `_valid_at`. Not
+# DataEnd (nine bytes that zero-filled data can imitate) nor the summary's records.
 _RESYNC = {int(o) for o in (Opcode.HEADER, Opcode.SCHEMA, Opcode.CHANNEL, Opcode.CHUNK,
-                            Opcode.MESSAGE_INDEX, Opcode.ATTACHMENT, Opcode.METADATA,
-                            Opcode.DATA_END)}
+                            Opcode.MESSAGE_INDEX, Opcode.ATTACHMENT, Opcode.METADATA)}
 _KNOWN = {int(o) for o in Opcode}
-_ROUND_TRIP = {Opcode.HEADER: Header, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel,
-               Opcode.METADATA: Metadata, Opcode.ATTACHMENT: Attachment}
+# record class, and the field that may not be empty (zeros parse as an empty record)
+_ROUND_TRIP = {Opcode.HEADER: (Header, "library"), Opcode.SCHEMA: (Schema, "name"),
+               Opcode.CHANNEL: (Channel, "topic"), Opcode.METADATA: (Metadata, "name"),
+               Opcode.ATTACHMENT: (Attachment, "name")}
 RESYNC_WINDOW = 1 << 20  # bytes examined per numpy pass while looking for the next record
 
 
 def _valid_at(buf: bytes, pos: int, end: int) -> bool:
-    """Whether a complete record that checks out starts at `pos` (strict: used after damage)."""
+    """Whether a complete record that checks out starts at `pos`, followed by the end of the
+    file or by the header of a record that fits in it (strict: used after damage)."""
     op, ln = _REC.unpack_from(buf, pos)
-    if op not in _RESYNC or pos + 9 + ln > end:
+    nxt = pos + 9 + ln
+    if op not in _RESYNC or nxt > end:
         return False
-    content = memoryview(buf)[pos + 9:pos + 9 + ln]
+    if nxt < end:
+        if nxt + 9 > end:
+            return False
+        op2, ln2 = _REC.unpack_from(buf, nxt)
+        if op2 not in _KNOWN or nxt + 9 + ln2 > end:
+            return False
+    content = memoryview(buf)[pos + 9:nxt]
     try:
         if op == Opcode.CHUNK:
             if ln < _CHUNK.size + 8:
                 return False
             clen = _CHUNK.unpack_from(content, 0)[4]
-            if clen > 16 or _CHUNK.size + clen + 8 > ln:
+            if clen > 16:
                 return False
-            _decompress(content)  # exact length, size and CRC
+            (dlen,) = struct.unpack_from("<Q", content, _CHUNK.size + clen)
+            if _CHUNK.size + clen + 8 + dlen != ln:
+                return False
+            _decompress(content)  # size and CRC
             return True
-        if op == Opcode.MESSAGE_INDEX:
-            return ln >= 6 and struct.unpack_from("<I", content, 2)[0] == ln - 6 \
+        if op == Opcode.MESSAGE_INDEX:  # ours are never empty
+            return ln > 6 and struct.unpack_from("<I", content, 2)[0] == ln - 6 \
                 and (ln - 6) % 16 == 0
-        if op == Opcode.DATA_END:
-            return ln == 4
-        record = _parse(_ROUND_TRIP[op], content)
+        cls, name = _ROUND_TRIP[op]
+        record = _parse(cls, content)
+        if not getattr(record, name):
+            return False
         b = RecordBuilder()
         record.write(b)
-        return b.end() == buf[pos:pos + 9 + ln]  # parses, and to exactly these bytes
+        return b.end() == buf[pos:nxt]  # parses, and to exactly these bytes
     except Exception:  # noqa: BLE001 - anything that does not parse is not a record
         return False
 

@@ -52,16 +52,17 @@ class McapOut:
         except OSError as exc:
             raise LogError(self.path, f"cannot write the log: {exc.strerror}",
                            "choose a writable path") from None
+        self._fd: int | None = fd
+        self._regular = stat.S_ISREG(os.fstat(fd).st_mode)  # not /dev/null, /dev/full, a FIFO
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            if self._regular:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
             if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
                 os.close(fd)
                 raise LogError(self.path, "is being written by another flight right now",
                                "give this flight another --log path") from None
             # a file system without locks (ENOLCK, EOPNOTSUPP, ...): write unlocked
-        self._fd: int | None = fd
-        self._regular = stat.S_ISREG(os.fstat(fd).st_mode)
         self.failed: LogError | None = None  # the write error that stopped this file
         self._buf = bytearray()  # records not yet handed to the OS
         if self._regular:

@@ -48,7 +48,7 @@ class FlightLog:
             if self.count(name) == 0:
                 raise LogError(self.path, f"no messages on {name}, which {needed_by} needs",
                                "record it in the flight loop"
-                               + ("" if self.complete else f"; the log is {self.stopped}"))
+                               + ("" if self.complete else f"; the log is {self.condition}"))
 
 
 def _decode_topic(topic: Topic, cls, pieces: list[tuple[bytes, np.ndarray, np.ndarray]]):

@@ -34,10 +34,11 @@ class Recovery:
                 f"{self.chunks} chunks up to t = {self.end_s:.3f} s, dropped "
                 f"{self.dropped_bytes} bytes")
         if self.skipped:
-            text += f" ({len(self.skipped)} damaged stretch(es) skipped: " + ", ".join(
-                f"bytes {a}-{b}" for a, b, _ in self.skipped[:5]) + (
-                ", ..." if len(self.skipped) > 5 else "") + (
-                f"; at least {self.lost_messages} messages lost" if self.lost_messages else "") + ")"
+            where = [f"bytes {a}-{b}" for a, b, _ in self.skipped[:5]]
+            if len(self.skipped) > 5:
+                where.append("...")
+            lost = f"; at least {self.lost_messages} messages lost" if self.lost_messages else ""
+            text += f" ({len(self.skipped)} damaged stretch(es) skipped: {', '.join(where)}{lost})"
         if not self.has_metadata:
             text += f"; the '{METADATA_NAME}' metadata record was lost, so `drone log info` " \
                     "and replay will not accept the result"
