@@ -4,7 +4,10 @@
 to a per-topic flat `array('d')` (well under 1 us; a bad count or a non-number raises at once).
 Every `CHECK_EVERY` writes it looks at the wall clock; once `flush_interval_s` has passed, the
 buffered rows become numpy blocks, are encoded in bulk (`drone.log.wire`) into one zstd chunk
-per topic and handed to the OS, so a killed flight loses at most the last interval.
+per topic and handed to the OS, so a killed flight loses at most the last interval. Events
+(`event()`) go out in the same flush, so the flight loop hands them over as they happen. The file
+itself (`drone.log.mcap_out`) is locked against a second writer, and a write error (a full
+disk) is a LogError that leaves what was flushed recoverable.
 """
 
 from __future__ import annotations
