@@ -231,8 +231,8 @@ def test_log_to_dev_full_is_refused_before_the_flight(capsys):
     with pytest.raises(LogError, match="/dev/full: no space left"):
         FlightRecorder("/dev/full", {})
     assert main(["fly", "--duration", "0", "--log", "/dev/full"]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "/dev/full: no space left" in err
+    err = capsys.readouterr().err  # this, or the CLI's earlier check of the --log path
+    assert err.count("\n") == 1 and err.startswith("drone: error: ") and "/dev/full" in err
 
 
 DISK_BYTES = 700_000  # the simulated disk: the model attachments (~200 kB) and some flight
