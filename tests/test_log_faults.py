@@ -212,16 +212,17 @@ def test_two_default_log_names_in_the_same_second_differ(tmp_path, monkeypatch):
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(fly.time, "strftime", lambda fmt, *a: "20260101-120000")
-    names = [fly._default_log("pid", "hover") for _ in range(3)]
+    names = [fly._reserve(fly._default_log("pid", "hover")) for _ in range(3)]
     assert len(set(names)) == 3 and all((tmp_path / n).is_file() for n in names)
-    assert names[0] == "logs/pid_hover_20260101-120000.mcap"
+    assert names == ["logs/pid_hover_20260101-120000.mcap", "logs/pid_hover_20260101-120000-2.mcap",
+                     "logs/pid_hover_20260101-120000-3.mcap"]
 
 
 def test_a_flight_refused_before_it_starts_leaves_no_default_log(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert main(["fly", "--duration", "-1"]) == 2
     capsys.readouterr()
-    assert list((tmp_path / "logs").iterdir()) == []
+    assert list(tmp_path.rglob("*.mcap")) == []
 
 
 # -- a full disk ---------------------------------------------------------------------------------

@@ -8,6 +8,7 @@ import math
 import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 NAME = "fly"
@@ -50,23 +51,28 @@ def add_arguments(p) -> None:
 
 
 def _default_log(controller: str, mission: str) -> str:
-    """logs/<controller>_<mission>_<time>.mcap, created empty and exclusively (O_EXCL), so two
-    flights started in the same second never share a log: the later one gets a -2, -3, ..."""
+    """logs/<controller>_<mission>_<time>.mcap; `_reserve` makes it unique as the flight starts."""
+    stem = Path(mission).stem if mission.endswith(".csv") else mission
+    return f"logs/{controller}_{stem}_{time.strftime('%Y%m%d-%H%M%S')}.mcap"
+
+
+def _reserve(path: str) -> str:
+    """Create `path` empty and exclusively (O_EXCL), or else the first free of PATH-2.mcap,
+    PATH-3.mcap, ...: two flights started in the same second never share a default log."""
     from drone.errors import LogError
 
-    stem = Path(mission).stem if mission.endswith(".csv") else mission
-    base = f"logs/{controller}_{stem}_{time.strftime('%Y%m%d-%H%M%S')}"
+    p = Path(path)
     try:
-        Path("logs").mkdir(exist_ok=True)
+        p.parent.mkdir(parents=True, exist_ok=True)
         for n in itertools.count(1):
-            path = f"{base}.mcap" if n == 1 else f"{base}-{n}.mcap"
+            name = p if n == 1 else p.with_name(f"{p.stem}-{n}{p.suffix}")
             try:
-                os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
-                return path
+                os.close(os.open(name, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+                return str(name)
             except FileExistsError:
                 continue
     except OSError as exc:
-        raise LogError(Path(base).parent, f"cannot create the log: {exc.strerror}",
+        raise LogError(p.parent, f"cannot create the log: {exc.strerror}",
                        "give --log PATH or --no-log") from None
 
 
@@ -92,12 +98,14 @@ def run(args) -> int:
         progress = _heartbeat
     else:
         progress = None if args.json or not sys.stderr.isatty() else _progress_bar()
+    reserved = Path(_reserve(log_path)) if log_path and not args.log else None
+    if reserved is not None:
+        cfg = replace(cfg, log_path=str(reserved))
     try:
         result = fly(cfg, progress=progress)
     except BaseException:
-        reserved = Path(log_path) if log_path and not args.log else None
         if reserved is not None and reserved.is_file() and reserved.stat().st_size == 0:
-            reserved.unlink()  # the name reserved above, never written: leave nothing behind
+            reserved.unlink()  # reserved, never written: a refused flight leaves nothing
         raise
     s = result.summary
     if args.replay and s.get("log_path"):
