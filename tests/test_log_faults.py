@@ -308,3 +308,19 @@ def test_sigterm_ends_a_flight_like_ctrl_c_exit_143_and_a_complete_log(tmp_path,
     assert texts[0].startswith("calibration done") and texts[1].startswith("takeoff")
     assert texts[-1] == f"flight interrupted by {sig.name}"
     assert t[-1] < flight.topics["/events"]["t_s"][-1] <= t[-1] + 0.06  # where it stopped
+
+
+def test_a_second_sigterm_while_the_log_closes_waits_for_the_close(tmp_path, monkeypatch,
+                                                                    capsys):
+    log = tmp_path / "twice.mcap"
+    real_close = McapOut.close
+
+    def close_after_another_sigterm(self):
+        if not self.closed and self.failed is None:
+            os.kill(os.getpid(), signal.SIGTERM)  # arrives as the summary is being written
+        return real_close(self)
+
+    monkeypatch.setattr(McapOut, "close", close_after_another_sigterm)
+    assert main(["fly", "--duration", "0", "--log", str(log)]) == 143
+    assert "interrupted by SIGTERM" in capsys.readouterr().err
+    assert read_log(log).complete  # the signal waited until the file was whole

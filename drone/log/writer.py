@@ -12,6 +12,9 @@ disk) is a LogError that leaves what was flushed recoverable.
 
 from __future__ import annotations
 
+import contextlib
+import signal
+import threading
 import time
 from array import array
 from pathlib import Path
@@ -25,7 +28,31 @@ from drone.log.meta import METADATA_NAME, channel_metadata, encode_metadata
 from drone.log.topics import TOPICS, Topic, doubles_topic
 
 CHECK_EVERY = 64  # writes between wall-clock checks (~40 ms of flight at real time)
+HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)  # wait while close() writes the summary
 FLUSH_INTERVAL_S = 1.0  # wall time between flushes: what a SIGKILL may lose at most
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """Hold SIGINT and SIGTERM while the block runs (a short, final write): a signal that
+    arrives meanwhile is noted and raised again as the block ends, to the handler it would
+    have met (the CLI's Interrupted, or the default: the process ends). Main thread only, as
+    Python's signal handlers are."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pending: list[int] = []
+    old = {sig: signal.getsignal(sig) for sig in HELD_SIGNALS}
+    old = {sig: h for sig, h in old.items() if h is not None}  # None: a handler set from C
+    for sig in old:
+        signal.signal(sig, lambda signum, frame: pending.append(signum))
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        if pending:
+            signal.raise_signal(pending[0])
 
 
 class _Channel:
@@ -306,14 +333,15 @@ class FlightRecorder:
         """Flush and write the summary; the file is then a complete, indexed MCAP."""
         if self._closed:
             return self.path
-        try:
-            if self._out is None or self._out.failed is None:
-                self.flush()
-        finally:  # after a write error (a full disk) this only releases the file
-            self._closed = True
-            self._live = {}
-            if self._out is not None:
-                self._out.close()
+        with _signals_held():  # a second Ctrl-C / SIGTERM waits: the log is closed whole
+            try:
+                if self._out is None or self._out.failed is None:
+                    self.flush()
+            finally:  # after a write error (a full disk) this only releases the file
+                self._closed = True
+                self._live = {}
+                if self._out is not None:
+                    self._out.close()
         return self.path
 
     def discard(self) -> None:
