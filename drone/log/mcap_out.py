@@ -97,16 +97,19 @@ class McapOut:
         return os.write(self._fd, data)
 
     def _write_error(self, exc: OSError) -> LogError:
-        if exc.errno in (errno.ENOSPC, errno.EDQUOT):
-            if self.opening:
+        full = exc.errno in (errno.ENOSPC, errno.EDQUOT)
+        if self.opening:  # nothing of a flight is lost: the file is removed
+            if full:
                 return LogError(self.path, "no space left to write the log",
-                                "free space or choose another --log path")
+                                "free space or write it elsewhere")
+            return LogError(self.path, f"cannot write the log: {exc.strerror}",
+                            "choose a writable path")
+        recover = f"`drone log recover {self.path} FIXED.mcap` keeps what was written"
+        if full:
             return LogError(self.path, f"disk full after {self.written} bytes of the log",
-                            f"free space, then `drone log recover {self.path} FIXED.mcap` "
-                            "keeps what was written")
-        return LogError(self.path, f"cannot write the log: {exc.strerror}",
-                        "choose a writable path" if self.opening else
-                        f"then `drone log recover {self.path} FIXED.mcap` keeps what was written")
+                            f"free space, then {recover}")
+        return LogError(self.path, f"writing the log failed after {self.written} bytes: "
+                        f"{exc.strerror}", f"check the disk, then {recover}")
 
     @property
     def written(self) -> int:
