@@ -276,6 +276,29 @@ def test_disk_full_mid_flight_is_one_line_exit_2_and_the_log_recovers(tmp_path, 
     assert len(ref) >= 2 and list(zip(data["/events"]["t_s"], data["/events"]["text"])) == ref
 
 
+def test_a_write_error_keeps_what_was_flushed_and_close_adds_nothing(tmp_path, monkeypatch):
+    p, fixed = tmp_path / "eio.mcap", tmp_path / "fixed.mcap"
+    rec = FlightRecorder(p, {"seed": 0}, model_files())
+    write_flight(rec, 0.5)
+    rec.flush()
+    size = p.stat().st_size
+
+    def broken(self, data):
+        raise OSError(errno.EIO, os.strerror(errno.EIO))
+
+    monkeypatch.setattr(McapOut, "_sys_write", broken)
+    write_flight(rec, 0.5, t0_s=0.5)
+    with pytest.raises(LogError, match=r"eio.mcap: writing the log failed after \d+ bytes: "
+                                       r"Input/output error \(check the disk, then `drone log "
+                                       r"recover .*eio.mcap FIXED.mcap`"):
+        rec.flush()
+    rec.close()  # releases the file, raises nothing new, writes nothing more
+    monkeypatch.undo()
+    assert p.stat().st_size == size
+    recover(p, fixed)
+    assert read(fixed)["/motors"]["t_s"][-1] == pytest.approx(0.495)
+
+
 # -- SIGTERM and SIGINT --------------------------------------------------------------------------
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_sigterm_ends_a_flight_like_ctrl_c_exit_143_and_a_complete_log(tmp_path, sig):
