@@ -1,7 +1,10 @@
 """`drone ...` and `python -m drone ...`: one sub-command per module in `drone.commands`.
 
 Each command module exposes `NAME`, `HELP`, `add_arguments(parser)` and `run(args) -> int`.
-A `DroneError` is printed as one line `drone: error: ...` and the exit status is 2.
+A `DroneError` is printed as one line `drone: error: ...` and the exit status is 2. SIGINT
+(Ctrl-C) and SIGTERM both raise `drone.errors.Interrupted` where the command is, so it unwinds
+the same way (a flight closes its log complete); the exit status is then 128 + the signal
+number: 130, 143.
 """
 
 from __future__ import annotations
