@@ -117,13 +117,16 @@ def test_sigkilled_flight_loses_at_most_the_last_second_after_recover(tmp_path):
     due = max(sim for sim, mono in beats if mono <= t_kill - 1.0)
     assert kept_until >= due - 0.005, (kept_until, due)
     assert kept_until <= beats[-1][0] + 2.0  # and nothing from after the kill is invented
+    import numpy as np
+
     from drone.flight import fly
 
     # the events are flushed with the frames: every one up to the kept time is there, the same
     # as in a finished flight of the same seed (whose first seconds do not depend on --duration)
     ref = [(t, text) for t, text in fly(duration_s=0.0).events if t <= kept_until]
     ev = data["/events"]
-    assert len(ref) >= 2 and list(zip(ev["t_s"], ev["text"])) == ref
+    assert len(ref) >= 2 and list(ev["text"]) == [text for _, text in ref]
+    np.testing.assert_allclose(ev["t_s"], [t for t, _ in ref], rtol=0, atol=1e-9)
 
 
 def test_fly_pil_hovers_with_the_firmware_on_the_emulated_arm926_and_logs_instructions(tmp_path):

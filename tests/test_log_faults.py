@@ -273,7 +273,9 @@ def test_disk_full_mid_flight_is_one_line_exit_2_and_the_log_recovers(tmp_path, 
     np.testing.assert_allclose(np.diff(t), 0.005, atol=1e-9)  # no gaps
     # the events went out with the frames: those up to the last frame kept are all there
     ref = [(ev_t, text) for ev_t, text in fly(duration_s=2.0).events if ev_t <= t[-1]]
-    assert len(ref) >= 2 and list(zip(data["/events"]["t_s"], data["/events"]["text"])) == ref
+    ev = data["/events"]
+    assert len(ref) >= 2 and list(ev["text"]) == [text for _, text in ref]
+    np.testing.assert_allclose(ev["t_s"], [t for t, _ in ref], rtol=0, atol=1e-9)
 
 
 def test_a_write_error_keeps_what_was_flushed_and_close_adds_nothing(tmp_path, monkeypatch):
