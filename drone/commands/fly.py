@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
+import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 NAME = "fly"
@@ -48,8 +51,29 @@ def add_arguments(p) -> None:
 
 
 def _default_log(controller: str, mission: str) -> str:
+    """logs/<controller>_<mission>_<time>.mcap; `_reserve` makes it unique as the flight starts."""
     stem = Path(mission).stem if mission.endswith(".csv") else mission
     return f"logs/{controller}_{stem}_{time.strftime('%Y%m%d-%H%M%S')}.mcap"
+
+
+def _reserve(path: str) -> str:
+    """Create `path` empty and exclusively (O_EXCL), or else the first free of PATH-2.mcap,
+    PATH-3.mcap, ...: two flights started in the same second never share a default log."""
+    from drone.errors import LogError
+
+    p = Path(path)
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        for n in itertools.count(1):
+            name = p if n == 1 else p.with_name(f"{p.stem}-{n}{p.suffix}")
+            try:
+                os.close(os.open(name, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+                return str(name)
+            except FileExistsError:
+                continue
+    except OSError as exc:
+        raise LogError(p.parent, f"cannot create the log: {exc.strerror}",
+                       "give --log PATH or --no-log") from None
 
 
 def run(args) -> int:
@@ -74,7 +98,15 @@ def run(args) -> int:
         progress = _heartbeat
     else:
         progress = None if args.json or not sys.stderr.isatty() else _progress_bar()
-    result = fly(cfg, progress=progress)
+    reserved = Path(_reserve(log_path)) if log_path and not args.log else None
+    if reserved is not None:
+        cfg = replace(cfg, log_path=str(reserved))
+    try:
+        result = fly(cfg, progress=progress)
+    except BaseException:
+        if reserved is not None and reserved.is_file() and reserved.stat().st_size == 0:
+            reserved.unlink()  # reserved, never written: a refused flight leaves nothing
+        raise
     s = result.summary
     if args.replay and s.get("log_path"):
         from drone.replay import replay

@@ -4,11 +4,17 @@
 to a per-topic flat `array('d')` (well under 1 us; a bad count or a non-number raises at once).
 Every `CHECK_EVERY` writes it looks at the wall clock; once `flush_interval_s` has passed, the
 buffered rows become numpy blocks, are encoded in bulk (`drone.log.wire`) into one zstd chunk
-per topic and handed to the OS, so a killed flight loses at most the last interval.
+per topic and handed to the OS, so a killed flight loses at most the last interval. Events
+(`event()`) go out in the same flush, so the flight loop hands them over as they happen. The file
+itself (`drone.log.mcap_out`) is locked against a second writer, and a write error (a full
+disk) is a LogError that leaves what was flushed recoverable.
 """
 
 from __future__ import annotations
 
+import contextlib
+import signal
+import threading
 import time
 from array import array
 from pathlib import Path
@@ -22,6 +28,31 @@ from drone.log.meta import METADATA_NAME, channel_metadata, encode_metadata
 from drone.log.topics import TOPICS, Topic, doubles_topic
 
 CHECK_EVERY = 64  # writes between wall-clock checks (~40 ms of flight at real time)
+HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)  # wait while close() writes the summary
+FLUSH_INTERVAL_S = 1.0  # wall time between flushes: what a SIGKILL may lose at most
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """Hold SIGINT and SIGTERM while the block runs (a short, final write): a signal that
+    arrives meanwhile is noted and raised again as the block ends, to the handler it would
+    have met (the CLI's Interrupted, or the default: the process ends). Main thread only, as
+    Python's signal handlers are."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pending: list[int] = []
+    old = {sig: signal.getsignal(sig) for sig in HELD_SIGNALS}
+    old = {sig: h for sig, h in old.items() if h is not None}  # None: a handler set from C
+    for sig in old:
+        signal.signal(sig, lambda signum, frame: pending.append(signum))
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        if pending:
+            signal.raise_signal(pending[0])
 
 
 class _Channel:
@@ -106,10 +137,11 @@ class FlightRecorder:
     """
 
     def __init__(self, path: str | Path | None, metadata: dict | None = None,
-                 attachments=(), flush_interval_s: float = 1.0, topics=()) -> None:
+                 attachments=(), flush_interval_s: float | None = None, topics=()) -> None:
         self.path = Path(path) if path is not None else None
         self.metadata = dict(metadata or {})
-        self.flush_interval_s = float(flush_interval_s)
+        self.flush_interval_s = float(FLUSH_INTERVAL_S if flush_interval_s is None
+                                      else flush_interval_s)
         self._live: dict[str, _Channel] = {}  # writable topics; emptied by close()
         self._chan: dict[str, _Channel] = {}
         self._tf: _Channel | None = None
@@ -126,13 +158,21 @@ class FlightRecorder:
             from drone.log.mcap_out import McapOut
 
             self._out = McapOut(self.path, f"drone {__version__}")
-            self._out.add_metadata(METADATA_NAME, encoded)
-            for name, data, media_type in attachments:
-                self._out.add_attachment(str(name), str(media_type), bytes(data))
-        for topic in list(TOPICS.values()) + list(topics):
-            self._add(topic)
+        try:
+            if self._out is not None:
+                self._out.add_metadata(METADATA_NAME, encoded)
+                for name, data, media_type in attachments:
+                    self._out.add_attachment(str(name), str(media_type), bytes(data))
+            for topic in list(TOPICS.values()) + list(topics):
+                self._add(topic)
+            if self._out is not None:
+                self._out.flush()  # a disk too full for the model fails now, before the flight
+        except BaseException:
+            if self._out is not None:
+                self._out.discard()  # no half-made log, and the path is free again
+            raise
         if self._out is not None:
-            self._out.flush()
+            self._out.opening = False  # from now on a write error keeps a recoverable log
 
     # -- declaration -------------------------------------------------------------------------
     def _add(self, topic: Topic) -> None:
@@ -293,12 +333,24 @@ class FlightRecorder:
         """Flush and write the summary; the file is then a complete, indexed MCAP."""
         if self._closed:
             return self.path
-        self.flush()
+        with _signals_held():  # a second Ctrl-C / SIGTERM waits: the log is closed whole
+            try:
+                if self._out is None or self._out.failed is None:
+                    self.flush()
+            finally:  # after a write error (a full disk) this only releases the file
+                self._closed = True
+                self._live = {}
+                if self._out is not None:
+                    self._out.close()
+        return self.path
+
+    def discard(self) -> None:
+        """Drop the log without writing it (the flight never started): close and remove the
+        file, so a refused flight leaves nothing behind."""
         self._closed = True
         self._live = {}
         if self._out is not None:
-            self._out.close()
-        return self.path
+            self._out.discard()
 
     def __enter__(self) -> FlightRecorder:
         return self
@@ -326,7 +378,7 @@ class FlightRecorder:
         pose = next((n for n, c in self._chan.items() if c.topic.kind == "pose"), None)
         if self._tf is not None and pose in out:
             out[self._tf.topic.name] = out[pose]  # /tf carries the same pose
-        ev = self._event_blocks + self._events
+        ev = sorted(self._event_blocks + self._events, key=lambda e: e[0])  # logged as they came
         out["/events"] = {"t_s": np.array([e[0] for e in ev], dtype=np.float64),
                           "level": np.array([e[1] for e in ev], dtype=object),
                           "text": np.array([e[2] for e in ev], dtype=object)}
