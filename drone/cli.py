@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import os
 import sys
 
 from drone.errors import DroneError
@@ -56,13 +57,20 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args._run(args) or 0)
+        status = int(args._run(args) or 0)
+        sys.stdout.flush()  # here, so a closed pipe is caught below and not at exit
+        return status
     except DroneError as exc:
         print(f"drone: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("drone: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `drone ... | head`: the reader has gone; stop quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # Python's own flush at exit must not fail
+        os.close(devnull)
+        return 128 + 13  # as a process killed by SIGPIPE
 
 
 if __name__ == "__main__":

@@ -15,17 +15,22 @@ IEEE-double C; `sil`: the fixed-point firmware). They give the same flight bit f
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import inspect
 import math
 import subprocess
 import time
-from dataclasses import dataclass, field, replace
+import os
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
 from drone.errors import ConfigError
+from drone.fieldspec import (BOOL, DICT, INT, PATH, PYTHON, STR, Naming, check_fields, spec,
+                             spec_of)
 from drone.frames import vec_from_frd
 from drone.metrics import rms, stepinfo
 from drone.signals import ExitStatus
@@ -34,63 +39,89 @@ MODEL_DIR = Path(__file__).resolve().parent.parent / "models" / "rolling_spider"
 CONTROLLER_IMPLS = ("float", "fixed", "sil", "pil")
 ENGINES = ("auto", "kernel", "python")  # auto: the C kernel where the implementation has one
 KERNEL_IMPLS = ("float", "sil")
+MAX_DURATION_S = 1e6  # s, the longest --duration (11 days; the battery lasts minutes)
 
 
 @dataclass(frozen=True)
 class FlightConfig:
-    controller: str = "pid"  # open_loop | p | pid
-    mission: str = "hover"  # hover | step | path to a setpoint CSV
-    duration_s: float | None = None  # None: the mission's own duration
-    power_gain: float = 1.0  # scales all motor commands, (0, 1]
-    seed: int = 0
-    physics_dt_s: float = 0.001  # MuJoCo timestep
-    control_dt_s: float = 0.005  # flight-software period (200 Hz)
-    log_path: str | None = None  # MCAP path; None: record in memory only
-    sensor_noise: bool = True  # IMU/pressure noise and biases on
-    ground_effect: bool = True
-    drag: bool = True
-    wheels: bool = False
-    battery_soc: float = 1.0  # state of charge at start, 0..1
-    motor_spread: float = 0.02  # std of per-flight motor thrust mismatch (assumed; see README)
-    controller_impl: str = "float"  # float | fixed | sil | pil
-    model_dir: str = str(MODEL_DIR)
-    model_params: dict = field(default_factory=dict)  # overrides of the model's parameters
-    gains: dict = field(default_factory=dict)  # overrides of the controller's config fields (SI)
-    plant_options: dict = field(default_factory=dict)  # extra keyword arguments for Plant
-    sensor_options: dict = field(default_factory=dict)  # extra keyword arguments for Sensors
-    wind_sigma_m_s: float = 0.0  # Dryden gust intensity (horizontal std, drone.wind), m/s; 0: still air
-    engine: str = "auto"  # kernel (the loop in C, drone.kernel) | python (the reference loop)
-    pace: float | None = None  # fly at this multiple of real time (1: real time); None: flat out
+    """One flight. Every field is declared with its type, physical range and unit (and the
+    `drone fly` option that sets it); `validate` checks them all before anything is built."""
 
-    def validate(self) -> None:
-        if not (0.0 < self.power_gain <= 1.0):
-            raise ConfigError("--power-gain", f"{self.power_gain} is outside (0, 1]",
-                              "give a gain such as 0.8")
-        if self.duration_s is not None and not (self.duration_s >= 0.0):
-            raise ConfigError("--duration", f"{self.duration_s} s is negative",
-                              "give a duration in seconds >= 0")
-        if self.controller_impl not in CONTROLLER_IMPLS:
-            raise ConfigError("--controller-impl", f"unknown implementation {self.controller_impl!r}",
-                              f"choose one of {', '.join(CONTROLLER_IMPLS)}")
-        if self.engine not in ENGINES:
-            raise ConfigError("--engine", f"unknown engine {self.engine!r}",
-                              f"choose one of {', '.join(ENGINES)}")
+    controller: str = spec("pid", kind=STR, option="--controller")  # open_loop | p | pid
+    mission: str | os.PathLike = spec("hover", kind=PATH, option="--mission")  # hover | step | setpoint CSV path
+    duration_s: float | None = spec(None, lo=0.0, hi=MAX_DURATION_S, unit="s", optional=True,
+                                    option="--duration")  # None: the mission's own duration
+    power_gain: float = spec(1.0, lo=0.0, hi=1.0, lo_open=True,
+                             option="--power-gain")  # scales all motor commands
+    seed: int = spec(0, kind=INT, lo=0, hi=2**64 - 1, option="--seed")
+    physics_dt_s: float = spec(0.001, lo=1e-5, hi=0.01, unit="s")  # MuJoCo timestep
+    control_dt_s: float = spec(0.005, lo=1e-4, hi=0.05, unit="s")  # flight-software period (200 Hz)
+    log_path: str | os.PathLike | None = spec(None, kind=PATH, optional=True,
+                                option="--log")  # MCAP path; None: record in memory only
+    sensor_noise: bool = spec(True, kind=BOOL)  # IMU/pressure noise and biases on
+    ground_effect: bool = spec(True, kind=BOOL)
+    drag: bool = spec(True, kind=BOOL)
+    wheels: bool = spec(False, kind=BOOL)
+    battery_soc: float = spec(1.0, lo=0.0, hi=1.0, option="--battery", option_scale=100.0,
+                              option_unit="%")  # state of charge at start
+    # std of the per-flight motor thrust mismatch, a fraction of thrust (assumed; see README)
+    motor_spread: float = spec(0.02, lo=0.0, hi=0.5)
+    controller_impl: str = spec("float", kind=STR, choices=CONTROLLER_IMPLS,
+                                option="--controller-impl")  # float | fixed | sil | pil
+    model_dir: str = spec(str(MODEL_DIR), kind=PATH)
+    # overrides of the model's parameters (drone.model.parameters checks them)
+    model_params: dict = spec(kind=DICT, default_factory=dict)
+    # overrides of the controller's config fields (SI), checked against their declared ranges
+    gains: dict = spec(kind=DICT, default_factory=dict, option="--gain")
+    plant_options: dict = spec(kind=DICT, default_factory=dict)  # extra keyword arguments for Plant
+    sensor_options: dict = spec(kind=DICT, default_factory=dict)  # ... for Sensors
+    # Dryden gust intensity (horizontal std, drone.wind), m/s; 0: still air
+    wind_sigma_m_s: float = spec(0.0, lo=0.0, hi=10.0, unit="m/s")
+    # kernel (the loop in C, drone.kernel) | python (the reference loop) | auto
+    engine: str = spec("auto", kind=STR, choices=ENGINES, option="--engine")
+    # fly at this multiple of real time (1: real time); None: flat out
+    pace: float | None = spec(None, lo=0.0, hi=1e6, lo_open=True, optional=True, option="--pace")
+
+    def __post_init__(self) -> None:  # a pathlib.Path is as good as a str
+        for name in ("mission", "log_path", "model_dir"):
+            value = getattr(self, name)
+            if isinstance(value, os.PathLike):
+                object.__setattr__(self, name, os.fspath(value))
+
+    def validate(self, naming: Naming = PYTHON) -> None:
+        """Check every field (type, range, choices), the gains against the controller's
+        declared ranges and the mission (a CSV is read and checked) before anything is built.
+        A ConfigError names the field as the user wrote it: `naming` PYTHON (keywords, the
+        default) or CLI (`drone fly`'s options)."""
+        from drone.fsw.controllers import CONTROLLERS, check_gains
+        from drone.missions import make_mission
+        from drone.outputs import output_file
+
+        check_fields(self, naming)
+        where = lambda name: naming.where(name, spec_of(_FIELDS[name]))  # noqa: E731
+        if self.controller not in CONTROLLERS:
+            raise ConfigError(where("controller"), f"unknown controller {self.controller!r}",
+                              f"choose one of {', '.join(CONTROLLERS)}")
+        check_gains(self.controller, self.gains, naming, spec_of(_FIELDS["gains"]))
         if self.engine == "kernel" and self.controller_impl not in KERNEL_IMPLS:
-            raise ConfigError("--engine", f"the C kernel cannot run --controller-impl "
-                              f"{self.controller_impl}", "use --engine python (or auto)")
-        if self.pace is not None and not (self.pace > 0.0 and math.isfinite(self.pace)):
-            raise ConfigError("--pace", f"{self.pace} is not a positive multiple of real time",
-                              "give e.g. 1 (real time) or 10")
+            raise ConfigError(where("engine"), f"the C kernel cannot run the "
+                              f"{self.controller_impl} implementation",
+                              "use the python engine or auto")
         ratio = self.control_dt_s / self.physics_dt_s
-        if self.physics_dt_s <= 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError(f"control period {self.control_dt_s} s must be a whole multiple of "
                              f"the physics step {self.physics_dt_s} s")
-
+        make_mission(self.mission, self.duration_s, where=where("mission"))
+        if self.log_path is not None:
+            output_file(self.log_path, where("log_path"))
 
     @property
     def use_kernel(self) -> bool:
         return self.engine == "kernel" or (self.engine == "auto"
                                            and self.controller_impl in KERNEL_IMPLS)
+
+
+_FIELDS = {f.name: f for f in fields(FlightConfig)}
 
 
 @dataclass
@@ -117,7 +148,19 @@ def git_revision() -> str:
 
 def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float], None] | None = None,
         **kwargs) -> FlightResult:
-    """Fly one flight. `fly(controller="p", duration_s=10)` or `fly(FlightConfig(...))`."""
+    """Fly one flight: `fly(controller="p", duration_s=10)` or `fly(FlightConfig(...))`.
+
+    The keywords are FlightConfig's fields (see `help(drone.flight.FlightConfig)`); keywords
+    given with a config replace its fields. `progress(sim_s, total_s)` is called once per
+    simulated second. Bad values raise a ConfigError naming the keyword before anything is
+    built or written."""
+    unknown = [k for k in kwargs if k not in _FIELDS]
+    if unknown:
+        raise ConfigError(unknown[0], "not a flight setting",
+                          f"choose from {', '.join(_FIELDS)}")
+    if config is not None and not isinstance(config, FlightConfig):
+        raise ConfigError("config", f"{type(config).__name__} is not a FlightConfig",
+                          "pass keywords or drone.flight.FlightConfig(...)")
     cfg = replace(config or FlightConfig(), **kwargs) if kwargs else (config or FlightConfig())
     cfg.validate()
     from drone.flight_setup import build_flight  # imports mujoco; kept out of `import drone`
@@ -147,6 +190,22 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
     arrays = rig.recorder.arrays()
     summary = _summary(cfg, rig, st.status, sim_time, wall, arrays, st.phases, log_path)
     return FlightResult(summary=summary, arrays=arrays, events=events)
+
+
+def _signature() -> inspect.Signature:
+    """fly's signature as help() shows it: `config`, then every FlightConfig field as a
+    keyword-only parameter with its default (the field list lives in FlightConfig alone)."""
+    P = inspect.Parameter
+    params = [P("config", P.POSITIONAL_OR_KEYWORD, default=None, annotation="FlightConfig | None"),
+              P("progress", P.KEYWORD_ONLY, default=None,
+                annotation="Callable[[float, float], None] | None")]
+    for f in fields(FlightConfig):
+        default = f.default if f.default_factory is dataclasses.MISSING else f.default_factory()
+        params.append(P(f.name, P.KEYWORD_ONLY, default=default, annotation=f.type))
+    return inspect.Signature(params, return_annotation="FlightResult")
+
+
+fly.__signature__ = _signature()
 
 
 class _Pacer:

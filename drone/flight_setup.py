@@ -122,22 +122,12 @@ def _build_flight(cfg) -> FlightRig:
 
 
 def with_gains(fsw_cfg: FswConfig, gains: dict) -> FswConfig:
-    """`fsw_cfg` with fields of its controller's config replaced (e.g. {"kp_alt_n_m": 1.5});
-    an unknown name or a non-number is a ConfigError listing the controller's fields."""
-    from drone.errors import ConfigError
+    """`fsw_cfg` with fields of its controller's config replaced (e.g. {"kp_alt_n_m": 1.5}),
+    checked by `drone.fsw.controllers.check_gains` (names and declared ranges)."""
+    from drone.fsw.controllers import check_gains
 
+    values = check_gains(fsw_cfg.controller, gains)
     base = FlightSoftware(fsw_cfg).controller.cfg  # the controller's default (designed) config
-    fields = {f.name: f for f in dataclasses.fields(base)}
-    values = {}
-    for name, value in gains.items():
-        if name not in fields:
-            raise ConfigError(f"--gain {name}", f"{fsw_cfg.controller} has no such gain",
-                              f"choose from {', '.join(fields)}")
-        try:
-            values[name] = float(value)
-        except (TypeError, ValueError):
-            raise ConfigError(f"--gain {name}", f"{value!r} is not a number",
-                              "give SI units, e.g. --gain kp_alt_n_m=1.2") from None
     return dataclasses.replace(fsw_cfg, controller_config=dataclasses.replace(base, **values))
 
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 import bisect
 import csv
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,6 +39,11 @@ STEP_ALT_M = 1.6  # m
 GROUND_ALT_M = 0.0  # m: the takeoff ramp starts and the landing ramp ends at the floor
 NAMES = ("hover", "step")
 CSV_COLUMNS = ("time", "z", "roll", "pitch", "yaw")
+# The flight envelope of a setpoint, per CSV column: (lo, hi, unit). The firmware's setpoint
+# inputs are declared over the same ranges (firmware_gen.fsw_spec), so every mission inside it
+# flies the same in every implementation.
+ENVELOPE = {"z": (GROUND_ALT_M, 10.0, "m"), "roll": (-1.0, 1.0, "rad"),
+            "pitch": (-1.0, 1.0, "rad"), "yaw": (-math.pi, math.pi, "rad")}
 
 
 def _smooth(a: float, b: float, s: float) -> float:
@@ -168,27 +174,35 @@ def _csv(path: Path, duration_s: float | None) -> Mission:
         raise ConfigError(path, "setpoint file not found",
                           f"give a CSV path or one of {', '.join(NAMES)}")
     try:
-        with path.open(newline="") as f:
+        with path.open(newline="", encoding="utf-8-sig") as f:  # -sig: a BOM is not a column
             reader = csv.reader(f)
             header = next(reader, None)
             rows = list(enumerate(reader, start=2))
     except (UnicodeDecodeError, csv.Error) as exc:
         raise ConfigError(path, f"not a readable CSV file ({exc})", "save it as UTF-8 CSV") from None
+    columns = ",".join(CSV_COLUMNS)
     if header is None:
-        raise ConfigError(path, "empty file", f"the header must be {','.join(CSV_COLUMNS)}")
+        raise ConfigError(path, "empty file", f"the header must be {columns}")
     header = [h.strip() for h in header]
     missing = [c for c in CSV_COLUMNS if c not in header]
     if missing:
         raise ConfigError(f"{path}:1", f"missing column(s) {', '.join(missing)}",
-                          f"the header must name {','.join(CSV_COLUMNS)} (s, m, rad)")
+                          f"the header must name {columns} (s, m, rad)")
+    extra = [h for h in header if h not in CSV_COLUMNS]
+    if extra or len(header) != len(CSV_COLUMNS):
+        what = f"unknown column(s) {', '.join(extra)}" if extra else "a column named twice"
+        raise ConfigError(f"{path}:1", what, f"the header must be exactly {columns} (s, m, rad)")
     idx = [header.index(c) for c in CSV_COLUMNS]
     data = []
     for line, row in rows:
         if not any(cell.strip() for cell in row):
             continue
+        if len(row) != len(header):
+            raise ConfigError(f"{path}:{line}", f"{len(row)} values, the header has "
+                              f"{len(header)}", f"give one value per column: {columns}")
         vals = []
         for c, j in zip(CSV_COLUMNS, idx):
-            cell = row[j] if j < len(row) else ""
+            cell = row[j]
             try:
                 v = float(cell)
             except ValueError:
@@ -196,6 +210,12 @@ def _csv(path: Path, duration_s: float | None) -> Mission:
                                   "fix that row") from None
             if not math.isfinite(v):
                 raise ConfigError(f"{path}:{line}", f"column {c!r} is {cell!r}", "give a finite number")
+            if c in ENVELOPE:
+                lo, hi, unit = ENVELOPE[c]
+                if not lo <= v <= hi:
+                    raise ConfigError(f"{path}:{line}", f"column {c!r} is {v:g} {unit}, outside "
+                                      f"the flight envelope [{lo:g}, {hi:g}] {unit}",
+                                      "give a setpoint within it")
             vals.append(v)
         if data and not vals[0] > data[-1][0]:
             raise ConfigError(f"{path}:{line}", f"time {vals[0]} s is not after {data[-1][0]} s",
@@ -220,17 +240,20 @@ def _csv(path: Path, duration_s: float | None) -> Mission:
     return b.finish()
 
 
-def make_mission(spec: str, duration_s: float | None = None) -> Mission:
-    """`hover`, `step` or a CSV path (see the module docstring). `duration_s`: hover time
-    (hover), extra final hover (step), flown time of the CSV rows (CSV); None: defaults.
-    `Mission.duration_s` is the whole mission, calibration and landing included."""
-    if duration_s is not None and not (duration_s >= 0.0):
-        raise ConfigError("--duration", f"{duration_s} s is negative", "give a duration >= 0 s")
+def make_mission(spec, duration_s: float | None = None, *, where: str = "mission") -> Mission:
+    """`hover`, `step` or a CSV path (str or os.PathLike; see the module docstring).
+    `duration_s`: hover time (hover), extra final hover (step), flown time of the CSV rows
+    (CSV); None: defaults. `Mission.duration_s` is the whole mission, calibration and landing
+    included. `where`: how the user named `spec`, for the error of an unknown mission."""
+    if duration_s is not None and not (0.0 <= duration_s < math.inf):
+        what = "negative" if duration_s < 0.0 else "not a finite duration"
+        raise ConfigError("duration_s", f"{duration_s} s is {what}", "give a finite duration >= 0 s")
+    spec = os.fspath(spec)
     if spec == "hover":
         return _hover(duration_s)
     if spec == "step":
         return _step(duration_s)
     if spec.lower().endswith(".csv") or Path(spec).suffix:
         return _csv(Path(spec), duration_s)
-    raise ConfigError("--mission", f"unknown mission {spec!r}",
+    raise ConfigError(where, f"unknown mission {spec!r}",
                       f"choose one of {', '.join(NAMES)} or give a setpoint CSV path")

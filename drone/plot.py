@@ -43,9 +43,19 @@ def figure(log: FlightLog):
     return fig
 
 
+SUFFIXES = (".png", ".pdf", ".svg")  # the figure formats `plot` writes
+
+
+def default_out(log_path: str | Path) -> Path:
+    return Path(log_path).with_suffix(".png")
+
+
 def plot(log_path: str | Path, out_path: str | Path | None = None, dpi: int = 110) -> Path:
-    """Write the figure of `log_path` to `out_path` (default: same name, .png)."""
-    out = Path(out_path) if out_path else Path(log_path).with_suffix(".png")
+    """Write the figure of `log_path` to `out_path` (default: same name, .png), which is
+    checked (`drone.outputs`) before the log is read."""
+    from drone.outputs import output_file
+
+    out = output_file(out_path or default_out(log_path), "out_path", suffixes=SUFFIXES)
     fig = figure(read_log(log_path))
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=dpi)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 
 from drone.fsw.flight_software import FlightSoftware, FswConfig
+from drone.missions import ENVELOPE
 from drone.signals import SensorReadings
 from firmware_gen.capture import OutputDecl, trace_controller
 from firmware_gen.ir import Graph
@@ -30,9 +31,11 @@ SENSOR_RANGES = {  # SensorReadings field -> (lo, hi), SI
     "flow_vx_m_s": (-10.0, 10.0), "flow_vy_m_s": (-10.0, 10.0),  # m/s, optical flow
     "flow_valid": (0.0, 1.0),
 }
-COMMAND_RANGES = {
-    "alt_sp_m": (-1.0, 10.0), "roll_sp_rad": (-1.0, 1.0), "pitch_sp_rad": (-1.0, 1.0),
-    "yaw_sp_rad": (-PI, PI), "armed": (0.0, 1.0), "takeoff": (0.0, 1.0),
+COMMAND_RANGES = {  # the setpoints over the missions' flight envelope (drone.missions)
+    **{f"{name}_sp_{unit}": (lo, hi) for name, unit, (lo, hi, _) in
+       (("alt", "m", ENVELOPE["z"]), ("roll", "rad", ENVELOPE["roll"]),
+        ("pitch", "rad", ENVELOPE["pitch"]), ("yaw", "rad", ENVELOPE["yaw"]))},
+    "armed": (0.0, 1.0), "takeoff": (0.0, 1.0),
     "x_m": (-100.0, 100.0), "y_m": (-100.0, 100.0),
 }
 INPUT_RANGES = {**SENSOR_RANGES, **COMMAND_RANGES}

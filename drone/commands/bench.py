@@ -29,6 +29,9 @@ def run(args) -> int:
 
     from drone.bench import FIGURES, run_bench
 
+    from drone.outputs import output_file
+
+    json_path = output_file(args.json, "--json", suffixes=(".json",)) if args.json else None
     err = Console(stderr=True)
     show = (lambda what: err.print(f"bench: {what} ...")) if sys.stderr.isatty() else (lambda w: None)
     res = run_bench(quick=args.quick, jobs=args.jobs, progress=show)
@@ -51,10 +54,10 @@ def run(args) -> int:
         if res.get(key) is not None:
             table.add_row(f"({key})", f"{res[key]:.4g}", unit)
     for name, rtf in res["peers_rtf"].items():
-        table.add_row(f"peer: {name}", f"{rtf:.3g}", "x real time (issue 6)")
+        table.add_row(f"peer: {name}", f"{rtf:.3g}", "x real time (the peer at 1 kHz physics, 200 Hz control)")
     Console().print(table)
-    if args.json:
-        path = Path(args.json)
+    if json_path is not None:
+        path = json_path
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(_clean(res), indent=1, default=_default, allow_nan=False))
         Console().print(f"json: {path}")

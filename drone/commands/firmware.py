@@ -29,8 +29,10 @@ def run(args) -> int:
     from firmware_gen.ir import GENERATOR_VERSION
     from firmware_gen.runtime import build_all
 
+    from drone.outputs import output_dir
+
+    out = output_dir(args.out, "--out").resolve()
     graph = trace_fsw(default_fsw(args.controller))
-    out = Path(args.out).resolve()
     built = build_all(graph, out, arm=not args.no_arm)
     summary = {
         "generator": GENERATOR_VERSION, "name": graph.name, "ir_hash": graph.hash(),

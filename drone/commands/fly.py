@@ -54,40 +54,60 @@ def _default_log(controller: str, mission: str) -> str:
 
 def run(args) -> int:
     from drone.errors import ConfigError
+    from drone.fieldspec import CLI
     from drone.flight import FlightConfig, fly
+    from drone.outputs import output_file
 
-    if not (0.0 <= args.battery <= 100.0) or math.isnan(args.battery):
-        raise ConfigError("--battery", f"{args.battery} % is outside [0, 100]", "give a percentage")
+    if args.no_log and args.replay:
+        raise ConfigError("--replay", "a replay is made from the log, and --no-log writes none",
+                          "drop one of the two")
     gains = {}
     for item in args.gain:
         name, sep, value = item.partition("=")
         if not sep or not name:
             raise ConfigError("--gain", f"{item!r} is not NAME=VALUE", "e.g. --gain kp_alt_n_m=1.5")
-        gains[name.strip()] = value.strip()
+        try:
+            gains[name.strip()] = float(value)
+        except ValueError:
+            raise ConfigError(f"--gain {name.strip()}", f"{value.strip()!r} is not a number",
+                              "give SI units, e.g. --gain kp_alt_n_m=1.2") from None
     log_path = None if args.no_log else (args.log or _default_log(args.controller, args.mission))
     cfg = FlightConfig(controller=args.controller, mission=args.mission,
                        duration_s=args.duration, power_gain=args.power_gain, seed=args.seed,
                        log_path=log_path, sensor_noise=not args.no_noise,
                        battery_soc=args.battery / 100.0, controller_impl=args.controller_impl,
                        gains=gains, engine=args.engine, pace=args.pace)
+    cfg.validate(CLI)  # every option checked (and named as an option) before the flight
+    rrd = output_file(Path(log_path).with_suffix(".rrd"), "--replay") if args.replay else None
     if args.heartbeat:
         progress = _heartbeat
-    else:
-        progress = None if args.json or not sys.stderr.isatty() else _progress_bar()
+    elif args.json:
+        progress = None
+    elif sys.stderr.isatty():
+        progress = _progress_bar()
+    else:  # a paced flight takes its time: say where it is, once per simulated second
+        progress = _status_line if args.pace else None
     result = fly(cfg, progress=progress)
     s = result.summary
-    if args.replay and s.get("log_path"):
+    if rrd is not None and s.get("log_path"):
         from drone.replay import replay
 
-        rrd = str(Path(s["log_path"]).with_suffix(".rrd"))
         replay(s["log_path"], rrd=rrd)
-        s["replay_path"] = rrd
+        s["replay_path"] = str(rrd)
     _print_summary(s, result.events)
     if args.json:
         # strict JSON: a figure that does not exist for this flight (NaN) is null
         print(json.dumps({k: _json_value(v) for k, v in s.items()}, allow_nan=False))
-    # A flight the supervisor stopped is still a finished simulation: exit 0 (errors exit 2).
-    return 0
+    if result.exit_status.ok:
+        return 0
+    # the flight ran, but the supervisor cut the motors (or the simulator diverged): exit 1
+    # (bad input exits 2), with the reason on stderr
+    print(f"drone: flight ended {s['exit_status']}: {s['exit_reason']}", file=sys.stderr)
+    return 1
+
+
+def _status_line(t_s: float, total_s: float) -> None:
+    print(f"flying: {t_s:6.1f} / {total_s:.1f} s simulated", file=sys.stderr, flush=True)
 
 
 def _json_value(v):

@@ -13,7 +13,9 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from drone.plot import plot
+    from drone.outputs import output_file
+    from drone.plot import SUFFIXES, default_out, plot
 
-    print(plot(args.log, args.out))
+    out = output_file(args.out or default_out(args.log), "-o", suffixes=SUFFIXES)
+    print(plot(args.log, out))
     return 0

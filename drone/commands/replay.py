@@ -29,9 +29,11 @@ def rerun_binary() -> str:
 
 
 def run(args) -> int:
-    from drone.replay import replay
+    from drone.outputs import output_file
+    from drone.replay import default_rrd_path, replay
 
-    res = replay(args.log, args.rrd)
+    rrd = output_file(args.rrd or default_rrd_path(args.log), "--rrd", suffixes=(".rrd",))
+    res = replay(args.log, rrd)
     print(f"{res.rrd_path}: {res.parts} parts ({res.spinners} propellers spinning), "
           f"{res.samples} scope samples; read {res.read_s:.2f} s, converted {res.convert_s:.2f} s")
     if args.spawn:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-from pathlib import Path
 
 NAME = "sweep"
 HELP = "Monte Carlo campaign over mass, inertia, thrust, motors, IMU, battery, wind, sonar"
@@ -41,6 +40,8 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from rich.console import Console
 
+    from drone.fieldspec import CLI
+    from drone.outputs import output_dir
     from drone.sweep import (SweepConfig, config_dict, parse_vary, plot, run_campaign, summarize,
                              table, write_json)
 
@@ -49,7 +50,8 @@ def run(args) -> int:
                       controller=args.controller, mission=args.mission, duration_s=args.duration,
                       alt_rms_limit_m=args.alt_rms_limit,
                       tilt_limit_rad=math.radians(args.tilt_limit))
-    cfg.validate()
+    cfg.validate(CLI)
+    out = output_dir(args.out, "--out")
     progress, stop = _progress(cfg.flights)
     t0 = time.perf_counter()
     try:
@@ -66,7 +68,6 @@ def run(args) -> int:
     amp = "" if cfg.amplitude == 1.0 else f" at {cfg.amplitude:g} of the ranges"
     title = f"sweep: {cfg.flights} flights, seed {cfg.seed}, vary {vary}{amp}"
     console.print(table(summary, title))
-    out = Path(args.out)
     timing = {"wall_s": wall, "backend": args.backend, "jobs": args.jobs,
               "flights_per_s": len(records) / wall if wall > 0 else None}
     js = write_json(out / "sweep.json", config_dict(cfg), summary, records, timing)

@@ -55,9 +55,13 @@ def build(log: FlightLog, rrd_path: str | Path, application_id: str = "drone") -
 
 
 def replay(log_path: str | Path, rrd: str | Path | None = None) -> ReplayResult:
-    """Read `log_path` and write its Rerun recording to `rrd` (default: same name, .rrd)."""
+    """Read `log_path` and write its Rerun recording to `rrd` (default: same name, .rrd),
+    which is checked (`drone.outputs`) before the log is read."""
+    from drone.outputs import output_file
+
+    rrd = output_file(rrd or default_rrd_path(log_path), "rrd", suffixes=(".rrd",))
     t0 = time.perf_counter()
     log = read_log(log_path)
     read_s = time.perf_counter() - t0
-    res = build(log, rrd or default_rrd_path(log_path))
+    res = build(log, rrd)
     return ReplayResult(res.rrd_path, res.parts, res.spinners, res.samples, read_s, res.convert_s)

@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Callable
 
 from drone.errors import ConfigError, DroneError
+from drone.fieldspec import INT, PATH, PYTHON, STR, Naming, check_fields, spec
 from drone.signals import ExitStatus
 from drone.sweep.envelope import NAMES, draw, flight_kwargs, flight_seed
 
@@ -32,25 +33,34 @@ BATTERY_TAKEOFF_PCT = 50.0  # the firmware's takeoff rule, %
 
 @dataclass(frozen=True)
 class SweepConfig:
-    flights: int = 200  # number of flights
-    seed: int = 0  # campaign seed: flight i's draws depend only on (seed, i)
+    flights: int = spec(200, kind=INT, lo=1, hi=10**6, option="--flights")  # number of flights
+    # campaign seed: flight i's draws depend only on (seed, i)
+    seed: int = spec(0, kind=INT, lo=0, hi=2**64 - 1, option="--seed")
     vary: tuple[str, ...] = NAMES  # enabled variations (drone.sweep.envelope.NAMES)
-    amplitude: float = 1.0  # fraction of every variation's range (1: the full envelope)
-    controller: str = "pid"
-    mission: str = "hover"
-    duration_s: float = 10.0  # hover phase, s (the flight is 8.5 s longer: calibrate, takeoff, land)
-    alt_rms_limit_m: float = 0.05  # success: hover altitude RMS error at most this, m
-    tilt_limit_rad: float = math.radians(20.0)  # success: max tilt over the flight at most this, rad
+    # fraction of every variation's range (1: the full envelope)
+    amplitude: float = spec(1.0, lo=0.0, hi=1.0, option="--amplitude")
+    controller: str = spec("pid", kind=STR, option="--controller")
+    mission: str = spec("hover", kind=PATH, option="--mission")
+    # hover phase, s (the flight is 8.5 s longer: calibrate, takeoff, land)
+    duration_s: float = spec(10.0, lo=0.0, hi=1e6, unit="s", option="--duration")
+    # success: hover altitude RMS error at most this
+    alt_rms_limit_m: float = spec(0.05, lo=0.0, hi=10.0, lo_open=True, unit="m",
+                                  option="--alt-rms-limit")
+    # success: max tilt over the flight at most this
+    tilt_limit_rad: float = spec(math.radians(20.0), lo=0.0, hi=math.pi, lo_open=True, unit="rad",
+                                 option="--tilt-limit", option_scale=180.0 / math.pi,
+                                 option_unit="deg")
     base: dict = field(default_factory=dict)  # extra FlightConfig fields for every flight
 
-    def validate(self) -> None:
-        if not (isinstance(self.flights, int) and self.flights >= 1):
-            raise ConfigError("--flights", f"{self.flights!r} is not a positive count", "e.g. 200")
+    def validate(self, naming: Naming = PYTHON) -> None:
+        """Every field, then flight 0's FlightConfig (which reads the mission), here and not
+        in a worker: a bad setting stops the campaign before any flight."""
+        check_fields(self, naming)
         bad = [v for v in self.vary if v not in NAMES]
         if bad:
-            raise ConfigError("--vary", f"unknown variation(s) {bad}", f"choose from {NAMES}")
-        # here, not in a worker: flight 0's settings raise what every flight would
-        flight_config(self, 0)[0].validate()
+            raise ConfigError("--vary" if naming.cli else "vary", f"unknown variation(s) {bad}",
+                              f"choose from {NAMES}")
+        flight_config(self, 0)[0].validate(naming)
 
 
 def flight_config(cfg: SweepConfig, index: int, draws: dict | None = None):

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from drone.fieldspec import spec
+
 from drone.fsw.controllers.base import Controller
 from drone.model.thrust_table import ThrustTable
 from drone.signals import ControlOutput, Estimate, Setpoint
@@ -15,7 +17,8 @@ from drone.signals import ControlOutput, Estimate, Setpoint
 
 @dataclass(frozen=True)
 class OpenLoopConfig:
-    thrust_n: float  # collective thrust, N (sum over the four motors)
+    # collective thrust, N (sum over the four motors; their most is about 1.3 N)
+    thrust_n: float = spec(lo=0.0, hi=2.5, unit="N")
 
     @classmethod
     def hover_margin(cls, table: ThrustTable, weight_n: float, margin: float = 1.1,
@@ -28,6 +31,7 @@ class OpenLoopConfig:
 
 class OpenLoop(Controller):
     NAME = "open_loop"
+    CONFIG = OpenLoopConfig
     STATE_FIELDS = ()
     INTERNAL_FIELDS = ("thrust_n",)
 

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from drone.fieldspec import spec
+
 from drone.fsw import ops
 from drone.fsw.controllers.base import Controller, Vehicle
 from drone.signals import ControlOutput, Estimate, Setpoint
@@ -20,18 +22,21 @@ from drone.signals import ControlOutput, Estimate, Setpoint
 
 @dataclass(frozen=True)
 class PConfig:
-    kp_roll_nm_rad: float = 0.01  # N m per rad (I_xx * (12 rad/s)^2)
-    kp_pitch_nm_rad: float = 0.013  # N m per rad (I_yy * (12 rad/s)^2)
-    kp_yaw_nm_rad: float = 0.003  # N m per rad
-    kp_alt_n_m: float = 0.33  # N per m (half the weight per metre)
-    torque_limit_nm: float = 0.012  # |tau_x|, |tau_y| limit, N m
-    yaw_torque_limit_nm: float = 0.001  # |tau_z| limit, N m
-    thrust_min_n: float = 0.0  # N
-    thrust_max_n: float = 1.2  # N
+    """Gains and limits, each with its physical range (`drone.fieldspec`), as PidConfig."""
+
+    kp_roll_nm_rad: float = spec(0.01, lo=0.0, hi=1.0, unit="N m/rad")  # I_xx * (12 rad/s)^2
+    kp_pitch_nm_rad: float = spec(0.013, lo=0.0, hi=1.0, unit="N m/rad")  # I_yy * (12 rad/s)^2
+    kp_yaw_nm_rad: float = spec(0.003, lo=0.0, hi=1.0, unit="N m/rad")
+    kp_alt_n_m: float = spec(0.33, lo=0.0, hi=20.0, unit="N/m")  # half the weight per metre
+    torque_limit_nm: float = spec(0.012, lo=0.0, hi=0.05, unit="N m")  # |tau_x|, |tau_y| limit
+    yaw_torque_limit_nm: float = spec(0.001, lo=0.0, hi=0.01, unit="N m")  # |tau_z| limit
+    thrust_min_n: float = spec(0.0, lo=0.0, hi=0.5, unit="N")  # the ranges meet: min <= max
+    thrust_max_n: float = spec(1.2, lo=0.5, hi=2.5, unit="N")
 
 
 class PController(Controller):
     NAME = "p"
+    CONFIG = PConfig
     STATE_FIELDS = ()
     INTERNAL_FIELDS = ("p_roll", "p_pitch", "p_yaw", "p_alt")
 

@@ -26,50 +26,63 @@ MuJoCo plant the 1.1 -> 1.6 m step then rises in ~0.75 s with ~1.5 % overshoot a
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
+
+from drone.fieldspec import spec
 
 from drone.fsw import ops
 from drone.fsw.controllers.base import Controller, Vehicle, tilt_compensation
 from drone.signals import ControlOutput, Estimate, Setpoint
 
+PI = math.pi
+
 
 @dataclass(frozen=True)
 class PidConfig:
-    kp_roll_nm_rad: float  # N m per rad
-    ki_roll_nm_rad_s: float  # N m per (rad s)
-    kd_roll_nm_s_rad: float  # N m per rad/s (on the measured rate)
-    kp_pitch_nm_rad: float
-    ki_pitch_nm_rad_s: float
-    kd_pitch_nm_s_rad: float
-    kp_yaw_nm_rad: float
-    kd_yaw_nm_s_rad: float
-    kp_alt_n_m: float  # N per m
-    ki_alt_n_m_s: float  # N per (m s)
-    kd_alt_n_s_m: float  # N per m/s (on the estimated vertical speed)
-    i_limit_att_nm: float = 0.002  # |roll/pitch integral| limit, N m
+    """The gains and limits, each declared with its physical range (`drone.fieldspec`):
+    `drone fly --gain` and `fly(gains=...)` are checked against it before a flight, and the
+    firmware's fixed-point formats fit every configuration within those ranges."""
+
+    kp_roll_nm_rad: float = spec(lo=0.0, hi=1.0, unit="N m/rad")
+    ki_roll_nm_rad_s: float = spec(lo=0.0, hi=10.0, unit="N m/(rad s)")
+    kd_roll_nm_s_rad: float = spec(lo=0.0, hi=0.1, unit="N m s/rad")  # on the measured rate
+    kp_pitch_nm_rad: float = spec(lo=0.0, hi=1.0, unit="N m/rad")
+    ki_pitch_nm_rad_s: float = spec(lo=0.0, hi=10.0, unit="N m/(rad s)")
+    kd_pitch_nm_s_rad: float = spec(lo=0.0, hi=0.1, unit="N m s/rad")
+    kp_yaw_nm_rad: float = spec(lo=0.0, hi=1.0, unit="N m/rad")
+    kd_yaw_nm_s_rad: float = spec(lo=0.0, hi=0.1, unit="N m s/rad")
+    kp_alt_n_m: float = spec(lo=0.0, hi=20.0, unit="N/m")
+    ki_alt_n_m_s: float = spec(lo=0.0, hi=20.0, unit="N/(m s)")
+    kd_alt_n_s_m: float = spec(lo=0.0, hi=10.0, unit="N s/m")  # on the estimated vertical speed
+    i_limit_att_nm: float = spec(0.002, lo=0.0, hi=0.05, unit="N m")  # |roll/pitch integral| limit
     # |altitude integral| limit, N: 45 % of the weight, enough for the sweep's worst thrust deficit
     # (thrust x0.85, mass x1.1, a sagging battery: ~0.22 N)
-    i_limit_alt_n: float = 0.3
-    i_band_att_rad: float = 0.2  # integrate attitude only within this error, rad
+    i_limit_alt_n: float = spec(0.3, lo=0.0, hi=2.0, unit="N")
+    i_band_att_rad: float = spec(0.2, lo=0.0, hi=PI, unit="rad")  # integrate attitude within this error
     # integrate altitude only within this error, m: wider than the P-only error of that deficit
     # (0.22 N / kp_alt ~ 0.2 m), or the integrator would never engage; the |vz| band below keeps
     # it off during climbs and steps
-    i_band_alt_m: float = 0.5
-    i_band_vz_m_s: float = 0.15  # ... and while the estimated |vertical speed| is below this, m/s
-    torque_limit_nm: float = 0.012  # |tau_x|, |tau_y| limit, N m
-    yaw_torque_limit_nm: float = 0.001  # |tau_z| limit, N m
-    thrust_min_n: float = 0.05  # N
-    thrust_max_n: float = 1.2  # N
-    integrate_above_m: float = 0.1  # altitude integrator frozen below this estimated altitude, m
-    integrate_att_above_m: float = -1.0  # attitude integrators: the same, m (-1: whenever armed,
-    #   so a motor mismatch is trimmed from lift-off; the clamp bounds what the ground adds)
-    weight_n: float = 0.068 * 9.80665  # gravity feed-forward, N
+    i_band_alt_m: float = spec(0.5, lo=0.0, hi=10.0, unit="m")
+    # ... and while the estimated |vertical speed| is below this
+    i_band_vz_m_s: float = spec(0.15, lo=0.0, hi=10.0, unit="m/s")
+    torque_limit_nm: float = spec(0.012, lo=0.0, hi=0.05, unit="N m")  # |tau_x|, |tau_y| limit
+    yaw_torque_limit_nm: float = spec(0.001, lo=0.0, hi=0.01, unit="N m")  # |tau_z| limit
+    # thrust clamp; the two ranges meet at 0.5 N, so min <= max whatever is chosen
+    thrust_min_n: float = spec(0.05, lo=0.0, hi=0.5, unit="N")
+    thrust_max_n: float = spec(1.2, lo=0.5, hi=2.5, unit="N")
+    # altitude integrator frozen below this estimated altitude
+    integrate_above_m: float = spec(0.1, lo=-1.0, hi=10.0, unit="m")
+    # attitude integrators: the same (-1: whenever armed, so a motor mismatch is trimmed from
+    # lift-off; the clamp bounds what the ground adds)
+    integrate_att_above_m: float = spec(-1.0, lo=-1.0, hi=10.0, unit="m")
+    weight_n: float = spec(0.068 * 9.80665, lo=0.0, hi=2.5, unit="N")  # gravity feed-forward
     # Velocity hold (outer loop on the optical-flow velocity estimate): tilt against horizontal
     # velocity, added to the mission's roll/pitch setpoints (which act as feed-forward). The
     # loop v' = g * angle under angle = -kv * v has its pole at g * kv = 1.5 rad/s, a decade
     # below the attitude loop; off (0) when the estimate is not anchored by recent flow.
-    kv_rad_s_m: float = 0.15  # rad of tilt per m/s of velocity
-    vel_tilt_limit_rad: float = 0.15  # |tilt| the velocity loop may add, rad
+    kv_rad_s_m: float = spec(0.15, lo=0.0, hi=2.0, unit="rad s/m")  # rad of tilt per m/s
+    vel_tilt_limit_rad: float = spec(0.15, lo=0.0, hi=1.0, unit="rad")  # |tilt| it may add
 
     @classmethod
     def design(cls, v: Vehicle = Vehicle(), w_att: float = 15.0, zeta_att: float = 0.8,
@@ -102,6 +115,7 @@ def _integrate(i, ki_e_dt, limit, active, e, band, u_unsat, u_lo, u_hi):
 
 class PidController(Controller):
     NAME = "pid"
+    CONFIG = PidConfig
     STATE_FIELDS = ("i_roll", "i_pitch", "i_alt")
     INTERNAL_FIELDS = ("p_roll", "i_roll", "d_roll", "p_pitch", "i_pitch", "d_pitch",
                        "p_yaw", "d_yaw", "p_alt", "i_alt", "d_alt", "ff_alt", "v_roll", "v_pitch")
