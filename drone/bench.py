@@ -1,4 +1,4 @@
-"""`drone bench`: every speed and size figure of issue 6, measured in one run on the same model.
+"""`drone bench`: every speed and size figure of the project, measured in one run on the same model.
 
     figures = run_bench(quick=False)   # dict: FIGURES keys (value or None) + "notes" + "machine"
 
@@ -40,10 +40,10 @@ FIGURES = ("bare_physics_rtf", "flight_rtf", "loop_cost_ratio", "fixed_rtf", "si
            "batch_flights_per_s", "batch_speedup", "log_write_msgs_per_s",
            "replay_s_per_flight_min", "startup_s", "firmware_instr_per_step_max",
            "firmware_text_bytes", "firmware_state_bytes", "firmware_stack_bytes")
-# Figures beside those of the issue, for context
+# Figures beside the headline ones, for context
 CONTEXT = ("flight_rtf_python_engine", "float_step_ns", "sil_step_ns", "batch_ceiling_speedup",
            "batch_efficiency")
-# Peers at 1 kHz physics, 200 Hz control, one drone, this kind of machine (issue 6)
+# Peers at 1 kHz physics, 200 Hz control, one drone, this kind of machine
 PEERS_RTF = {"gym-pybullet-drones": 8.4, "RotorPy": 2.4}
 REPEATS = 3  # runs of each speed figure; the best is reported, all are in the JSON
 

@@ -1,4 +1,4 @@
-"""The firmware's resource figures against the issue's budgets (reported, never asserted).
+"""The firmware's resource figures against their budgets (reported, never asserted).
 
 `measure(graph, arm)` runs the ARM926 image on the emulator over the back-to-back stimulus
 (random cases across every declared range, hover cases, a visited-state start) and reports the

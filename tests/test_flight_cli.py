@@ -38,9 +38,9 @@ def test_fly_json_last_line_has_the_summary_fields(tmp_path):
     assert abs(data["/motors"]["t_s"][-1] - (s["sim_time_s"] - 0.005)) < 1e-6
 
 
-def test_fly_json_is_strict_json_with_null_for_figures_a_failed_flight_lacks():
+def test_fly_json_is_strict_json_with_null_for_figures_a_failed_flight_lacks_and_exits_1():
     r = drone("fly", "--controller", "open_loop", "--no-log", "--json")
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 1, r.stderr  # the supervisor cut the motors: the flight did not complete
 
     def no_constants(name):
         raise AssertionError(f"non-standard JSON constant {name}")
