@@ -205,7 +205,22 @@ def _signature() -> inspect.Signature:
     return inspect.Signature(params, return_annotation="FlightResult")
 
 
+def _keywords_doc() -> str:
+    """One line per keyword: its type and declared range (from FlightConfig's field specs)."""
+    lines = ["", "", "    Keywords (checked against these declarations before a flight):"]
+    for f in fields(FlightConfig):
+        s = spec_of(f)
+        line = f"      {f.name}: {f.type}"
+        if s.lo is not None:
+            line += f", in {s.range_text()}"
+        if s.choices:
+            line += f", one of {', '.join(map(str, s.choices))}"
+        lines.append(line)
+    return "\n".join(lines)
+
+
 fly.__signature__ = _signature()
+fly.__doc__ += _keywords_doc()
 
 
 class _Pacer:
