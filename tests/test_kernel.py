@@ -103,7 +103,7 @@ def test_simulator_divergence_in_the_kernel(monkeypatch):
 def test_engine_choice_is_validated():
     from drone.errors import ConfigError
 
-    with pytest.raises(ConfigError, match="--engine"):
+    with pytest.raises(ConfigError, match="^engine: "):  # from Python: the keyword
         fly(engine="fortran", duration_s=0.1)
     with pytest.raises(ConfigError, match="pil"):
         fly(engine="kernel", controller_impl="pil", duration_s=0.1)
@@ -147,7 +147,7 @@ def test_pace_holds_the_flight_to_a_multiple_of_real_time(engine):
     assert wall >= r.summary["sim_time_s"] / 20.0 - 0.06  # never ahead of 20x real time
     from drone.errors import ConfigError
 
-    with pytest.raises(ConfigError, match="--pace"):
+    with pytest.raises(ConfigError, match="^pace: "):
         fly(duration_s=0.1, pace=0.0)
 
 

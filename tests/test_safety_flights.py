@@ -72,8 +72,8 @@ def test_battery_falling_below_30_percent_in_flight_lands_rather_than_drops():
 
 def test_hard_impact_after_takeoff_trips_the_accelerometer_rule(tmp_path):
     # fly forward nose down, then demand the floor at once: the drone hits it sliding, in flight
-    m = csv_mission(tmp_path, [(0, 1.1, 0, 0, 0), (1, 1.1, 0, -0.3, 0), (3, -0.5, 0, -0.3, 0),
-                               (7, -0.5, 0, -0.3, 0)])
+    m = csv_mission(tmp_path, [(0, 1.1, 0, 0, 0), (1, 1.1, 0, -0.3, 0), (3, 0.0, 0, -0.3, 0),
+                               (7, 0.0, 0, -0.3, 0)])
     r = fly(controller="pid", mission=m, seed=1)
     assert r.exit_status is ExitStatus.ACCEL_LIMIT
 
@@ -95,7 +95,12 @@ def test_a_motor_at_half_thrust_tumbles_the_drone_and_is_caught():
     assert r.summary["sim_time_s"] < TAKEOFF_T_S + 3.0
 
 
-def test_holding_more_than_60_degrees_of_roll_trips_the_tilt_rule(tmp_path):
+def test_holding_more_than_60_degrees_of_roll_trips_the_tilt_rule(tmp_path, monkeypatch):
+    # a roll setpoint past the tilt limit is outside the envelope a mission may ask for: widen
+    # it for this fault injection only
+    from drone import missions
+
+    monkeypatch.setitem(missions.ENVELOPE, "roll", (-1.3, 1.3, "rad"))
     m = csv_mission(tmp_path, [(0, 1.1, 0, 0, 0), (1, 1.1, 1.25, 0, 0), (5, 1.1, 1.25, 0, 0)])
     r = fly(controller="pid", mission=m, seed=1)
     assert r.exit_status is ExitStatus.TILT_LIMIT
