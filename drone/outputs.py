@@ -47,12 +47,12 @@ def output_file(path, where: str, *, suffixes: tuple[str, ...] = ()) -> Path:
     """`path` as a Path, if a file can be written there (see the module docstring); else a
     ConfigError at `where` (the option or keyword). `suffixes`: the allowed file endings."""
     p = Path(path)
-    if suffixes and p.suffix.lower() not in suffixes:
-        raise ConfigError(where, f"{p} does not end in {' or '.join(suffixes)}",
-                          f"give a file name such as {p.with_suffix(suffixes[0]).name}")
     if p.is_dir():
         name = f"out{suffixes[0]}" if suffixes else "out"
         raise ConfigError(where, f"{p} is a folder", f"give a file path, e.g. {p / name}")
+    if suffixes and p.suffix.lower() not in suffixes:
+        raise ConfigError(where, f"{p} does not end in {' or '.join(suffixes)}",
+                          f"give a file name such as {p.with_suffix(suffixes[0]).name}")
     if p.exists() or p.is_symlink():
         try:
             mode = p.stat().st_mode

@@ -177,36 +177,45 @@ def test_a_flight_whose_motors_were_cut_never_reports_completed_nor_exits_0(engi
 # --- output destinations, checked before the work -----------------------------------------------
 
 def _out_cases():
-    # (id, argv builder(tmp, log, readonly) -> argv, the option named)
+    # (id, argv builder(tmp, log, readonly) -> argv, the option named, what the line says)
+    ro, folder, file = "cannot write in", "is a folder", "is a file, not a folder"
     return [
-        ("fly-log-dev-full", lambda t, log, ro: ["fly", "--log", "/dev/full"], "--log"),
-        ("fly-log-folder", lambda t, log, ro: ["fly", "--log", str(t)], "--log"),
-        ("fly-log-readonly", lambda t, log, ro: ["fly", "--log", str(ro / "f.mcap")], "--log"),
-        ("plot-txt", lambda t, log, ro: ["plot", str(log), "-o", str(t / "x.txt")], "-o"),
-        ("plot-folder", lambda t, log, ro: ["plot", str(log), "-o", str(t)], "-o"),
-        ("plot-readonly", lambda t, log, ro: ["plot", str(log), "-o", str(ro / "p.png")], "-o"),
-        ("replay-folder", lambda t, log, ro: ["replay", str(log), "--rrd", str(t)], "--rrd"),
-        ("replay-readonly", lambda t, log, ro: ["replay", str(log), "--rrd", str(ro / "r.rrd")],
-         "--rrd"),
-        ("sweep-file", lambda t, log, ro: ["sweep", "--flights", "1", "--jobs", "1", "--out",
-                                           str(t / "file")], "--out"),
-        ("sweep-readonly", lambda t, log, ro: ["sweep", "--flights", "1", "--jobs", "1", "--out",
-                                               str(ro / "sw")], "--out"),
-        ("firmware-file", lambda t, log, ro: ["firmware", "--out", str(t / "file")], "--out"),
-        ("bench-readonly", lambda t, log, ro: ["bench", "--quick", "--json",
-                                               str(ro / "b.json")], "--json"),
-        ("bench-folder", lambda t, log, ro: ["bench", "--quick", "--json", str(t)], "--json"),
+        ("fly-log-dev-full", lambda t, log, r: ["fly", "--log", "/dev/full"], "--log",
+         "not a regular file"),
+        ("fly-log-folder", lambda t, log, r: ["fly", "--log", str(t)], "--log", folder),
+        ("fly-log-readonly", lambda t, log, r: ["fly", "--log", str(r / "f.mcap")], "--log", ro),
+        ("fly-replay-folder", lambda t, log, r: ["fly", "--log", str(t / "f.mcap"), "--replay"],
+         "--replay", folder),
+        ("plot-txt", lambda t, log, r: ["plot", str(log), "-o", str(t / "x.txt")], "-o",
+         "does not end in .png"),
+        ("plot-folder", lambda t, log, r: ["plot", str(log), "-o", str(t)], "-o", folder),
+        ("plot-readonly", lambda t, log, r: ["plot", str(log), "-o", str(r / "p.png")], "-o", ro),
+        ("replay-folder", lambda t, log, r: ["replay", str(log), "--rrd", str(t)], "--rrd", folder),
+        ("replay-readonly", lambda t, log, r: ["replay", str(log), "--rrd", str(r / "r.rrd")],
+         "--rrd", ro),
+        ("sweep-file", lambda t, log, r: ["sweep", "--flights", "1", "--jobs", "1", "--out",
+                                          str(t / "file")], "--out", file),
+        ("sweep-readonly", lambda t, log, r: ["sweep", "--flights", "1", "--jobs", "1", "--out",
+                                              str(r / "sw")], "--out", ro),
+        ("firmware-file", lambda t, log, r: ["firmware", "--out", str(t / "file")], "--out", file),
+        ("bench-readonly", lambda t, log, r: ["bench", "--quick", "--json", str(r / "b.json")],
+         "--json", ro),
+        ("bench-folder", lambda t, log, r: ["bench", "--quick", "--json", str(t)], "--json",
+         folder),
     ]
 
 
-@pytest.mark.parametrize("argv, names", [c[1:] for c in _out_cases()],
+@pytest.mark.parametrize("argv, names, says", [c[1:] for c in _out_cases()],
                          ids=[c[0] for c in _out_cases()])
 def test_a_bad_destination_is_refused_before_the_work_and_leaves_nothing(
-        tmp_path, readonly_dir, small_log, argv, names):
+        tmp_path, readonly_dir, small_log, argv, names, says):
     (tmp_path / "file").write_text("keep")
-    before, ro_before = listing(tmp_path), listing(readonly_dir)
-    assert_one_line_error(drone_cli(*argv(tmp_path, small_log, readonly_dir), cwd=tmp_path), names)
-    assert listing(tmp_path) == before and listing(readonly_dir) == ro_before
+    (tmp_path / "f.rrd").mkdir()  # where `fly --log f.mcap --replay` would put its replay
+    before, ro_before = listing(tmp_path), set(readonly_dir.iterdir())
+    line = assert_one_line_error(drone_cli(*argv(tmp_path, small_log, readonly_dir),
+                                           cwd=tmp_path), names)
+    assert says in line, line
+    assert listing(tmp_path) == before and set(readonly_dir.iterdir()) == ro_before
     assert (tmp_path / "file").read_text() == "keep"
 
 
@@ -306,7 +315,8 @@ def test_paths_are_accepted_for_the_mission_and_the_log(tmp_path):
     log = tmp_path / "f.mcap"
     r = drone.fly(mission=sp, log_path=log, duration_s=0.0)
     assert r.summary["exit_status"] == "completed" and r.summary["log_path"] == str(log)
-    assert len(drone.log.read(log)["/motors"]["t_s"]) == len(r.arrays["/motors"]["t_s"])
+    est = drone.log.read(log)["/estimate"]  # the README's example
+    assert len(est["t_s"]) == len(est["alt_m"]) == len(r.arrays["/estimate"]["t_s"]) > 0
 
 
 def test_fly_has_a_real_signature_built_from_flight_config():
