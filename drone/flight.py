@@ -19,9 +19,9 @@ import dataclasses
 import functools
 import inspect
 import math
+import os
 import subprocess
 import time
-import os
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Callable
@@ -48,7 +48,8 @@ class FlightConfig:
     `drone fly` option that sets it); `validate` checks them all before anything is built."""
 
     controller: str = spec("pid", kind=STR, option="--controller")  # open_loop | p | pid
-    mission: str | os.PathLike = spec("hover", kind=PATH, option="--mission")  # hover | step | setpoint CSV path
+    # hover | step | a setpoint CSV path
+    mission: str | os.PathLike = spec("hover", kind=PATH, option="--mission")
     duration_s: float | None = spec(None, lo=0.0, hi=MAX_DURATION_S, unit="s", optional=True,
                                     option="--duration")  # None: the mission's own duration
     power_gain: float = spec(1.0, lo=0.0, hi=1.0, lo_open=True,
@@ -56,8 +57,8 @@ class FlightConfig:
     seed: int = spec(0, kind=INT, lo=0, hi=2**64 - 1, option="--seed")
     physics_dt_s: float = spec(0.001, lo=1e-5, hi=0.01, unit="s")  # MuJoCo timestep
     control_dt_s: float = spec(0.005, lo=1e-4, hi=0.05, unit="s")  # flight-software period (200 Hz)
-    log_path: str | os.PathLike | None = spec(None, kind=PATH, optional=True,
-                                option="--log")  # MCAP path; None: record in memory only
+    # MCAP path; None: record in memory only
+    log_path: str | os.PathLike | None = spec(None, kind=PATH, optional=True, option="--log")
     sensor_noise: bool = spec(True, kind=BOOL)  # IMU/pressure noise and biases on
     ground_effect: bool = spec(True, kind=BOOL)
     drag: bool = spec(True, kind=BOOL)

@@ -247,7 +247,8 @@ def make_mission(spec, duration_s: float | None = None, *, where: str = "mission
     included. `where`: how the user named `spec`, for the error of an unknown mission."""
     if duration_s is not None and not (0.0 <= duration_s < math.inf):
         what = "negative" if duration_s < 0.0 else "not a finite duration"
-        raise ConfigError("duration_s", f"{duration_s} s is {what}", "give a finite duration >= 0 s")
+        raise ConfigError("duration_s", f"{duration_s} s is {what}",
+                          "give a finite duration >= 0 s")
     spec = os.fspath(spec)
     if spec == "hover":
         return _hover(duration_s)

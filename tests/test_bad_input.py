@@ -326,7 +326,8 @@ def test_fly_has_a_real_signature_built_from_flight_config():
         p = sig.parameters[f.name]
         assert p.kind is p.KEYWORD_ONLY and p.annotation == f.type
     assert sig.parameters["duration_s"].default is None
-    assert "duration_s" in pydoc.render_doc(drone.fly) and "controller_impl" in pydoc.render_doc(drone.fly)
+    doc = pydoc.render_doc(drone.fly)
+    assert "duration_s: float | None, in [0, 1000000] s" in doc and "controller_impl" in doc
 
 
 def test_every_cli_option_named_by_a_declared_field_exists():

@@ -54,7 +54,8 @@ def run(args) -> int:
         if res.get(key) is not None:
             table.add_row(f"({key})", f"{res[key]:.4g}", unit)
     for name, rtf in res["peers_rtf"].items():
-        table.add_row(f"peer: {name}", f"{rtf:.3g}", "x real time (the peer at 1 kHz physics, 200 Hz control)")
+        table.add_row(f"peer: {name}", f"{rtf:.3g}",
+                      "x real time (the peer at 1 kHz physics, 200 Hz control)")
     Console().print(table)
     if json_path is not None:
         path = json_path

@@ -59,7 +59,8 @@ class PidConfig:
     # |altitude integral| limit, N: 45 % of the weight, enough for the sweep's worst thrust deficit
     # (thrust x0.85, mass x1.1, a sagging battery: ~0.22 N)
     i_limit_alt_n: float = spec(0.3, lo=0.0, hi=2.0, unit="N")
-    i_band_att_rad: float = spec(0.2, lo=0.0, hi=PI, unit="rad")  # integrate attitude within this error
+    # integrate attitude only within this error
+    i_band_att_rad: float = spec(0.2, lo=0.0, hi=PI, unit="rad")
     # integrate altitude only within this error, m: wider than the P-only error of that deficit
     # (0.22 N / kp_alt ~ 0.2 m), or the integrator would never engage; the |vz| band below keeps
     # it off during climbs and steps
