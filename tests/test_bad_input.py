@@ -219,14 +219,18 @@ def test_a_bad_destination_is_refused_before_the_work_and_leaves_nothing(
     assert (tmp_path / "file").read_text() == "keep"
 
 
-def test_a_closed_pipe_ends_quietly():
-    """`drone model info | head -1`: the reader goes away; no traceback."""
-    proc = subprocess.Popen([sys.executable, "-m", "drone", "model", "info"], cwd=ROOT,
+@pytest.mark.parametrize("argv, status", [
+    (("model", "info"), 141),  # print(): drone.cli stops as a process killed by SIGPIPE would
+    (("fly", "--duration", "0", "--no-log"), 1),  # rich's console: it stops with status 1
+])
+def test_a_closed_pipe_ends_quietly(argv, status):
+    """`drone ... | head -1`: the reader goes away; no traceback."""
+    proc = subprocess.Popen([sys.executable, "-m", "drone", *argv], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     proc.stdout.close()  # no reader left: the first write fails with EPIPE
     err = proc.stderr.read().decode()
-    proc.wait(timeout=60)
-    assert err == "" and proc.returncode == 141, err
+    proc.wait(timeout=120)
+    assert err == "" and proc.returncode == status, err
 
 
 # --- drone sweep --------------------------------------------------------------------------------

@@ -81,11 +81,9 @@ def run(args) -> int:
     rrd = output_file(Path(log_path).with_suffix(".rrd"), "--replay") if args.replay else None
     if args.heartbeat:
         progress = _heartbeat
-    elif args.json:
-        progress = None
-    elif sys.stderr.isatty():
+    elif sys.stderr.isatty() and not args.json:
         progress = _progress_bar()
-    else:  # a paced flight takes its time: say where it is, once per simulated second
+    else:  # a paced flight takes its time: say where it is (stderr), once per simulated second
         progress = _status_line if args.pace else None
     result = fly(cfg, progress=progress)
     s = result.summary
