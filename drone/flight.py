@@ -32,6 +32,7 @@ from drone.errors import ConfigError
 from drone.fieldspec import (BOOL, DICT, INT, PATH, PYTHON, STR, Naming, check_fields, spec,
                              spec_of)
 from drone.frames import vec_from_frd
+from drone.fsw.controllers import CONTROLLERS
 from drone.metrics import rms, stepinfo
 from drone.signals import ExitStatus
 
@@ -47,7 +48,7 @@ class FlightConfig:
     """One flight. Every field is declared with its type, physical range and unit (and the
     `drone fly` option that sets it); `validate` checks them all before anything is built."""
 
-    controller: str = spec("pid", kind=STR, option="--controller")  # open_loop | p | pid
+    controller: str = spec("pid", kind=STR, choices=tuple(CONTROLLERS), option="--controller")
     # hover | step | a setpoint CSV path
     mission: str | os.PathLike = spec("hover", kind=PATH, option="--mission")
     duration_s: float | None = spec(None, lo=0.0, hi=MAX_DURATION_S, unit="s", optional=True,
@@ -94,15 +95,12 @@ class FlightConfig:
         declared ranges and the mission (a CSV is read and checked) before anything is built.
         A ConfigError names the field as the user wrote it: `naming` PYTHON (keywords, the
         default) or CLI (`drone fly`'s options)."""
-        from drone.fsw.controllers import CONTROLLERS, check_gains
+        from drone.fsw.controllers import check_gains
         from drone.missions import make_mission
         from drone.outputs import output_file
 
         check_fields(self, naming)
         where = lambda name: naming.where(name, spec_of(_FIELDS[name]))  # noqa: E731
-        if self.controller not in CONTROLLERS:
-            raise ConfigError(where("controller"), f"unknown controller {self.controller!r}",
-                              f"choose one of {', '.join(CONTROLLERS)}")
         check_gains(self.controller, self.gains, naming, spec_of(_FIELDS["gains"]))
         if self.engine == "kernel" and self.controller_impl not in KERNEL_IMPLS:
             raise ConfigError(where("engine"), f"the C kernel cannot run the "
