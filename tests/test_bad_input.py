@@ -268,6 +268,9 @@ def test_user_facing_text_cites_no_issue_numbers():
             for tok in tokenize.tokenize(io.BytesIO(p.read_bytes()).readline):
                 if tok.type == tokenize.STRING and re.search(r"\bissues?\b", tok.string, re.I):
                     hits.append(f"{p.relative_to(ROOT)}:{tok.start[0]}")
+    for readme in [ROOT / "README.md", *ROOT.glob("*/README.md"), *ROOT.glob("models/*/README.md")]:
+        if re.search(r"\bissues?\b", readme.read_text(), re.I):
+            hits.append(str(readme.relative_to(ROOT)))
     assert hits == []
 
 
