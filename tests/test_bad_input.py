@@ -97,13 +97,20 @@ def test_bad_fly_option_is_one_line_naming_it_exit_2_and_no_log(tmp_path, args, 
         assert re.search(r"give a value in \[-?[\d.]+, [\d.]+\] N", line), line
 
 
+@pytest.fixture(scope="module")
+def default_verdict():
+    """The error line of a gain out of range with the default implementation and engine."""
+    return assert_one_line_error(drone_cli("fly", "--no-log", "--gain", "kp_alt_n_m=1e12"),
+                                 "--gain kp_alt_n_m")
+
+
 @pytest.mark.parametrize("impl, engine", [("float", "python"), ("fixed", "auto"),
                                           ("sil", "auto"), ("pil", "auto")])
-def test_a_gain_out_of_range_gets_the_same_verdict_in_every_implementation(impl, engine):
-    ref = drone_cli("fly", "--no-log", "--gain", "kp_alt_n_m=1e12")
+def test_a_gain_out_of_range_gets_the_same_verdict_in_every_implementation(impl, engine,
+                                                                          default_verdict):
     r = drone_cli("fly", "--no-log", "--gain", "kp_alt_n_m=1e12", "--controller-impl", impl,
                   "--engine", engine)
-    assert assert_one_line_error(r, "--gain kp_alt_n_m") == assert_one_line_error(ref, "--gain")
+    assert assert_one_line_error(r, "--gain kp_alt_n_m") == default_verdict
 
 
 @pytest.mark.parametrize("controller", sorted(CONTROLLERS))
