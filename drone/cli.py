@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import os
 import signal
 import sys
 import threading
@@ -70,7 +71,9 @@ def main(argv: list[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         previous = {sig: signal.signal(sig, _interrupt) for sig in STOP_SIGNALS}
     try:
-        return int(args._run(args) or 0)
+        status = int(args._run(args) or 0)
+        sys.stdout.flush()  # here, so a closed pipe is caught below and not at exit
+        return status
     except DroneError as exc:
         print(f"drone: error: {exc}", file=sys.stderr)
         return 2
@@ -78,6 +81,11 @@ def main(argv: list[str] | None = None) -> int:
         signum = getattr(exc, "signum", signal.SIGINT)
         print(f"drone: interrupted by {signal.Signals(signum).name}", file=sys.stderr)
         return 128 + signum
+    except BrokenPipeError:  # `drone ... | head`: the reader has gone; stop quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # Python's own flush at exit must not fail
+        os.close(devnull)
+        return 128 + 13  # as a process killed by SIGPIPE
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
