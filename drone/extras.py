@@ -3,7 +3,8 @@
 `pip install drone` (and `make fly`) installs the simulator, logs and replays. The rest come as
 extras, declared in pyproject.toml: `plot` (matplotlib), `firmware` (zig's ARM toolchain, the
 unicorn emulator, pyelftools), `ray` (Ray campaigns), `cad` (manifold3d, to regenerate the STL
-parts), `test` (all of them and the test tools; `make test` installs it).
+parts), `mat` (SciPy, to read real flights' .mat logs: `drone log import`), `test` (all of them
+and the test tools; `make test` installs it).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from drone.errors import ConfigError, DroneError
 
 # import name -> the extra that installs it
 EXTRA_OF = {"matplotlib": "plot", "ziglang": "firmware", "unicorn": "firmware",
-            "elftools": "firmware", "ray": "ray", "manifold3d": "cad"}
+            "elftools": "firmware", "ray": "ray", "manifold3d": "cad", "scipy": "mat"}
 
 
 def require(module: str, where: str, purpose: str,

@@ -38,7 +38,7 @@ def figure(log: FlightLog):
         ax.set_ylabel(unit)
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=7, ncols=4)
-    axes[-1].set_xlabel("simulation time (s)")
+    axes[-1].set_xlabel("time (s)")  # simulation time, or a real flight's log time
     state = "" if log.complete else " (truncated log)"
     fig.suptitle(f"{log.path.name}{state}", fontsize=11)
     return fig

@@ -1,9 +1,11 @@
-"""`drone log info LOG.mcap` and `drone log recover BROKEN.mcap FIXED.mcap`."""
+"""`drone log info LOG.mcap`, `drone log recover BROKEN.mcap FIXED.mcap`,
+`drone log import FILE.mat OUT.mcap` (a real RSE flight) and `drone log stats LOG.mcap`."""
 
 from __future__ import annotations
 
 NAME = "log"
-HELP = "inspect a flight log (info) or rebuild a truncated one (recover)"
+HELP = ("inspect a flight log (info), rebuild a truncated one (recover), import a real flight "
+        "(import) or print its hover statistics (stats)")
 
 
 def add_arguments(p) -> None:
@@ -14,6 +16,14 @@ def add_arguments(p) -> None:
                          "into a valid file")
     rec.add_argument("broken", metavar="BROKEN.mcap")
     rec.add_argument("fixed", metavar="FIXED.mcap")
+    imp = sub.add_parser("import", help="convert a real flight's RSdata.mat (MIT "
+                         "RollingSpiderEdu firmware) into a log with the simulator's topics")
+    imp.add_argument("mat", metavar="FILE.mat")
+    imp.add_argument("out", metavar="OUT.mcap")
+    st = sub.add_parser("stats", help="steady-hover statistics of a log (real or simulated): "
+                        "motors, IMU noise, attitude, sonar, acc-z spectrum, battery")
+    st.add_argument("log", metavar="LOG.mcap")
+    st.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def run(args) -> int:
@@ -21,6 +31,20 @@ def run(args) -> int:
         from drone.log.info import info
 
         print(info(args.log))
+        return 0
+    if args.log_command == "import":
+        from drone.log.rse_import import import_rse
+
+        print(import_rse(args.mat, args.out).summary())
+        return 0
+    if args.log_command == "stats":
+        import json
+
+        from drone.fidelity import format_stats, hover_stats
+        from drone.log.reader import read_log
+
+        stats = hover_stats(read_log(args.log))
+        print(json.dumps(stats, indent=2) if args.json else format_stats(stats))
         return 0
     from drone.log.recover import recover
 

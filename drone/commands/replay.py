@@ -33,7 +33,9 @@ def run(args) -> int:
 
     res = replay(args.log, args.rrd)
     print(f"{res.rrd_path}: {res.parts} parts ({res.spinners} propellers spinning), "
-          f"{res.samples} scope samples; read {res.read_s:.2f} s, converted {res.convert_s:.2f} s")
+          f"{res.samples} scope samples; read {res.read_s:.2f} s, converted {res.convert_s:.2f} s"
+          + ("" if res.pose_topic == "/truth/pose" else
+             f"; pose from {res.pose_topic} (the log has no ground truth)"))
     if args.spawn:
         subprocess.Popen([rerun_binary(), str(res.rrd_path)], start_new_session=True)
     else:

@@ -12,6 +12,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from drone.errors import LogError
 from drone.log.reader import FlightLog, read_log
 
 
@@ -19,10 +20,11 @@ from drone.log.reader import FlightLog, read_log
 class ReplayResult:
     rrd_path: Path
     parts: int  # meshes shown (spinning ones included)
-    spinners: int  # propellers spun from /motors omegaN
+    spinners: int  # propellers spun from /motors omegaN (0 when a real flight has no omegaN)
     samples: int  # scope samples sent
     read_s: float  # wall time reading the MCAP
     convert_s: float  # wall time building and writing the recording
+    pose_topic: str = "/truth/pose"  # where the drone's pose came from (/estimate: real flight)
 
 
 def default_rrd_path(log_path: str | Path) -> Path:
@@ -34,24 +36,27 @@ def build(log: FlightLog, rrd_path: str | Path, application_id: str = "drone") -
     import rerun as rr
 
     from drone.replay.mjcf import drone_geometry
-    from drone.replay.scene import log_scene
+    from drone.replay.scene import POSE_TOPICS, log_scene
     from drone.replay.scopes import NEEDED, blueprint, log_scopes
 
     t0 = time.perf_counter()
     log.require(NEEDED, "drone replay")
+    if not any(log.count(name) for name in POSE_TOPICS):
+        raise LogError(log.path, f"no messages on {' nor '.join(POSE_TOPICS)}, which drone "
+                       "replay needs for the drone's pose", "record one of them")
     geometry = drone_geometry(log.attachments, str(log.path))
     rrd_path = Path(rrd_path)
     rrd_path.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream(application_id, recording_id=log.metadata.get("run_id") or None,
                              send_properties=False)
     rec.save(rrd_path, default_blueprint=blueprint(log))
-    log_scene(rec, log, geometry)
+    pose_topic, n_spun = log_scene(rec, log, geometry)
     samples = log_scopes(rec, log)
     rec.flush()
     rec.disconnect()
     n_spin = sum(len(s.parts) for s in geometry.spinners)
-    return ReplayResult(rrd_path, len(geometry.parts) + n_spin, len(geometry.spinners), samples,
-                        0.0, time.perf_counter() - t0)
+    return ReplayResult(rrd_path, len(geometry.parts) + n_spin, n_spun, samples,
+                        0.0, time.perf_counter() - t0, pose_topic)
 
 
 def replay(log_path: str | Path, rrd: str | Path | None = None) -> ReplayResult:
@@ -60,4 +65,5 @@ def replay(log_path: str | Path, rrd: str | Path | None = None) -> ReplayResult:
     log = read_log(log_path)
     read_s = time.perf_counter() - t0
     res = build(log, rrd or default_rrd_path(log_path))
-    return ReplayResult(res.rrd_path, res.parts, res.spinners, res.samples, read_s, res.convert_s)
+    return ReplayResult(res.rrd_path, res.parts, res.spinners, res.samples, read_s, res.convert_s,
+                        res.pose_topic)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import rerun as rr
 
+from drone.frames import euler_frd_to_quat, vec_from_frd
 from drone.log.reader import FlightLog
 from drone.replay.mjcf import DroneGeometry, Part
 
@@ -45,13 +46,46 @@ def spin_angles(t_s: np.ndarray, omega: np.ndarray) -> np.ndarray:
     return np.mod(np.concatenate([[0.0], np.cumsum(steps)]), 2 * np.pi)
 
 
-def log_scene(rec: rr.RecordingStream, log: FlightLog, geometry: DroneGeometry | None) -> None:
+POSE_TOPICS = ("/truth/pose", "/estimate")  # the drone's pose: truth, else (a real flight) the
+# estimate
+
+
+def pose_track(log: FlightLog) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
+    """(topic, t_s, xyz, quaternion x y z w) of the drone in the MuJoCo world (z up).
+
+    From /truth/pose when the log has it; otherwise (a real flight) from /estimate: its attitude
+    and altitude, and x, y dead-reckoned from its heading-frame velocity (trapezoid rule, from
+    the origin), turned into MuJoCo axes by `drone.frames`."""
+    pose = log.topics.get("/truth/pose")
+    if pose is not None and len(pose["t_s"]):
+        return ("/truth/pose", pose["t_s"], np.column_stack([pose["x_m"], pose["y_m"],
+                                                              pose["z_m"]]),
+                np.column_stack([pose["qx"], pose["qy"], pose["qz"], pose["qw"]]))
+    est = log.topics["/estimate"]
+    t, yaw = est["t_s"], est["yaw_rad"]
+    c, s = np.cos(yaw), np.sin(yaw)
+    v_north = c * est["vx_m_s"] - s * est["vy_m_s"]  # heading frame -> world (x fwd, y right)
+    v_east = s * est["vx_m_s"] + c * est["vy_m_s"]
+    dt = np.diff(t)
+
+    def integrate(v: np.ndarray) -> np.ndarray:
+        return np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * dt)])
+
+    north, east = integrate(v_north), integrate(v_east)
+    xyz = np.array([vec_from_frd(x, y, -a) for x, y, a in zip(north, east, est["alt_m"])])
+    wxyz = np.array([euler_frd_to_quat(r, p, y) for r, p, y in
+                     zip(est["roll_rad"], est["pitch_rad"], yaw)])
+    return "/estimate", t, xyz.reshape(-1, 3), _xyzw(wxyz.reshape(-1, 4))
+
+
+def log_scene(rec: rr.RecordingStream, log: FlightLog, geometry: DroneGeometry | None
+              ) -> tuple[str, int]:
+    """Send the 3D scene; returns the topic the drone's pose came from and the number of
+    propellers spun (those with a finite logged rotor speed)."""
+    spun = 0
     rec.log(WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)  # MuJoCo world: z up
-    pose = log.topics["/truth/pose"]
-    t = pose["t_s"]
+    source, t, xyz, quat = pose_track(log)
     time = [rr.TimeColumn(TIMELINE, duration=t)]
-    xyz = np.column_stack([pose["x_m"], pose["y_m"], pose["z_m"]])
-    quat = np.column_stack([pose["qx"], pose["qy"], pose["qz"], pose["qw"]])
     rec.send_columns(DRONE, indexes=time,
                      columns=rr.Transform3D.columns(translation=xyz, quaternion=quat))
     rec.log(f"{DRONE}/axes", rr.TransformAxes3D(axis_length=0.03), static=True)
@@ -63,7 +97,8 @@ def log_scene(rec: rr.RecordingStream, log: FlightLog, geometry: DroneGeometry |
             base = f"{DRONE}/{sp.name}"
             _static_pose(rec, base, sp.pos, sp.quat)
             omega = motors.get(f"omega{sp.rotor}")
-            if omega is not None and len(omega):
+            if omega is not None and len(omega) and np.all(np.isfinite(omega)):  # real: NaN
+                spun += 1
                 ang = spin_angles(motors["t_s"], omega)
                 q = np.column_stack([np.outer(np.sin(ang / 2), sp.axis), np.cos(ang / 2)])
                 rec.send_columns(f"{base}/spin", indexes=[rr.TimeColumn(TIMELINE,
@@ -89,3 +124,4 @@ def log_scene(rec: rr.RecordingStream, log: FlightLog, geometry: DroneGeometry |
         rec.log(f"{WORLD}/setpoint", rr.Points3D([[0.0, 0.0, 0.0]], radii=[0.01],
                                                  colors=[[255, 80, 40]], labels=["setpoint"]),
                 static=True)
+    return source, spun

@@ -29,7 +29,8 @@ TITLES = {"scopes/acceleration": "acceleration (m/s², FRD)", "scopes/gyro": "gy
           "scopes/rotor_speed": "rotor speed (rad/s)",
           "scopes/attitude": "attitude: estimate vs truth (rad)",
           "scopes/rates": "body rates: estimate vs truth (rad/s)"}
-NEEDED = ("/truth/pose", "/sensors/imu", "/motors")  # without these a replay shows nothing useful
+NEEDED = ("/sensors/imu", "/motors")  # without these a replay shows nothing useful; the pose comes
+# from /truth/pose or, without it, /estimate (see scene.POSE_TOPICS)
 
 
 def log_scopes(rec: rr.RecordingStream, log: FlightLog) -> int:
