@@ -22,8 +22,8 @@ def add_arguments(p) -> None:
     imp.add_argument("out", metavar="OUT.mcap")
     st = sub.add_parser("stats", help="steady-hover statistics of a log (real or simulated): "
                         "motors, IMU noise, attitude, sonar, acc-z spectrum, battery")
-    st.add_argument("log", metavar="LOG.mcap")
-    st.add_argument("--json", action="store_true", help="print one JSON object")
+    st.add_argument("logs", metavar="LOG.mcap", nargs="+", help="one or more logs (a column each)")
+    st.add_argument("--json", action="store_true", help="print JSON (an object per log)")
 
 
 def run(args) -> int:
@@ -39,12 +39,17 @@ def run(args) -> int:
         return 0
     if args.log_command == "stats":
         import json
+        from pathlib import Path
 
         from drone.fidelity import format_stats, hover_stats
         from drone.log.reader import read_log
 
-        stats = hover_stats(read_log(args.log))
-        print(json.dumps(stats, indent=2) if args.json else format_stats(stats))
+        stats = [hover_stats(read_log(p)) for p in args.logs]
+        if args.json:
+            print(json.dumps(stats[0] if len(stats) == 1 else dict(zip(args.logs, stats)),
+                             indent=2))
+        else:
+            print(format_stats(stats, [Path(p).stem for p in args.logs]))
         return 0
     from drone.log.recover import recover
 
