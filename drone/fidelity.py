@@ -17,9 +17,10 @@ Definitions (the constants below):
     < 0.2 m/s; the window is the longest such run if it lasts over 2 s, trimmed by 0.5 s at
     each end. In it: the motor command mean (all four), each motor's mean, the spread across
     motors (population std of the four means / their mean, %), the lowest motor's mean against
-    the mean of the other three (%), each motor's std over time; accelerometer and gyro std per axis; roll and pitch
-    std; sonar std; the share of acc-z variance at 60-100 Hz and the spectrum's peak (Welch's
-    estimate, scipy.signal.welch's defaults: Hann, 256-sample segments, half overlap).
+    the mean of the other three (%), each motor's std over time; accelerometer and gyro std per
+    axis; roll and pitch std; sonar std; the share of acc-z variance at 60-100 Hz and the
+    spectrum's peak (Welch's estimate with scipy.signal.welch's defaults: Hann window,
+    256-sample segments, half overlap, each segment's mean removed).
   - battery: onset is the first sample of the first airborne run lasting 1 s; the slope is the
     least-squares line through the airborne samples from onset + 1 s on (V/s, and per 10 s).
     The sag at spin-up is the log's first voltage minus the mean over the first second from
@@ -120,7 +121,9 @@ def band_share(x: np.ndarray, dt_s: float, band_hz=BAND_HZ, segment: int = WELCH
     total = p[1:].sum()
     if total == 0.0:
         return math.nan, math.nan
-    sel = (f >= band_hz[0]) & (f <= band_hz[1])
+    # edges inclusive; 1e-9 relative slack so a time base read back from nanoseconds keeps the
+    # Nyquist bin (100 Hz) in the 60-100 Hz band
+    sel = (f >= band_hz[0] * (1 - 1e-9)) & (f <= band_hz[1] * (1 + 1e-9))
     return float(p[sel].sum() / total), float(f[1:][np.argmax(p[1:])])
 
 
@@ -157,8 +160,8 @@ def hover_stats(log) -> dict:
     win = None
     if runs:
         a, b = max(runs, key=lambda r: t[r[1] - 1] - t[r[0]])
-        keep = np.flatnonzero((t >= t[a] + TRIM_S) & (t <= t[b - 1] - TRIM_S))
-        win = slice(int(keep[0]), int(keep[-1]) + 1)
+        trim = int(round(TRIM_S / dt))  # samples
+        win = slice(a + trim, b - trim)
     out["window"] = None if win is None else {
         "t_start_s": float(t[win][0]), "t_end_s": float(t[win][-1]), "samples": len(t[win])}
     names = ("motor_mean", "motor_means", "motor_spread_pct", "motor_lowest_pct", "motor_std",
