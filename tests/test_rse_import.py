@@ -141,6 +141,15 @@ def test_a_file_that_is_not_mat_is_one_line_and_leaves_no_output(tmp_path, capsy
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.mat"]
 
 
+def test_a_matlab_v73_file_says_how_to_resave_it(tmp_path, capsys):
+    src = tmp_path / "new.mat"  # the 128-byte MAT header of a v7.3 (HDF5) file
+    src.write_bytes(b"MATLAB 7.3 MAT-file, HDF5 schema 1.00 .".ljust(124, b" ") + b"\x00\x02IM"
+                    + b"\x89HDF\r\n\x1a\n" + bytes(64))
+    assert main(["log", "import", str(src), str(tmp_path / "out.mcap")]) == 2
+    _one_line_error(capsys, "new.mat", "v7.3", "-v7")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["new.mat"]
+
+
 @needs_flights
 def test_a_flight_missing_a_signal_names_it(tmp_path, capsys):
     mat = sio.loadmat(str(FLIGHTS / "tfg_rsdata.mat"))

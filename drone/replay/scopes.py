@@ -42,6 +42,8 @@ def log_scopes(rec: rr.RecordingStream, log: FlightLog) -> int:
             if cols is None or fieldname not in cols or len(cols["t_s"]) == 0:
                 continue
             y = cols[fieldname]
+            if not np.any(np.isfinite(y)):  # not measured (a real flight's rotor speeds)
+                continue
             if scope == "scopes/height" and name == "truth_above_start":
                 y = y - y[0]
             rec.send_columns(f"{scope}/{name}",
