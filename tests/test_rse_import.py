@@ -90,6 +90,25 @@ def test_plot_and_replay_work_on_an_imported_flight(tmp_path, capsys):
     assert "pose from /estimate" in capsys.readouterr().out
 
 
+@needs_flights
+def test_an_imported_flight_decodes_with_the_mcap_library_alone(tmp_path):
+    """What Foxglove does: the file's own protobuf schemas, no project code."""
+    from mcap.reader import make_reader
+    mcap_protobuf = pytest.importorskip("mcap_protobuf.decoder")
+
+    src = FLIGHTS / "rse_example_2015-09.mat"  # the 27-signal layout
+    out = tmp_path / "sep.mcap"
+    assert main(["log", "import", str(src), str(out)]) == 0
+    t, d = raw(src)
+    acc = {}
+    with open(out, "rb") as f:
+        reader = make_reader(f, decoder_factories=[mcap_protobuf.DecoderFactory()])
+        for _, channel, message, m in reader.iter_decoded_messages(topics=["/sensors/imu"]):
+            acc[message.log_time] = m.acc_x
+    assert len(acc) == len(t)
+    assert [acc[k] for k in sorted(acc)] == d["ddxb"][:, 0].tolist()
+
+
 def test_replay_pose_falls_back_to_the_estimate():
     from drone.frames import euler_frd_to_quat
     from drone.log.reader import FlightLog
