@@ -63,7 +63,9 @@ SIGNALS = {  # statistic -> the logged signal it uses (the same for real and sim
 
 
 def _topics(log) -> dict:
-    return log.topics if hasattr(log, "topics") else log
+    if hasattr(log, "topics"):  # FlightLog
+        return log.topics
+    return log.arrays if hasattr(log, "arrays") else log  # FlightResult, or the topics dict
 
 
 def _where(log) -> str:
@@ -134,7 +136,7 @@ def _f(x) -> float | None:
 
 def hover_stats(log) -> dict:
     """Every statistic of the module docstring for a read log: a `FlightLog`
-    (`drone.log.read_log`), or the topics dict of `drone.log.read` or of `drone.fly(...).arrays`.
+    (`drone.log.read_log`), a `drone.fly(...)` result, or a topics dict (`drone.log.read`).
     JSON-ready; a statistic that cannot be computed (no steady hover, no battery) is None."""
     topics, where = _topics(log), _where(log)
     imu = topics.get("/sensors/imu")

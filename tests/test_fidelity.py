@@ -151,6 +151,7 @@ def test_the_same_function_runs_on_a_simulated_flight(tmp_path, capsys):
     path = tmp_path / "sim.mcap"
     r = drone.fly(duration_s=4.0, log_path=str(path))
     mem = hover_stats(r.arrays)
+    assert hover_stats(r) == mem
     disk = hover_stats(read_log(path))
     assert mem["window"] is not None
     assert 2.0 < mem["window"]["t_start_s"] < mem["window"]["t_end_s"] < r.summary["sim_time_s"]
