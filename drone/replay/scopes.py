@@ -29,7 +29,8 @@ TITLES = {"scopes/acceleration": "acceleration (m/s², FRD)", "scopes/gyro": "gy
           "scopes/rotor_speed": "rotor speed (rad/s)",
           "scopes/attitude": "attitude: estimate vs truth (rad)",
           "scopes/rates": "body rates: estimate vs truth (rad/s)"}
-NEEDED = ("/truth/pose", "/sensors/imu", "/motors")  # without these a replay shows nothing useful
+NEEDED = ("/sensors/imu", "/motors")  # without these a replay shows nothing useful; the pose comes
+# from /truth/pose or, without it, /estimate (see scene.POSE_TOPICS)
 
 
 def log_scopes(rec: rr.RecordingStream, log: FlightLog) -> int:
@@ -41,6 +42,8 @@ def log_scopes(rec: rr.RecordingStream, log: FlightLog) -> int:
             if cols is None or fieldname not in cols or len(cols["t_s"]) == 0:
                 continue
             y = cols[fieldname]
+            if not np.any(np.isfinite(y)):  # not measured (a real flight's rotor speeds)
+                continue
             if scope == "scopes/height" and name == "truth_above_start":
                 y = y - y[0]
             rec.send_columns(f"{scope}/{name}",
