@@ -357,6 +357,8 @@ def _summary(cfg, rig, status, sim_time, wall, arrays, phases, log_path) -> dict
         "hover_window_s": float(np.count_nonzero(sel) * cfg.control_dt_s),
         "log_path": str(log_path) if log_path else None,
     }
+    if cfg.controller_impl != "float":  # the traced firmware's IR: `drone firmware` prints it
+        summary["ir_hash"] = rig.fsw.graph.hash()
     # The first altitude step of the mission, by MATLAB's stepinfo definitions.
     alt_steps = [s for s in rig.mission.steps if s[1] == "alt_m" and s[0] < sim_time]
     if alt_steps:

@@ -65,25 +65,9 @@ def _build_flight(cfg) -> FlightRig:
 
     seeds = np.random.SeedSequence(cfg.seed).spawn(2)
     sensor_rng = np.random.default_rng(seeds[0])
-    vehicle_rng = np.random.default_rng(seeds[1])  # this airframe's manufacturing spread
     mission = make_mission(cfg.mission, cfg.duration_s)
-    model = DroneModel.load(cfg.model_dir, wheels=cfg.wheels, params=cfg.model_params or None)
-    spread = vehicle_rng.normal(0.0, 1.0, 4) * cfg.motor_spread
-    motor_scale = tuple(float(max(0.0, 1.0 + s)) for s in spread)
-    if "motor_scale" in cfg.plant_options:  # an explicit fault (e.g. a weak motor) multiplies
-        motor_scale = tuple(a * float(b) for a, b in
-                            zip(motor_scale, cfg.plant_options["motor_scale"]))
-    options = {k: v for k, v in cfg.plant_options.items() if k != "motor_scale"}
-    plant = Plant(model, physics_dt_s=cfg.physics_dt_s, ground_effect=cfg.ground_effect,
-                  drag=cfg.drag, battery_soc=cfg.battery_soc, motor_scale=motor_scale, **options)
-    rest = plant.truth()
-    surface = model.params.platform_height_m if plant.start == "platform" else 0.0
-    fsw_cfg = FswConfig.from_model(model, rest_truth=rest, surface_height_m=surface,
-                                   controller=cfg.controller, power_gain=cfg.power_gain,
-                                   dt_s=cfg.control_dt_s)
-    if cfg.gains:
-        fsw_cfg = with_gains(fsw_cfg, cfg.gains)
-    fsw = _make_fsw(cfg, fsw_cfg)
+    model, plant, motor_scale = _model_and_plant(cfg)
+    fsw = _make_fsw(cfg, fsw_config(cfg, model, plant))
     sensors = Sensors(sensor_rng, noise=cfg.sensor_noise, **cfg.sensor_options)
     metadata = {
         "package_version": __version__,
@@ -119,6 +103,36 @@ def _build_flight(cfg) -> FlightRig:
         write = recorder.write
         rig.after_step = lambda t_s: write("/firmware/pil", t_s, (fsw.last_instructions,))
     return rig
+
+
+def _model_and_plant(cfg) -> tuple[DroneModel, Plant, tuple[float, float, float, float]]:
+    """The flight's model and plant at rest, with this seed's motor spread."""
+    vehicle_rng = np.random.default_rng(np.random.SeedSequence(cfg.seed).spawn(2)[1])
+    model = DroneModel.load(cfg.model_dir, wheels=cfg.wheels, params=cfg.model_params or None)
+    spread = vehicle_rng.normal(0.0, 1.0, 4) * cfg.motor_spread  # this airframe's manufacturing
+    motor_scale = tuple(float(max(0.0, 1.0 + s)) for s in spread)
+    if "motor_scale" in cfg.plant_options:  # an explicit fault (e.g. a weak motor) multiplies
+        motor_scale = tuple(a * float(b) for a, b in
+                            zip(motor_scale, cfg.plant_options["motor_scale"]))
+    options = {k: v for k, v in cfg.plant_options.items() if k != "motor_scale"}
+    plant = Plant(model, physics_dt_s=cfg.physics_dt_s, ground_effect=cfg.ground_effect,
+                  drag=cfg.drag, battery_soc=cfg.battery_soc, motor_scale=motor_scale, **options)
+    return model, plant, motor_scale
+
+
+def fsw_config(cfg, model: DroneModel | None = None, plant: Plant | None = None) -> FswConfig:
+    """The flight software's configuration for the flight `cfg` (a `FlightConfig`): the model's
+    numbers, where the CoG and sonar sit at rest on the plant, the controller, its gains and the
+    power gain. The one function behind every `drone fly` implementation and `drone firmware`
+    (so the firmware it emits is the one the simulator flies: same IR hash). Builds the model
+    and plant when not given."""
+    if model is None or plant is None:
+        model, plant, _ = _model_and_plant(cfg)
+    surface = model.params.platform_height_m if plant.start == "platform" else 0.0
+    fsw_cfg = FswConfig.from_model(model, rest_truth=plant.truth(), surface_height_m=surface,
+                                   controller=cfg.controller, power_gain=cfg.power_gain,
+                                   dt_s=cfg.control_dt_s)
+    return with_gains(fsw_cfg, cfg.gains) if cfg.gains else fsw_cfg
 
 
 def with_gains(fsw_cfg: FswConfig, gains: dict) -> FswConfig:

@@ -90,9 +90,9 @@ class CEmitter:
     def arg(self, n: Node, f_to: int, w32: bool, rounding: str) -> str:
         """n converted to fraction f_to, as int32_t or int64_t arithmetic (a constant is
         converted here, to a literal)."""
-        if n.op == "const" and n.fmt.frac != f_to:
-            v = fixed.conv(fixed.quantize(n.value, n.fmt.frac), n.fmt.frac, f_to, rounding)
-            return _lit32(v) if w32 else _lit64(v)
+        if n.op == "const" and n.fmt.frac != f_to:  # the table's value, converted (folded by cc)
+            e = conv(self.r64(n.id), n.fmt.frac, f_to, False, rounding)
+            return f"(int32_t){e}" if w32 else e
         return conv(self.ref(n.id) if w32 else self.r64(n.id), n.fmt.frac, f_to, w32, rounding)
 
     # -- files ----------------------------------------------------------------------------
@@ -110,10 +110,20 @@ class CEmitter:
         U = self.U
         out = [self.banner(), f"#ifndef {U}_PARAMS_H", f"#define {U}_PARAMS_H",
                "#include <stdint.h>", ""]
+        users: dict[int, list[str]] = {}  # constant -> where in the flight software it is used
+        for n in self.g.nodes:
+            for a in n.args:
+                if n.src and self.g.nodes[a].op == "const":
+                    where = n.src.rsplit("/", 1)[-1].split(" ")[0]
+                    if where not in users.setdefault(a, []):
+                        users[a].append(where)
+        out.append("/* Every constant of the step: value (SI), Q format, where it is used. */")
         for n in self.g.nodes:
             if n.op == "const":
                 q = fixed.quantize(n.value, n.fmt.frac)
-                out.append(f"#define {U}_C{n.id} INT32_C({q}) /* {n.value!r} {n.fmt.label()} */")
+                at = ", ".join(users.get(n.id, [])[:3])
+                out.append(f"#define {U}_C{n.id} INT32_C({q}) /* {n.value!r} {n.fmt.label()}"
+                           f"{' ' + at if at else ''} */")
         out.append("")
         for tid, (n, bq, yq, sq, fs) in self.tables().items():
             for tag, vals in (("BP", bq), ("Y0", yq), ("SL", sq)):
@@ -253,7 +263,7 @@ class CEmitter:
             if y.op == "const" and x.op != "const" and fixed.quantize(y.value, y.fmt.frac) < 0:
                 # c * x as |c| * (-x) (exact: |x| < 2^31 by range): clang lowers a product with
                 # a negative constant as umull + mla + sub, with a positive one as one smull
-                p = f"((int64_t)-{self.ref(x.id)} * {_lit64(-fixed.quantize(y.value, y.fmt.frac))})"
+                p = f"((int64_t)-{self.ref(x.id)} * -{self.r64(y.id)})"
             e = conv(p, x.fmt.frac + y.fmt.frac, fr, rounding=rd)
             return f"const int32_t {v} = (int32_t){e};"
         if op == "neg":

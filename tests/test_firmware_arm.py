@@ -70,8 +70,12 @@ def test_pil_is_bit_exact_with_sil_and_counts_every_steps_instructions(fw):
     assert 0 < pil.stack_bytes < 4096
 
 
-def test_firmware_command_emits_builds_and_reports_sizes(fw, tmp_path, capsys):
-    graph = fw[0]
+def test_firmware_command_emits_builds_and_reports_sizes(tmp_path, capsys):
+    from drone.flight import FlightConfig
+    from drone.flight_setup import fsw_config
+    from drone.fsw.flight_software import FlightSoftware
+
+    graph = trace_fsw(FlightSoftware(fsw_config(FlightConfig())))  # what `drone fly` flies
     assert main(["firmware", "--out", str(tmp_path / "fw"), "--json"]) == 0
     s = json.loads(capsys.readouterr().out)
     for key in ("source", "header", "params", "hook"):

@@ -1,5 +1,9 @@
 """`drone firmware --out DIR`: trace the flight software, emit fixed-point C, build and size it.
 
+The flight software is configured by `drone.flight_setup.fsw_config`, the function every
+`drone fly` uses, from the same options (controller, power gain, gains): the IR hash printed
+here is the `ir_hash` of `drone fly --controller-impl sil|fixed|pil --json`.
+
 Writes <name>.c/.h, <name>_params.h, <name>_hook.c/.h (C99, <stdint.h> only), the strict-warning
 host library (SIL), the ARM926 object and linked image (PIL), and prints where they are with the
 IR hash, .text/.rodata bytes, state struct bytes, stack bytes and (emulated) the worst
@@ -18,6 +22,10 @@ HELP = "emit the flight software as fixed-point C and build it for the host and 
 def add_arguments(p) -> None:
     p.add_argument("--out", default="firmware/build", help="output folder (default firmware/build)")
     p.add_argument("--controller", default="pid", help="controller to trace: open_loop | p | pid")
+    p.add_argument("--power-gain", type=float, default=1.0, metavar="G",
+                   help="scale of all motor commands, in (0, 1] (default 1, as drone fly)")
+    p.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
+                   help="override one of the controller's gains (as drone fly --gain)")
     p.add_argument("--no-arm", action="store_true", help="skip the ARM926 build")
     p.add_argument("--pil-steps", type=int, default=500,
                    help="emulated steps for the worst-case instruction count (0: skip)")
@@ -25,11 +33,18 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from firmware_gen.fsw_spec import default_fsw, trace_fsw
+    from drone.commands.fly import parse_gains
+    from drone.flight import FlightConfig
+    from drone.flight_setup import fsw_config
+    from drone.fsw.flight_software import FlightSoftware
+    from firmware_gen.fsw_spec import trace_fsw
     from firmware_gen.ir import GENERATOR_VERSION
     from firmware_gen.runtime import build_all
 
-    graph = trace_fsw(default_fsw(args.controller))
+    flight = FlightConfig(controller=args.controller, power_gain=args.power_gain,
+                          gains=parse_gains(args.gain))
+    flight.validate()
+    graph = trace_fsw(FlightSoftware(fsw_config(flight)))  # what `drone fly` flies
     out = Path(args.out).resolve()
     built = build_all(graph, out, arm=not args.no_arm)
     summary = {

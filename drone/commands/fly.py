@@ -47,6 +47,19 @@ def add_arguments(p) -> None:
                    help="print 'heartbeat SIM_S MONOTONIC_S' to stderr every simulated second")
 
 
+def parse_gains(items: list[str]) -> dict[str, str]:
+    """`--gain NAME=VALUE` options (repeatable) as {name: value text}."""
+    from drone.errors import ConfigError
+
+    gains = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise ConfigError("--gain", f"{item!r} is not NAME=VALUE", "e.g. --gain kp_alt_n_m=1.5")
+        gains[name.strip()] = value.strip()
+    return gains
+
+
 def _default_log(controller: str, mission: str) -> str:
     stem = Path(mission).stem if mission.endswith(".csv") else mission
     return f"logs/{controller}_{stem}_{time.strftime('%Y%m%d-%H%M%S')}.mcap"
@@ -58,12 +71,7 @@ def run(args) -> int:
 
     if not (0.0 <= args.battery <= 100.0) or math.isnan(args.battery):
         raise ConfigError("--battery", f"{args.battery} % is outside [0, 100]", "give a percentage")
-    gains = {}
-    for item in args.gain:
-        name, sep, value = item.partition("=")
-        if not sep or not name:
-            raise ConfigError("--gain", f"{item!r} is not NAME=VALUE", "e.g. --gain kp_alt_n_m=1.5")
-        gains[name.strip()] = value.strip()
+    gains = parse_gains(args.gain)
     log_path = None if args.no_log else (args.log or _default_log(args.controller, args.mission))
     cfg = FlightConfig(controller=args.controller, mission=args.mission,
                        duration_s=args.duration, power_gain=args.power_gain, seed=args.seed,
