@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import math
 
-from drone.fsw.flight_software import FlightSoftware, FswConfig
-from drone.signals import SensorReadings
+from drone.fsw.flight_software import NEAR_GROUND_PHASES, FlightSoftware, FswConfig
+from drone.signals import SensorReadings, Setpoint
 from firmware_gen.capture import OutputDecl, trace_controller
 from firmware_gen.ir import Graph
 
@@ -102,6 +102,16 @@ def inputs_of(r: SensorReadings, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeo
     out.update(alt_sp_m=alt_sp, roll_sp_rad=roll_sp, pitch_sp_rad=pitch_sp, yaw_sp_rad=yaw_sp,
                armed=1.0 if armed else 0.0, takeoff=1.0 if takeoff else 0.0, x_m=x_m, y_m=y_m)
     return out
+
+
+def command_inputs(sp: Setpoint) -> dict:
+    """The graph's non-sensor inputs by name from a mission setpoint, as the flight loop gives
+    them (`FirmwareFlightSoftware.step`; the position stand-in reads 0: the drone has no ground
+    truth). The on-board mission of `firmware_gen.rsedu` derives its inputs from this."""
+    near_ground = sp.phase in NEAR_GROUND_PHASES
+    return {k: v for k, v in inputs_of(SensorReadings(), sp.alt_m, sp.roll_rad, sp.pitch_rad,
+                                       sp.yaw_rad, sp.armed, near_ground, 0.0, 0.0).items()
+            if k not in SENSOR_RANGES}
 
 
 def outputs_of(fsw: FlightSoftware, cmds) -> dict:

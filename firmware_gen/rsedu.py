@@ -1,0 +1,511 @@
+"""RSE's custom-firmware interface, generated: `librsedu.so` with `RSEDU_control`,
+`RSEDU_optical_flow` and `RSEDU_image_processing` around the fixed-point flight software.
+
+MIT's RollingSpiderEdu (RSE) runs custom flight code on the Rolling Spider through Parrot's
+`dragon-prog`, which loads `/data/edu/librsedu.so` and calls
+  * `void RSEDU_control(HAL_acquisition_t *, HAL_command_t *)` at 200 Hz: sensors in SI units
+    in, four motor speeds and a BLDC command (START / RUN / STOP) out;
+  * `void RSEDU_optical_flow(float vx, float vy, float vz, int defined, float quality)` at
+    60 Hz from the vision thread (RSE scales vx, vy by 20 to m/s);
+  * `void RSEDU_image_processing(void *buffer)` with each camera frame.
+
+The HAL structures are declared once here (`HAL_TYPES`: every field's name, C type, count and
+unit, in RSE's order, so the layout is RSE's on the ARM and on the host); the C header text
+(`hal_header`) and the ctypes mirror for host tests (`ctypes_types`) both derive from it.
+Where each `SensorReadings` field comes from is declared once too (`SENSOR_SOURCES`), and
+the adapter reads the traced graph's inputs by name: sensors from the HAL, everything else
+from the on-board mission through `fsw_spec.command_inputs` (the flight loop's rule).
+
+Sequencing (RSE's counter: incremented on entry, 1 at the first call; FSW cycle k = counter - 1,
+so the flight software's own 400-cycle calibration covers counters 1..400, RSE's calibration
+average covers 2..399, and the first armed cycle is counter 401, RSE's first take-off cycle):
+  counter 1              the flight software's state is initialized; BLDC_CMD_NO_CMD
+  counter 2              BLDC_CMD_START (RSE: activate the motor controllers)
+  counters 3 .. c0 - 1   BLDC_CMD_STOP, motors 0 (RSE's calibration stage)
+  counter c0             BLDC_CMD_RUN, motors 0 (RSE's "initialize the model" stage)
+  the mission's armed phases (take-off first) BLDC_CMD_RUN with the flight software's commands
+  after a supervisor cut, or once the mission is disarmed again: BLDC_CMD_STOP, motors 0, kept
+where c0 + 1 is the counter of the mission's first armed cycle (401 for the built-in missions,
+whose `calibrate` phase is 400 cycles: RSE's calibCycles). RSE's take-off (counters 401..599:
+a fixed thrust 12 % above hover with altitude control off) is the mission's `takeoff` phase
+here (the altitude setpoint ramps from the floor to the hover height in 3 s, the flight
+software's near-ground flag set); RSE's reference-value server is the mission's later phases.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from drone.errors import FirmwareError
+from drone.missions import GROUND_ALT_M
+from drone.signals import Setpoint
+from firmware_gen import fsw_spec
+from firmware_gen.emit_c import CEmitter, c_ident
+from firmware_gen.ir import GENERATOR_VERSION, Graph
+
+# --- the HAL, declared once -------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Field:
+    name: str
+    ctype: str  # a C scalar type, "T*" (pointer), or the name of a struct/enum declared here
+    count: int = 1  # array length (1: a scalar)
+    unit: str = ""  # SI unit or meaning
+    align: int = 0  # _Alignas (RSE: __attribute__((aligned(8))))
+
+
+@dataclass(frozen=True)
+class Union:
+    """An anonymous union (C11) of fields and anonymous structs (tuples of fields)."""
+    members: tuple
+
+
+@dataclass(frozen=True)
+class Struct:
+    name: str
+    fields: tuple
+    doc: str = ""
+
+
+@dataclass(frozen=True)
+class Enum:
+    name: str
+    values: tuple  # (name, value)
+
+
+XYZ = lambda unit: Union((Field("v", "float", 3, unit), (Field("x", "float", 1, unit),  # noqa: E731
+                                                          Field("y", "float", 1, unit),
+                                                          Field("z", "float", 1, unit))))
+MAX_ECHO = 30  # RSE's MAX_ECHO: echoes kept per acquisition
+BLDC = Enum("HAL_BLDC_motor_command_t", (
+    ("BLDC_CMD_NO_CMD", 0), ("BLDC_CMD_START", 1), ("BLDC_CMD_STOP", 2), ("BLDC_CMD_RUN", 3),
+    ("BLDC_CMD_CLEAR", 4), ("BLDC_CMD_REBOOT_BLDC", 5), ("BLDC_CMD_LED", 6)))
+HAL_TYPES = (
+    Struct("HAL_gyro_SI_t", (XYZ("rad/s"), Field("temperature", "float", unit="degC"),
+                             Field("temperature_lsb", "int", unit="LSB")), "gyroscope, rad/s"),
+    Struct("HAL_fifo_gyro_SI_t", (XYZ("SI"),), "one FIFO sample (gyro rad/s or acc m/s^2)"),
+    Struct("HAL_acc_SI_t", (XYZ("m/s^2"), Field("temperature", "float", unit="degC")),
+           "accelerometer, m/s^2 (level at rest: z ~ -g)"),
+    Struct("HAL_magn_mG_t", (XYZ("mG"),), "magnetometer, mG"),
+    Struct("HAL_pressure_SI_t", (Field("temperature", "double", unit="degC", align=8),
+                                 Field("pressure", "float", unit="Pa")), "barometer"),
+    Struct("HAL_vbat_SI_t", (Field("vbat_V", "float", unit="V"),
+                             Field("vbat_percentage", "uint32_t", unit="%")), "battery"),
+    Struct("HAL_echo_t", (Field("begin_echo_index", "uint16_t"), Field("end_echo_index", "uint16_t"),
+                          Field("max_value_index", "int16_t"), Field("max_value", "int32_t"),
+                          Field("precedent", "uint16_t"), Field("d_echo", "int16_t"),
+                          Field("pre_max_index", "uint16_t")), "one ultrasound echo"),
+    Struct("HAL_list_echo_t", (Field("tab_echo", "HAL_echo_t", MAX_ECHO),
+                               Field("number_of_echoes", "uint8_t")), "echoes found"),
+    Struct("HAL_ultrasound_SI_t", (
+        Field("altitude", "float", unit="m"), Field("raw_altitude", "float", unit="m"),
+        Field("nb_echo", "uint16_t"), Field("measure_ref", "int"), Field("measure_status", "int"),
+        Field("new_data", "uint8_t", unit="1: a new measurement"),
+        Field("HAL_list_echo", "HAL_list_echo_t"), Field("HAL_list_echo_p", "HAL_list_echo_t")),
+        "sonar (downward range, m)"),
+    Struct("HAL_acquisition_t", (
+        Field("number_HAL_read_call", "int", align=8), Field("timestamp", "int64_t", unit="us"),
+        Field("status", "uint16_t", unit="bitfield of updated sensors"),
+        Field("used", "uint8_t"), Field("count_user", "uint8_t"),
+        Field("HAL_acc_SI", "HAL_acc_SI_t"), Field("HAL_gyro_SI", "HAL_gyro_SI_t"),
+        Field("HAL_fifo_count", "uint16_t"), Field("fifo_timestamp", "int64_t", unit="us"),
+        Field("HAL_fifo_gyro_SI_TempCorr", "HAL_fifo_gyro_SI_t", 5, "rad/s"),
+        Field("HAL_fifo_acce_SI_TempCorr", "HAL_fifo_gyro_SI_t", 5, "m/s^2"),
+        Union((Field("HAL_fifo_gyro_SI_Raw", "HAL_fifo_gyro_SI_t", 5, "rad/s"),
+               Field("HAL_fifo_gyro_SI", "HAL_fifo_gyro_SI_t", 5, "rad/s"))),
+        Union((Field("HAL_fifo_acce_SI_Raw", "HAL_fifo_gyro_SI_t", 5, "m/s^2"),
+               Field("HAL_fifo_acce_SI", "HAL_fifo_gyro_SI_t", 5, "m/s^2"))),
+        Field("HAL_ref_IMU_temp", "float", unit="degC"), Field("HAL_fifo_fsync", "uint8_t", 5),
+        Field("HAL_fifo_size", "int"), Field("HAL_magn_mG", "HAL_magn_mG_t"),
+        Field("HAL_pressure_SI", "HAL_pressure_SI_t"),
+        Field("HAL_ultrasound_SI", "HAL_ultrasound_SI_t"),
+        Field("padding", "uint8_t", 52 + 144), Field("HAL_vbat_SI", "HAL_vbat_SI_t")),
+        "what dragon-prog hands RSEDU_control every 5 ms"),
+    Struct("HAL_command_t", (
+        Field("command", BLDC.name), Field("motors_speed", "int16_t*", unit="4 motor commands"),
+        Field("enable_security", "uint8_t"), Field("HAL_ultrasound_command", "int"),
+        Field("ultrasound_mode", "uint8_t"), Field("nb_pulses", "uint8_t"),
+        Field("voltage_mode", "uint8_t"), Field("acquisition_frequency_wanted", "uint32_t"),
+        Field("LEDs_cmds", "void*"), Field("HAL_leds_command", "int32_t")),
+        "what RSEDU_control writes back"),
+)
+STRUCTS = {s.name: s for s in HAL_TYPES}
+
+# SensorReadings field -> where the drone reports it: a path in HAL_acquisition_t (SI), or
+# "flow.<name>" for the latest RSEDU_optical_flow frame (scaled to m/s)
+SENSOR_SOURCES = {
+    "acc_x": "HAL_acc_SI.x", "acc_y": "HAL_acc_SI.y", "acc_z": "HAL_acc_SI.z",
+    "gyro_x": "HAL_gyro_SI.x", "gyro_y": "HAL_gyro_SI.y", "gyro_z": "HAL_gyro_SI.z",
+    "sonar_m": "HAL_ultrasound_SI.altitude", "pressure_pa": "HAL_pressure_SI.pressure",
+    "battery_v": "HAL_vbat_SI.vbat_V", "battery_pct": "HAL_vbat_SI.vbat_percentage",
+    "flow_vx_m_s": "flow.vx", "flow_vy_m_s": "flow.vy", "flow_valid": "flow.fresh",
+}
+FLOW_SCALE = 20.0  # RSE: velocity m/s = 20 x RSEDU_optical_flow's vx, vy (opticalFlowToVelocity_gain)
+# RSE's motors_speed[k] is motor k+1: front left, front right, rear right, rear left (FRD),
+# spinning in directions [1 -1 1 -1] (RSE's Motordirections1: + clockwise seen from above);
+# RSE sends |command| (the BLDC knows each motor's direction), so do we.
+MOTOR_ORDER = fsw_spec.MOTORS
+RSE_MOTOR_DIRECTIONS = (1, -1, 1, -1)
+START_COUNTER = 2  # RSE sends BLDC_CMD_START in its second call
+ENTRY_POINTS = ("RSEDU_control", "RSEDU_optical_flow", "RSEDU_image_processing")
+NAME = "rsedu"
+
+_SCALARS = {"float": ctypes.c_float, "double": ctypes.c_double, "int": ctypes.c_int,
+            "int64_t": ctypes.c_int64, "int32_t": ctypes.c_int32, "int16_t": ctypes.c_int16,
+            "uint32_t": ctypes.c_uint32, "uint16_t": ctypes.c_uint16, "uint8_t": ctypes.c_uint8,
+            "void*": ctypes.c_void_p, BLDC.name: ctypes.c_int}
+
+
+def _decl(f: Field) -> str:
+    align = f"_Alignas({f.align}) " if f.align else ""
+    ctype, name = (f.ctype[:-1], "*" + f.name) if f.ctype.endswith("*") else (f.ctype, f.name)
+    dim = f"[{f.count}]" if f.count > 1 else ""
+    unit = f" /* {f.unit} */" if f.unit else ""
+    return f"{align}{ctype} {name}{dim};{unit}"
+
+
+def _members(fields, indent: str) -> list[str]:
+    out = []
+    for f in fields:
+        if isinstance(f, Union):
+            out.append(f"{indent}union {{")
+            for m in f.members:
+                if isinstance(m, tuple):
+                    out += [f"{indent}    struct {{", *_members(m, indent + "        "),
+                            f"{indent}    }};"]
+                else:
+                    out.append(f"{indent}    {_decl(m)}")
+            out.append(f"{indent}}};")
+        else:
+            out.append(f"{indent}{_decl(f)}")
+    return out
+
+
+def hal_header() -> str:
+    """rsedu_hal.h: RSE's HAL types with RSE's names, types, units and layout (C11)."""
+    out = [f"/* Generated by firmware_gen {GENERATOR_VERSION} (firmware_gen/rsedu.py). Do not edit.",
+           " * RSE's HAL interface (MIT RollingSpiderEdu, embcode/HAL.h): the types dragon-prog",
+           " * passes to RSEDU_control, field for field in RSE's order and layout. */",
+           "#ifndef RSEDU_HAL_H", "#define RSEDU_HAL_H", "#include <stdint.h>", "",
+           "typedef enum {"]
+    out += [f"    {n} = {v}," for n, v in BLDC.values]
+    out += [f"}} {BLDC.name};", ""]
+    for s in HAL_TYPES:
+        out += [f"/* {s.doc} */", "typedef struct {", *_members(s.fields, "    "),
+                f"}} {s.name};", ""]
+    out += ["#endif", ""]
+    return "\n".join(out)
+
+
+def ctypes_types() -> dict[str, type]:
+    """ctypes mirrors of every HAL struct (host tests fill HAL_acquisition_t with them)."""
+    types: dict[str, type] = {}
+
+    def ctype(f: Field):
+        t = _SCALARS.get(f.ctype) or (ctypes.POINTER(_SCALARS[f.ctype[:-1]])
+                                      if f.ctype.endswith("*") else types[f.ctype])
+        return t * f.count if f.count > 1 else t
+
+    def fields_of(fields, tag: str):
+        out, anon = [], []
+        for k, f in enumerate(fields):
+            if isinstance(f, Union):
+                members = []
+                for j, m in enumerate(f.members):
+                    if isinstance(m, tuple):
+                        sub = type(f"{tag}_u{k}_s{j}", (ctypes.Structure,),
+                                   {"_fields_": [(x.name, ctype(x)) for x in m]})
+                        members.append((f"_s{j}", sub))
+                    else:
+                        members.append((m.name, ctype(m)))
+                u = type(f"{tag}_u{k}", (ctypes.Union,),
+                         {"_anonymous_": [n for n, _ in members if n.startswith("_s")],
+                          "_fields_": members})
+                out.append((f"_u{k}", u))
+                anon.append(f"_u{k}")
+            else:
+                out.append((f.name, ctype(f)))
+        return out, anon
+
+    for s in HAL_TYPES:
+        fields, anon = fields_of(s.fields, s.name)
+        types[s.name] = type(s.name, (ctypes.Structure,), {"_anonymous_": anon, "_fields_": fields})
+    return types
+
+
+def layout_paths(struct: str, prefix: str = "") -> list[str]:
+    """Member designators of every leaf field (first element of arrays) for offsetof checks."""
+    out = []
+
+    def walk(fields, pre):
+        for f in fields:
+            if isinstance(f, Union):
+                for m in f.members:
+                    walk(m if isinstance(m, tuple) else (m,), pre)
+            elif f.ctype in STRUCTS:
+                walk(STRUCTS[f.ctype].fields, f"{pre}{f.name}{'[0]' if f.count > 1 else ''}.")
+            else:
+                out.append(f"{pre}{f.name}")
+    walk(STRUCTS[struct].fields, prefix)
+    return out
+
+
+def layout_probe(header: str, structs=("HAL_acquisition_t", "HAL_command_t")) -> str:
+    """C defining `rsedu_layout[]`: sizeof and the offset of every leaf field of `structs`
+    (compiled as an object for a target, read back with pyelftools: no need to run it)."""
+    vals = []
+    for s in structs:
+        vals.append(f"sizeof({s})")
+        vals += [f"offsetof({s}, {p})" for p in layout_paths(s)]
+    return (f'#include <stddef.h>\n#include <stdint.h>\n#include "{header}"\n'
+            f"const uint32_t rsedu_layout[] = {{\n    "
+            + ",\n    ".join(f"(uint32_t){v}" for v in vals) + "\n};\n")
+
+
+# --- the on-board mission -----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Segment:
+    k0: int  # first flight-software cycle of the segment
+    phase: str
+    armed: bool
+    values: dict  # graph input name -> constant, or ("ramp", a, b, t0_s, t1_s) (Mission._smooth)
+
+
+def mission_segments(graph: Graph, mission, dt_s: float) -> list[Segment]:
+    """The mission as segments of flight-software cycles, each giving every non-sensor graph
+    input (by `fsw_spec.command_inputs`, the flight loop's rule): equal to `mission.setpoint`
+    at t = k * dt_s for every k, the ramps included (C evaluates the same formula)."""
+    names = [nm for nm, _ in graph.inputs if nm not in SENSOR_SOURCES]
+    bounds = sorted(set(mission.times) | {mission.duration_s})
+    segs = []
+    for t_start in bounds:
+        k0 = max(0, math.ceil(t_start / dt_s) - 1)
+        while k0 * dt_s < t_start:  # the first cycle whose t = k * dt is at or after t_start
+            k0 += 1
+        sp = mission.setpoint(k0 * dt_s)
+        i = mission.phase_at(k0 * dt_s)
+        vals = _inputs(sp, names)
+        if sp.phase in ("takeoff", "land") and k0 * dt_s < mission.duration_s:
+            t0 = mission.times[i]
+            t1 = mission.times[i + 1] if i + 1 < len(mission.times) else mission.duration_s
+            a = mission.values[i - 1][0] if sp.phase == "land" else GROUND_ALT_M
+            b = mission.values[i][0]
+            probe = _inputs(replace(sp, alt_m=sp.alt_m + 1.0), names)
+            for nm in names:
+                if probe[nm] != vals[nm]:
+                    if probe[nm] != sp.alt_m + 1.0 or vals[nm] != sp.alt_m:
+                        raise FirmwareError(f"graph input {nm}", "follows the altitude setpoint "
+                                            "other than as a copy", "rsedu.mission_segments "
+                                            "can only ramp a copied setpoint")
+                    vals[nm] = ("ramp", a, b, t0, t1)
+        seg = Segment(k0, sp.phase, bool(sp.armed), vals)
+        if segs and (segs[-1].k0 == k0 or (segs[-1].phase, segs[-1].armed, segs[-1].values)
+                                           == (seg.phase, seg.armed, seg.values)):
+            seg = seg if segs[-1].k0 == k0 else segs[-1]  # same cycle: the later wins
+            segs.pop()
+        segs.append(seg)
+    return segs
+
+
+def _inputs(sp: Setpoint, names: list[str]) -> dict:
+    vals = fsw_spec.command_inputs(sp)
+    missing = [nm for nm in names if nm not in vals]
+    if missing:
+        raise FirmwareError(f"graph inputs {missing}", "have no source on the drone (neither a "
+                            "HAL sensor in rsedu.SENSOR_SOURCES nor fsw_spec.command_inputs)",
+                            "declare where the drone reads them")
+    return {nm: float(vals[nm]) for nm in names}
+
+
+# --- the adapter ----------------------------------------------------------------------------
+
+
+def _lit(v: float) -> str:
+    return repr(float(v)) if v == int(v) and abs(v) < 1e15 else float(v).hex()
+
+
+def source(graph: Graph, mission, dt_s: float) -> str:
+    """rsedu.c: the three RSEDU entry points around `N_step_si` (the hook's SI conversion)."""
+    em = CEmitter(graph)
+    N, U = em.N, em.U
+    segs = mission_segments(graph, mission, dt_s)
+    armed = [s for s in segs if s.armed]
+    if not armed:
+        raise FirmwareError("mission", "never arms the motors", "fly a mission with a takeoff")
+    first_armed = armed[0].k0
+    cal = graph_cal_cycles(graph)
+    if first_armed < cal:
+        raise FirmwareError("mission", f"arms at cycle {first_armed}, before the flight "
+                            f"software's {cal}-cycle calibration ends", "calibrate longer")
+    pos = {nm: k for k, (nm, _) in enumerate(graph.inputs)}
+    out = [f"/* Generated by firmware_gen {GENERATOR_VERSION} (firmware_gen/rsedu.py) for the "
+           f"traced controller '{N}',\n * IR hash {em.ihash}. Do not edit.",
+           " * RSE's custom-firmware entry points (dragon-prog loads /data/edu/librsedu.so):",
+           " * RSEDU_control at 200 Hz, RSEDU_optical_flow at 60 Hz, RSEDU_image_processing.",
+           f" * Mission '{mission.name}': " + "; ".join(
+               f"{s.phase} from cycle {s.k0}" for s in segs) + ".",
+           f" * Motors: motors_speed[k] = {', '.join(MOTOR_ORDER)} (front left, front right, "
+           "rear right, rear left),\n * directions [1 -1 1 -1] kept by the BLDC: the "
+           "commands are magnitudes, as RSE sends them. */",
+           "#include <math.h>", '#include "rsedu_hal.h"', f'#include "{N}_hook.h"', "",
+           '#define RSEDU_EXPORT __attribute__((visibility("default")))',
+           "RSEDU_EXPORT void RSEDU_control(HAL_acquisition_t *in, HAL_command_t *out);",
+           "RSEDU_EXPORT void RSEDU_optical_flow(float vx, float vy, float vz, int defined, "
+           "float quality);",
+           "RSEDU_EXPORT void RSEDU_image_processing(void *buffer);",
+           "RSEDU_EXPORT void rsedu_reset(void);", "",
+           "/* the latest optical-flow frame: written by the vision thread, read by the control",
+           "   thread (a sequence counter, odd while writing; the ARM926 is one core, so compiler",
+           "   barriers order the accesses) */",
+           "#define RSEDU_BARRIER() __asm__ __volatile__(\"\" ::: \"memory\")",
+           "static volatile uint32_t flow_seq, flow_seen;",
+           "static volatile float flow_vx, flow_vy, flow_quality;",
+           f"static {N}_state fsw_state;", "static int32_t counter; /* RSE's: 1 in the first call */",
+           "static int stopped; /* a cut or the mission's end: BLDC_CMD_STOP for good */", "",
+           "void rsedu_reset(void)", "{", "    counter = 0;", "    stopped = 0;",
+           "    flow_seen = flow_seq;", "}", "",
+           "void RSEDU_image_processing(void *buffer)", "{",
+           "    (void)buffer; /* the flight software uses no camera position */", "}", "",
+           "void RSEDU_optical_flow(float vx, float vy, float vz, int defined, float quality)",
+           "{", "    (void)vz;", "    (void)defined; /* RSE ignores it too: quality decides */",
+           "    flow_seq = flow_seq + 1u;", "    RSEDU_BARRIER();", "    flow_vx = vx;",
+           "    flow_vy = vy;", "    flow_quality = quality;", "    RSEDU_BARRIER();",
+           "    flow_seq = flow_seq + 1u;", "}", "",
+           "/* RSE's cosine ramp (drone.missions._smooth), the same operations in double */",
+           "static double rsedu_smooth(double a, double b, double s)", "{",
+           "    s = s < 0.0 ? 0.0 : (s > 1.0 ? 1.0 : s);",
+           f"    return a + (b - a) * 0.5 * (1.0 - cos({math.pi.hex()} * s));", "}", "",
+           "/* the mission's inputs at flight-software cycle k (= counter - 1) */",
+           f"static int rsedu_mission(int32_t k, double in_si[{U}_N_INPUTS])", "{",
+           f"    const double t = (double)k * {float(dt_s).hex()}; /* s */", "    (void)t;"]
+    for j, s in enumerate(segs):
+        cond = (f"if (k < {segs[j + 1].k0})" if j + 1 < len(segs) else "")
+        head = ("    " + ("" if j == 0 else "} else ") + cond + " {") if cond else "    } else {"
+        out.append(f"{head} /* {s.phase} */")
+        for nm, v in s.values.items():
+            if isinstance(v, tuple):
+                _, a, b, t0, t1 = v
+                e = (f"rsedu_smooth({_lit(a)}, {_lit(b)}, (t - {_lit(t0)}) / "
+                     f"({_lit(t1)} - {_lit(t0)}))")
+            else:
+                e = _lit(v)
+            out.append(f"        in_si[{U}_IN_{c_ident(nm).upper()}] = {e};")
+        out.append(f"        return {1 if s.armed else 0};")
+    out += ["    }", "}", ""]
+    sensors = []
+    for f in fsw_spec.SENSOR_RANGES:
+        if f not in pos:
+            continue
+        src = SENSOR_SOURCES[f]
+        if src == "flow.vx":
+            e = f"{_lit(FLOW_SCALE)} * (double)vx"
+        elif src == "flow.vy":
+            e = f"{_lit(FLOW_SCALE)} * (double)vy"
+        elif src == "flow.fresh":
+            e = "fresh ? 1.0 : 0.0"
+        else:
+            e = f"(double)in->{src}"
+        sensors.append(f"    in_si[{U}_IN_{c_ident(f).upper()}] = {e};")
+    motors = [f"out.{c_ident(m)}" for m in MOTOR_ORDER]
+    cal_last = first_armed  # counter of the last disarmed cycle before the flight
+    out += [f"/* Called at 200 Hz by dragon-prog. */",
+            "void RSEDU_control(HAL_acquisition_t *in, HAL_command_t *out_cmd)", "{",
+            f"    double in_si[{U}_N_INPUTS];", f"    {N}_outputs out;",
+            "    uint32_t seq;", "    float vx = 0.0f, vy = 0.0f, quality = 0.0f;",
+            "    int fresh = 0, armed, k;",
+            "    if (counter < INT32_MAX) counter++;",
+            f"    if (counter == 1) {N}_initialize(&fsw_state);",
+            "    /* the latest optical-flow frame, if a new one came (RSE: quality > 0 and a",
+            "       non-zero flow) */",
+            "    seq = flow_seq;", "    RSEDU_BARRIER();",
+            "    if (seq != flow_seen && (seq & 1u) == 0u) {",
+            "        vx = flow_vx;", "        vy = flow_vy;", "        quality = flow_quality;",
+            "        RSEDU_BARRIER();",
+            "        if (flow_seq == seq) {", "            flow_seen = seq;",
+            "            fresh = quality > 0.0f && (vx != 0.0f || vy != 0.0f);",
+            "        }", "    }",
+            "    if (!fresh) { vx = 0.0f; vy = 0.0f; }",
+            *sensors,
+            "    k = counter - 1;",
+            "    armed = rsedu_mission(k, in_si);",
+            f"    {N}_step_si(in_si, &out, &fsw_state);",
+            "    if (out_cmd == 0 || out_cmd->motors_speed == 0) return;",
+            f"    if (out.{c_ident('sup_code')} != 0 || (!armed && k >= {first_armed})) stopped = 1;",
+            "    if (!stopped && armed) {",
+            "        out_cmd->command = BLDC_CMD_RUN;"]
+    out += [f"        out_cmd->motors_speed[{k}] = {m};" for k, m in enumerate(motors)]
+    out += ["        return;", "    }",
+            *[f"    out_cmd->motors_speed[{k}] = 0;" for k in range(len(motors))],
+            "    if (stopped) out_cmd->command = BLDC_CMD_STOP;",
+            "    else if (counter == 1) out_cmd->command = BLDC_CMD_NO_CMD;",
+            f"    else if (counter == {START_COUNTER}) out_cmd->command = BLDC_CMD_START;",
+            f"    else if (counter < {cal_last}) out_cmd->command = BLDC_CMD_STOP; "
+            "/* RSE's calibration stage */",
+            "    else out_cmd->command = BLDC_CMD_RUN; /* motors powered at 0 before take-off */",
+            "}", ""]
+    return "\n".join(out)
+
+
+def graph_cal_cycles(graph: Graph) -> int:
+    """The flight software's calibration length, cycles (the top of estimator.n's range - 1)."""
+    for s in graph.states:
+        if s.name == "estimator.n":
+            return int(round(graph.nodes[s.read].hi)) - 1
+    return 0
+
+
+def files(graph: Graph, mission, dt_s: float) -> dict[str, tuple[str, str]]:
+    """The flight software's C (CEmitter) plus rsedu_hal.h and rsedu.c: {kind: (name, text)}."""
+    out = CEmitter(graph).files()
+    out["rsedu_hal"] = ("rsedu_hal.h", hal_header())
+    out["rsedu"] = ("rsedu.c", source(graph, mission, dt_s))
+    return out
+
+
+ARM_TARGET = ["-target", "arm-linux-gnueabi", "-mcpu=arm926ej_s", "-marm", "-mfloat-abi=soft"]
+FLAGS = ["-std=c11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-ffp-contract=off"]
+
+
+def build(graph: Graph, mission, dt_s: float, out_dir: Path, arm: bool = True) -> dict:
+    """Write the sources and build `librsedu.so` for arm-linux-gnueabi (what the drone loads)
+    and `librsedu_host.so` (the same sources on the host, for tests); returns the paths."""
+    from firmware_gen import build as b
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    for kind, (fname, text) in files(graph, mission, dt_s).items():
+        (out_dir / fname).write_text(text)
+        paths[kind] = out_dir / fname
+    srcs = [str(paths[k]) for k in ("source", "hook", "rsedu")]
+    warn = [w for w in b.WARNINGS if not w.startswith("-std=")]
+    host = out_dir / "librsedu_host.so"
+    b.run(b.host_cc() + FLAGS + warn + srcs + ["-o", str(host), "-lm"], "librsedu host build")
+    res = {"paths": paths, "host": host}
+    if arm:
+        lib = out_dir / "librsedu.so"
+        b.run(b.zig() + ["cc", *ARM_TARGET, *FLAGS, *warn, "-s", *srcs, "-o", str(lib), "-lm"],
+              "librsedu ARM build", cwd=out_dir)
+        res["arm"] = lib
+    return res
+
+
+def exported_functions(lib: Path) -> dict[str, str]:
+    """Defined global functions of a shared library's dynamic symbol table -> ELF machine."""
+    from drone.extras import require
+
+    require("elftools", "librsedu check", "reading the ELF symbols", FirmwareError)
+    from elftools.elf.elffile import ELFFile
+
+    with open(lib, "rb") as f:
+        elf = ELFFile(f)
+        dyn = elf.get_section_by_name(".dynsym")
+        return {s.name: elf["e_machine"] for s in dyn.iter_symbols()
+                if s["st_info"]["type"] == "STT_FUNC" and s["st_info"]["bind"] == "STB_GLOBAL"
+                and s["st_shndx"] != "SHN_UNDEF"}
