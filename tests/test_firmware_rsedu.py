@@ -20,9 +20,16 @@ def _code_only(text: str) -> str:
 # --- one configuration -------------------------------------------------------------------------
 
 def test_drone_firmware_emits_the_configuration_drone_fly_flies(tmp_path, capsys):
-    assert main(["firmware", "--out", str(tmp_path / "fw"), "--no-arm", "--pil-steps", "0",
-                 "--json"]) == 0
+    from firmware_gen.rsedu import ENTRY_POINTS, exported_functions
+
+    assert main(["firmware", "--out", str(tmp_path / "fw"), "--pil-steps", "0", "--json"]) == 0
     fw = json.loads(capsys.readouterr().out)
+    # RSE's custom-firmware library for the drone, and its host build
+    assert fw["rsedu"] == str(tmp_path / "fw" / "librsedu.so")
+    arm = exported_functions(fw["rsedu"])
+    assert set(ENTRY_POINTS) <= set(arm) and set(arm.values()) == {"EM_ARM"}
+    host = exported_functions(fw["rsedu_host"])
+    assert set(ENTRY_POINTS) <= set(host) and "EM_ARM" not in host.values()
     assert main(["fly", "--controller-impl", "sil", "--no-log", "--json", "--duration", "0"]) == 0
     fly = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert fly["ir_hash"] == fw["ir_hash"]
@@ -39,3 +46,282 @@ def test_every_emitted_constant_macro_is_used_by_the_code():
     assert len(macros) > 50
     unused = [m for m in macros if not re.search(rf"\b{m}\b", code)]
     assert unused == []
+
+
+# --- RSE's interface -------------------------------------------------------------------------
+
+import ctypes  # noqa: E402
+import inspect  # noqa: E402
+import struct  # noqa: E402
+import subprocess  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from firmware_gen import build, rsedu  # noqa: E402
+
+RSE_REPO = Path("/work/.mirror/Parrot-Developers+RollingSpiderEdu/repo")  # a bare git mirror
+RSE_HAL = "MIT_MatlabToolbox/trunk/embcode/HAL.h"
+
+
+def _flight_graph(**kw):
+    from drone.flight import FlightConfig
+    from drone.flight_setup import fsw_config
+    from drone.fsw.flight_software import FlightSoftware
+
+    cfg = FlightConfig(**kw)
+    return trace_fsw(FlightSoftware(fsw_config(cfg))), fsw_config(cfg)
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    from drone.missions import make_mission
+
+    out = tmp_path_factory.mktemp("rsedu")
+    graph, cfg = _flight_graph()
+    mission = make_mission("hover", 0.0)
+    built = rsedu.build(graph, mission, cfg.vehicle.dt_s, out)
+    return graph, cfg, mission, built
+
+
+def _layout(obj: Path) -> list[int]:
+    """The uint32 array `rsedu_layout` of a compiled probe object."""
+    from elftools.elf.elffile import ELFFile
+
+    with open(obj, "rb") as f:
+        elf = ELFFile(f)
+        sym = next(s for s in elf.get_section_by_name(".symtab").iter_symbols()
+                   if s.name == "rsedu_layout")
+        sec = elf.get_section(sym["st_shndx"])
+        data = sec.data()[sym["st_value"]:sym["st_value"] + sym["st_size"]]
+        return list(struct.unpack(f"<{len(data) // 4}I", data))
+
+
+def _probe(folder: Path, header_text: str, target: list[str], tag: str) -> list[int]:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "hal_under_test.h").write_text(header_text)
+    src = folder / f"probe_{tag}.c"
+    src.write_text(rsedu.layout_probe("hal_under_test.h"))
+    obj = folder / f"probe_{tag}.o"
+    cc = build.zig() + ["cc", *target] if target else build.host_cc()
+    build.run(cc + ["-std=gnu11", "-c", str(src), "-o", str(obj)], "layout probe", cwd=folder)
+    return _layout(obj)
+
+
+def test_ctypes_mirror_has_the_generated_headers_layout(tmp_path):
+    host = _probe(tmp_path, rsedu.hal_header(), [], "host")
+    types = rsedu.ctypes_types()
+    mirror = []
+    for s in ("HAL_acquisition_t", "HAL_command_t"):
+        mirror.append(ctypes.sizeof(types[s]))
+        for path in rsedu.layout_paths(s):
+            t, off = types[s], 0
+            for part in path.split("."):
+                name = part.split("[")[0]
+                f = getattr(t, name)
+                off += f.offset
+                ft = dict((n, ft) for n, ft, *_ in _all_fields(t))[name]
+                t = ft._type_ if part.endswith("[0]") else ft
+            mirror.append(off)
+    assert mirror == host
+    assert len(host) > 80
+
+
+def _all_fields(t):
+    """(name, type) of a ctypes struct's fields, anonymous members flattened."""
+    out = []
+    for name, ft, *rest in t._fields_:
+        if name in getattr(t, "_anonymous_", ()):
+            out += _all_fields(ft)
+        else:
+            out.append((name, ft))
+    return out
+
+
+@pytest.mark.skipif(not (RSE_REPO / "HEAD").exists(), reason="RSE's repository is not mirrored here")
+@pytest.mark.parametrize("target", [[], rsedu.ARM_TARGET], ids=["host", "arm-linux-gnueabi"])
+def test_hal_layout_is_rses_on_the_host_and_the_arm(tmp_path, target):
+    rse = subprocess.run(["git", "-C", str(RSE_REPO), "show", f"HEAD:{RSE_HAL}"],
+                         capture_output=True, text=True, check=True).stdout
+    ours = _probe(tmp_path / "ours", rsedu.hal_header(), target, "t")
+    theirs = _probe(tmp_path / "rse", rse, target, "t")
+    assert ours == theirs
+    n_acq = 1 + len(rsedu.layout_paths("HAL_acquisition_t"))
+    if target:  # ILP32: the command struct's two pointers are 4 bytes
+        assert ours[n_acq] == 32
+
+
+def test_mixer_geometry_is_rses_ts2q_with_motors_numbered_alike():
+    """RSE's mixer (rsedu_control.c, controlHelperParams.Ts2Q, MATLAB column-major): rows
+    [total thrust; yaw; pitch; roll torque] per motor 1..4, for signed z forces (up negative).
+    The project's allocation [thrust; tau_x; tau_y; tau_z] (FRD, thrust magnitudes) is the same
+    matrix up to the rows' order and signs, so motor k is the same motor in both."""
+    from drone.fsw.mixer import DEFAULT_ROTOR_XY, DEFAULT_SPIN, K_OVER_B
+    from drone.model import DroneModel
+    from drone.flight import MODEL_DIR
+
+    ts2q_rse = np.array([1.0, 0.0024137419083240857, -0.044123463146040563, -0.044123463146040563,
+                         1.0, -0.0024137419083240857, -0.044123463146040563, 0.044123463146040563,
+                         1.0, 0.0024137419083240857, 0.044123463146040563, 0.044123463146040563,
+                         1.0, -0.0024137419083240857, 0.044123463146040563, -0.044123463146040563
+                         ]).reshape(4, 4).T  # column-major
+    q2ts_rse_row0 = [0.25, 0.25, 0.25, 0.25]
+    q2ts_rse_yaw = [103.57362530676717, -103.57362530676717, 103.57362530676717,
+                    -103.57362530676717]
+    model = DroneModel.load(MODEL_DIR)
+    for xy, spin, kb in ((DEFAULT_ROTOR_XY, DEFAULT_SPIN, K_OVER_B),
+                         (model.rotor_xy_frd_m, model.spin_dirs, model.k_over_b_m)):
+        a = np.array([[1.0] * 4, [-y for _, y in xy], [x for x, _ in xy],
+                      [-s * kb for s in spin]])  # the mixer's allocation (drone.fsw.mixer)
+        ours = np.diag([1.0, -1.0, -1.0, -1.0]) @ a[[0, 3, 2, 1]]
+        np.testing.assert_allclose(ours, ts2q_rse, rtol=2e-3, atol=0)
+        inv = np.linalg.inv(ours)
+        np.testing.assert_allclose(inv[:, 0], q2ts_rse_row0, rtol=1e-9)
+        np.testing.assert_allclose(inv[:, 1], q2ts_rse_yaw, rtol=2e-3)
+        assert tuple(spin) == rsedu.RSE_MOTOR_DIRECTIONS == (1, -1, 1, -1)
+    assert rsedu.MOTOR_ORDER == ("m1", "m2", "m3", "m4")
+
+
+class _Hal:
+    """HAL_acquisition_t / HAL_command_t through the ctypes mirror, filled from readings."""
+
+    def __init__(self, so: Path):
+        self.lib = ctypes.CDLL(str(so))
+        t = rsedu.ctypes_types()
+        self.acq, self.cmd = t["HAL_acquisition_t"](), t["HAL_command_t"]()
+        self.speeds = (ctypes.c_int16 * 4)()
+        self.cmd.motors_speed = ctypes.cast(self.speeds, ctypes.POINTER(ctypes.c_int16))
+        self.lib.RSEDU_optical_flow.argtypes = [ctypes.c_float] * 3 + [ctypes.c_int, ctypes.c_float]
+        self.lib.RSEDU_control.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        self.lib.rsedu_reset()
+
+    def set(self, field: str, value) -> None:
+        obj, *path = rsedu.SENSOR_SOURCES[field].split(".")
+        o = getattr(self.acq, obj)
+        for p in path[:-1]:
+            o = getattr(o, p)
+        setattr(o, path[-1], value)
+
+    def control(self) -> tuple[int, list[int]]:
+        self.lib.RSEDU_control(ctypes.addressof(self.acq), ctypes.addressof(self.cmd))
+        return self.cmd.command, list(self.speeds)
+
+
+def _f32(x: float) -> float:
+    return struct.unpack("f", struct.pack("f", x))[0]
+
+
+def _recorded_flight():
+    from drone.flight import fly
+
+    return fly(duration_s=0.0, controller_impl="sil", seed=3).arrays
+
+
+def test_rsedu_control_flies_the_sil_motor_commands_bit_for_bit(lib):
+    """A recorded flight's sensors (float32, as the HAL has them) through HAL structs and
+    RSEDU_optical_flow into the host librsedu, against the SIL flight software of `drone fly`
+    fed the same readings and the mission's setpoints: the same motors every cycle, and RSE's
+    BLDC sequence (NO_CMD, START, STOP while calibrating, RUN, ..., STOP after the flight)."""
+    from drone.signals import SensorReadings
+    from firmware_gen.runtime import FirmwareFlightSoftware
+
+    graph, cfg, mission, built = lib
+    arr = _recorded_flight()
+    ref = FirmwareFlightSoftware(cfg, impl="sil")
+    assert ref.graph.hash() == graph.hash()
+    xy = (0.0, 0.0) if "x_m" in inspect.signature(ref.step).parameters else ()
+    hal = _Hal(built["host"])
+    imu, sonar, press, bat, flow = (arr[t] for t in ("/sensors/imu", "/sensors/sonar",
+                                                     "/sensors/pressure", "/sensors/battery",
+                                                     "/sensors/flow"))
+    n = len(imu["t_s"])
+    dt = cfg.vehicle.dt_s
+    commands, armed_motors = [], 0
+    for k in range(n):
+        r = {f: _f32(float(imu[f][k])) for f in ("acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y",
+                                                  "gyro_z")}
+        r.update(sonar_m=_f32(float(sonar["sonar_m"][k])),
+                 pressure_pa=_f32(float(press["pressure_pa"][k])),
+                 battery_v=_f32(float(bat["battery_v"][k])),
+                 battery_pct=float(int(bat["battery_pct"][k])))
+        for f in ("acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z", "sonar_m",
+                  "pressure_pa", "battery_v"):
+            hal.set(f, r[f])
+        hal.set("battery_pct", int(r["battery_pct"]))
+        vx, vy = (_f32(float(flow[f][k]) / rsedu.FLOW_SCALE) for f in ("flow_vx_m_s", "flow_vy_m_s"))
+        fresh = flow["flow_valid"][k] > 0.5 and (vx != 0.0 or vy != 0.0)
+        if flow["flow_valid"][k] > 0.5:
+            hal.lib.RSEDU_optical_flow(vx, vy, 0.0, 1, 1.0)
+        r.update(flow_vx_m_s=rsedu.FLOW_SCALE * vx if fresh else 0.0,
+                 flow_vy_m_s=rsedu.FLOW_SCALE * vy if fresh else 0.0,
+                 flow_valid=1.0 if fresh else 0.0)
+        want = ref.step(SensorReadings(**r), mission.setpoint(k * dt), *xy).as_tuple()
+        command, speeds = hal.control()
+        commands.append(command)
+        if command == 3:
+            assert speeds == list(want), k
+            armed_motors += any(speeds)
+        else:
+            assert speeds == [0, 0, 0, 0], k
+    assert armed_motors > 1000  # the take-off, hover and landing flew
+    bldc = dict(rsedu.BLDC.values)
+    assert commands[0] == bldc["BLDC_CMD_NO_CMD"] and commands[1] == bldc["BLDC_CMD_START"]
+    assert set(commands[2:399]) == {bldc["BLDC_CMD_STOP"]}  # RSE's counters 3..399
+    assert commands[399] == bldc["BLDC_CMD_RUN"]  # counter 400: motors powered at 0
+    first_flight = int(round(mission.times[1] / dt))
+    assert first_flight == 400  # counter 401: RSE's first take-off cycle
+    end = next(k for k in range(n) if not mission.setpoint(k * dt).armed and k > first_flight)
+    assert set(commands[399:end]) == {bldc["BLDC_CMD_RUN"]}
+    assert set(commands[end:]) == {bldc["BLDC_CMD_STOP"]} and end < n
+
+
+def test_rsedu_control_stops_the_motors_for_good_after_a_supervisor_cut(lib):
+    """Tilted at take-off (the level check): the supervisor cuts, RSEDU sends STOP from then on."""
+    graph, cfg, mission, built = lib
+    hal = _Hal(built["host"])
+    cmds = []
+    for k in range(600):
+        for f, v in (("acc_x", 0.0), ("acc_y", 4.0), ("acc_z", -8.9), ("pressure_pa", 101325.0),
+                     ("battery_v", 4.1), ("battery_pct", 90), ("sonar_m", 0.0)):
+            hal.set(f, v)
+        cmds.append(hal.control())
+    stop = dict(rsedu.BLDC.values)["BLDC_CMD_STOP"]
+    assert [c for c, _ in cmds[400:]] == [stop] * 200
+    assert all(s == [0, 0, 0, 0] for _, s in cmds)
+
+
+def test_librsedu_for_the_drone_exports_rses_entry_points(lib):
+    from elftools.elf.elffile import ELFFile
+
+    built = lib[3]
+    arm = rsedu.exported_functions(built["arm"])
+    assert set(rsedu.ENTRY_POINTS) <= set(arm) and set(arm.values()) == {"EM_ARM"}
+    with open(built["arm"], "rb") as f:
+        elf = ELFFile(f)
+        assert elf["e_type"] == "ET_DYN" and elf.elfclass == 32
+        assert elf["e_flags"] & 0x400 == 0  # not hard-float: the ARM926 has no FPU
+        undefined = [s.name for s in elf.get_section_by_name(".dynsym").iter_symbols()
+                     if s.name and s["st_shndx"] == "SHN_UNDEF"]
+        assert undefined == []  # self-contained: needs nothing from the drone's libc
+        assert "rs_fsw_step" not in arm  # the flight software's symbols stay inside
+    host = rsedu.exported_functions(built["host"])
+    assert set(rsedu.ENTRY_POINTS) <= set(host)
+
+
+@pytest.mark.skipif(not (RSE_REPO / "HEAD").exists(), reason="RSE's repository is not mirrored here")
+def test_sensor_sources_are_the_hal_fields_rse_feeds_its_model():
+    import re as _re
+
+    src = subprocess.run(["git", "-C", str(RSE_REPO), "show",
+                          "HEAD:MIT_MatlabToolbox/trunk/embcode/rsedu_control.c"],
+                         capture_output=True, text=True, check=True).stdout
+    fed = {m.group(1): m.group(2) for m in _re.finditer(
+        r"Drone_Compensator_U_(\w+(?:\[\d\])?)\s*=\s*(?:\(double\)\(\(int\))?in->([\w.]+)", src)}
+    rse_input = {"acc_x": "ddx", "acc_y": "ddy", "acc_z": "ddz", "gyro_x": "p", "gyro_y": "q",
+                 "gyro_z": "r", "sonar_m": "altitude_sonar", "pressure_pa": "prs",
+                 "battery_v": "batteryStatus_datin[0]", "battery_pct": "batteryStatus_datin[1]"}
+    for field, name in rse_input.items():
+        assert rsedu.SENSOR_SOURCES[field] == fed[name], field
+    assert f"{rsedu.FLOW_SCALE:g} * of_data[0]" in src and f"{rsedu.FLOW_SCALE:g} * of_data[1]" in src
+    assert _re.search(r"int calibCycles\s*=\s*400;", src)
+    assert "out->command = BLDC_CMD_START;" in src

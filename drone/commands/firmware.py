@@ -5,7 +5,9 @@ The flight software is configured by `drone.flight_setup.fsw_config`, the functi
 here is the `ir_hash` of `drone fly --controller-impl sil|fixed|pil --json`.
 
 Writes <name>.c/.h, <name>_params.h, <name>_hook.c/.h (C99, <stdint.h> only), the strict-warning
-host library (SIL), the ARM926 object and linked image (PIL), and prints where they are with the
+host library (SIL), the ARM926 object and linked image (PIL), RSE's custom-firmware library
+`librsedu.so` for the drone (arm-linux-gnueabi; `firmware_gen.rsedu`, flying `--mission`) and its
+host build `librsedu_host.so`, and prints where they are with the
 IR hash, .text/.rodata bytes, state struct bytes, stack bytes and (emulated) the worst
 instruction count of one step against the budgets.
 """
@@ -26,6 +28,11 @@ def add_arguments(p) -> None:
                    help="scale of all motor commands, in (0, 1] (default 1, as drone fly)")
     p.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
                    help="override one of the controller's gains (as drone fly --gain)")
+    p.add_argument("--mission", default="hover",
+                   help="the mission librsedu.so flies on the drone: hover | step | FILE.csv "
+                   "(default hover, as drone fly)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="that mission's duration option (as drone fly --duration)")
     p.add_argument("--no-arm", action="store_true", help="skip the ARM926 build")
     p.add_argument("--pil-steps", type=int, default=500,
                    help="emulated steps for the worst-case instruction count (0: skip)")
@@ -41,19 +48,29 @@ def run(args) -> int:
     from firmware_gen.ir import GENERATOR_VERSION
     from firmware_gen.runtime import build_all
 
-    flight = FlightConfig(controller=args.controller, power_gain=args.power_gain,
+    from drone.missions import make_mission
+    from firmware_gen import rsedu
+
+    flight = FlightConfig(controller=args.controller, mission=args.mission,
+                          duration_s=args.duration, power_gain=args.power_gain,
                           gains=parse_gains(args.gain))
     flight.validate()
-    graph = trace_fsw(FlightSoftware(fsw_config(flight)))  # what `drone fly` flies
+    mission = make_mission(flight.mission, flight.duration_s)
+    cfg = fsw_config(flight)
+    graph = trace_fsw(FlightSoftware(cfg))  # what `drone fly` flies
     out = Path(args.out).resolve()
     built = build_all(graph, out, arm=not args.no_arm)
+    lib = rsedu.build(graph, mission, cfg.vehicle.dt_s, out, arm=not args.no_arm)
     summary = {
         "generator": GENERATOR_VERSION, "name": graph.name, "ir_hash": graph.hash(),
         "nodes": len(graph.nodes), "out": str(out),
         "files": {k: str(v) for k, v in built["paths"].items()},
         "host_library": str(built["library"]),
         "state_bytes": 4 * max(len(graph.states), 1),
+        "mission": mission.name, "rsedu_host": str(lib["host"]),
     }
+    if "arm" in lib:
+        summary["rsedu"] = str(lib["arm"])
     if "arm" in built:
         a = built["arm"]
         summary.update(arm_object=str(a.obj), arm_image=str(a.elf), text_bytes=a.text_bytes,
@@ -69,6 +86,10 @@ def run(args) -> int:
     print(f"firmware {graph.name} (IR {summary['ir_hash']}, {summary['nodes']} nodes) in {out}")
     print(f"  C sources : {', '.join(Path(v).name for v in summary['files'].values())}")
     print(f"  host lib  : {summary['host_library']}")
+    if "rsedu" in summary:
+        print(f"  drone     : {summary['rsedu']} (RSE's librsedu.so for arm-linux-gnueabi, "
+              f"mission {mission.name}; copy to /data/edu/librsedu.so)")
+    print(f"  rsedu host: {summary['rsedu_host']}")
     if "arm" in built:
         print(f"  ARM926    : {summary['arm_object']} (.text {summary['text_bytes']} B, "
               f".rodata {summary['rodata_bytes']} B, stack {summary['stack_bytes']} B)")
