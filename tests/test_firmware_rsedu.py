@@ -73,15 +73,24 @@ def _flight_graph(**kw):
     return trace_fsw(FlightSoftware(fsw_config(cfg))), fsw_config(cfg)
 
 
-@pytest.fixture(scope="module")
-def lib(tmp_path_factory):
+def _build(tmp_path_factory, mission_name: str):
     from drone.missions import make_mission
 
     out = tmp_path_factory.mktemp("rsedu")
     graph, cfg = _flight_graph()
-    mission = make_mission("hover", 0.0)
+    mission = make_mission(mission_name, 0.0)
     built = rsedu.build(graph, mission, cfg.vehicle.dt_s, out)
     return graph, cfg, mission, built
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    return _build(tmp_path_factory, "hover")
+
+
+@pytest.fixture(scope="module", params=["hover", "step"])
+def mission_lib(request, tmp_path_factory):
+    return _build(tmp_path_factory, request.param)
 
 
 def _layout(obj: Path) -> list[int]:
@@ -211,13 +220,13 @@ def _f32(x: float) -> float:
     return struct.unpack("f", struct.pack("f", x))[0]
 
 
-def _recorded_flight():
+def _recorded_flight(mission: str):
     from drone.flight import fly
 
-    return fly(duration_s=0.0, controller_impl="sil", seed=3).arrays
+    return fly(mission=mission, duration_s=0.0, controller_impl="sil", seed=3).arrays
 
 
-def test_rsedu_control_flies_the_sil_motor_commands_bit_for_bit(lib):
+def test_rsedu_control_flies_the_sil_motor_commands_bit_for_bit(mission_lib):
     """A recorded flight's sensors (float32, as the HAL has them) through HAL structs and
     RSEDU_optical_flow into the host librsedu, against the SIL flight software of `drone fly`
     fed the same readings and the mission's setpoints: the same motors every cycle, and RSE's
@@ -225,8 +234,8 @@ def test_rsedu_control_flies_the_sil_motor_commands_bit_for_bit(lib):
     from drone.signals import SensorReadings
     from firmware_gen.runtime import FirmwareFlightSoftware
 
-    graph, cfg, mission, built = lib
-    arr = _recorded_flight()
+    graph, cfg, mission, built = mission_lib
+    arr = _recorded_flight(mission.name)
     ref = FirmwareFlightSoftware(cfg, impl="sil")
     assert ref.graph.hash() == graph.hash()
     xy = (0.0, 0.0) if "x_m" in inspect.signature(ref.step).parameters else ()
