@@ -16,6 +16,12 @@ Where each `SensorReadings` field comes from is declared once too (`SENSOR_SOURC
 the adapter reads the traced graph's inputs by name: sensors from the HAL, everything else
 from the on-board mission through `fsw_spec.command_inputs` (the flight loop's rule).
 
+Invalid readings: a NaN or infinite HAL float is not used; that input keeps its last finite
+reading (0 before the first), then, like every reading, it is converted by the hook's rule
+(saturated to the declared range, `fsw_spec.SENSOR_RANGES`); an optical-flow frame with a
+non-finite vx or vy is not fresh. A reading out of its range is saturated (e.g. a sonar
+reading beyond 10 m reads 10 m).
+
 Sequencing (RSE's counter: incremented on entry, 1 at the first call; FSW cycle k = counter - 1,
 so the flight software's own 400-cycle calibration covers counters 1..400, RSE's calibration
 average covers 2..399, and the first armed cycle is counter 401, RSE's first take-off cycle):
@@ -353,7 +359,7 @@ def source(graph: Graph, mission, dt_s: float) -> str:
            f" * Motors: motors_speed[k] = {', '.join(MOTOR_ORDER)} (front left, front right, "
            "rear right, rear left),\n * directions [1 -1 1 -1] kept by the BLDC: the "
            "commands are magnitudes, as RSE sends them. */",
-           "#include <math.h>", '#include "rsedu_hal.h"', f'#include "{N}_hook.h"', "",
+           "#include <math.h>", "#include <stddef.h>", '#include "rsedu_hal.h"', f'#include "{N}_hook.h"', "",
            '#define RSEDU_EXPORT __attribute__((visibility("default")))',
            "RSEDU_EXPORT void RSEDU_control(HAL_acquisition_t *in, HAL_command_t *out);",
            "RSEDU_EXPORT void RSEDU_optical_flow(float vx, float vy, float vz, int defined, "
@@ -364,19 +370,28 @@ def source(graph: Graph, mission, dt_s: float) -> str:
            "   thread (a sequence counter, odd while writing; the ARM926 is one core, so compiler",
            "   barriers order the accesses) */",
            "#define RSEDU_BARRIER() __asm__ __volatile__(\"\" ::: \"memory\")",
-           "static volatile uint32_t flow_seq, flow_seen;",
-           "static volatile float flow_vx, flow_vy, flow_quality;",
-           f"static {N}_state fsw_state;", "static int32_t counter; /* RSE's: 1 in the first call */",
-           "static int stopped; /* a cut or the mission's end: BLDC_CMD_STOP for good */", "",
-           "void rsedu_reset(void)", "{", "    counter = 0;", "    stopped = 0;",
-           "    flow_seen = flow_seq;", "}", "",
+           "static volatile struct {", "    uint32_t seq;", "    float vx, vy, quality; /* as given */",
+           "} flow;", "",
+           "/* the control thread's state (RSE's interface passes no context: one struct) */",
+           "static struct {", f"    {N}_state fsw; /* the flight software */",
+           "    int32_t counter; /* RSE's: 1 in the first call */",
+           "    int stopped; /* a cut or the mission's end: BLDC_CMD_STOP for good */",
+           "    uint32_t flow_seen; /* sequence number of the last frame taken */",
+           f"    double held[{U}_N_INPUTS]; /* the last finite reading of each HAL input */",
+           "} ctl;", "",
+           "void rsedu_reset(void)", "{", "    unsigned char *p = (unsigned char *)&ctl;",
+           "    size_t k;", "    for (k = 0; k < sizeof ctl; k++) p[k] = 0;",
+           "    ctl.flow_seen = flow.seq;", "}", "",
+           "/* x if finite (and remembered), else the last finite reading (0 before the first) */",
+           "static double rsedu_held(double x, double *last)", "{",
+           "    if (x - x == 0.0) *last = x;", "    return *last;", "}", "",
            "void RSEDU_image_processing(void *buffer)", "{",
            "    (void)buffer; /* the flight software uses no camera position */", "}", "",
            "void RSEDU_optical_flow(float vx, float vy, float vz, int defined, float quality)",
            "{", "    (void)vz;", "    (void)defined; /* RSE ignores it too: quality decides */",
-           "    flow_seq = flow_seq + 1u;", "    RSEDU_BARRIER();", "    flow_vx = vx;",
-           "    flow_vy = vy;", "    flow_quality = quality;", "    RSEDU_BARRIER();",
-           "    flow_seq = flow_seq + 1u;", "}", "",
+           "    flow.seq = flow.seq + 1u;", "    RSEDU_BARRIER();", "    flow.vx = vx;",
+           "    flow.vy = vy;", "    flow.quality = quality;", "    RSEDU_BARRIER();",
+           "    flow.seq = flow.seq + 1u;", "}", "",
            "/* RSE's cosine ramp (drone.missions._smooth), the same operations in double */",
            "static double rsedu_smooth(double a, double b, double s)", "{",
            "    s = s < 0.0 ? 0.0 : (s > 1.0 ? 1.0 : s);",
@@ -409,8 +424,8 @@ def source(graph: Graph, mission, dt_s: float) -> str:
             e = f"{_lit(FLOW_SCALE)} * (double)vy"
         elif src == "flow.fresh":
             e = "fresh ? 1.0 : 0.0"
-        else:
-            e = f"(double)in->{src}"
+        else:  # a non-finite reading is invalid: the last finite one of that field holds
+            e = f"rsedu_held((double)in->{src}, &ctl.held[{U}_IN_{c_ident(f).upper()}])"
         sensors.append(f"    in_si[{U}_IN_{c_ident(f).upper()}] = {e};")
     motors = [f"out.{c_ident(m)}" for m in MOTOR_ORDER]
     cal_last = first_armed  # counter of the last disarmed cycle before the flight
@@ -419,33 +434,34 @@ def source(graph: Graph, mission, dt_s: float) -> str:
             f"    double in_si[{U}_N_INPUTS];", f"    {N}_outputs out;",
             "    uint32_t seq;", "    float vx = 0.0f, vy = 0.0f, quality = 0.0f;",
             "    int fresh = 0, armed, k;",
-            "    if (counter < INT32_MAX) counter++;",
-            f"    if (counter == 1) {N}_initialize(&fsw_state);",
+            "    if (ctl.counter < INT32_MAX) ctl.counter++;",
+            f"    if (ctl.counter == 1) {N}_initialize(&ctl.fsw);",
             "    /* the latest optical-flow frame, if a new one came (RSE: quality > 0 and a",
             "       non-zero flow) */",
-            "    seq = flow_seq;", "    RSEDU_BARRIER();",
-            "    if (seq != flow_seen && (seq & 1u) == 0u) {",
-            "        vx = flow_vx;", "        vy = flow_vy;", "        quality = flow_quality;",
+            "    seq = flow.seq;", "    RSEDU_BARRIER();",
+            "    if (seq != ctl.flow_seen && (seq & 1u) == 0u) {",
+            "        vx = flow.vx;", "        vy = flow.vy;", "        quality = flow.quality;",
             "        RSEDU_BARRIER();",
-            "        if (flow_seq == seq) {", "            flow_seen = seq;",
-            "            fresh = quality > 0.0f && (vx != 0.0f || vy != 0.0f);",
+            "        if (flow.seq == seq) {", "            ctl.flow_seen = seq;",
+            "            fresh = quality > 0.0f && (vx != 0.0f || vy != 0.0f)",
+            "                && vx - vx == 0.0f && vy - vy == 0.0f; /* finite */",
             "        }", "    }",
             "    if (!fresh) { vx = 0.0f; vy = 0.0f; }",
             *sensors,
-            "    k = counter - 1;",
+            "    k = ctl.counter - 1;",
             "    armed = rsedu_mission(k, in_si);",
-            f"    {N}_step_si(in_si, &out, &fsw_state);",
+            f"    {N}_step_si(in_si, &out, &ctl.fsw);",
             "    if (out_cmd == 0 || out_cmd->motors_speed == 0) return;",
-            f"    if (out.{c_ident('sup_code')} != 0 || (!armed && k >= {first_armed})) stopped = 1;",
-            "    if (!stopped && armed) {",
+            f"    if (out.{c_ident('sup_code')} != 0 || (!armed && k >= {first_armed})) ctl.stopped = 1;",
+            "    if (!ctl.stopped && armed) {",
             "        out_cmd->command = BLDC_CMD_RUN;"]
     out += [f"        out_cmd->motors_speed[{k}] = {m};" for k, m in enumerate(motors)]
     out += ["        return;", "    }",
             *[f"    out_cmd->motors_speed[{k}] = 0;" for k in range(len(motors))],
-            "    if (stopped) out_cmd->command = BLDC_CMD_STOP;",
-            "    else if (counter == 1) out_cmd->command = BLDC_CMD_NO_CMD;",
-            f"    else if (counter == {START_COUNTER}) out_cmd->command = BLDC_CMD_START;",
-            f"    else if (counter < {cal_last}) out_cmd->command = BLDC_CMD_STOP; "
+            "    if (ctl.stopped) out_cmd->command = BLDC_CMD_STOP;",
+            "    else if (ctl.counter == 1) out_cmd->command = BLDC_CMD_NO_CMD;",
+            f"    else if (ctl.counter == {START_COUNTER}) out_cmd->command = BLDC_CMD_START;",
+            f"    else if (ctl.counter < {cal_last}) out_cmd->command = BLDC_CMD_STOP; "
             "/* RSE's calibration stage */",
             "    else out_cmd->command = BLDC_CMD_RUN; /* motors powered at 0 before take-off */",
             "}", ""]

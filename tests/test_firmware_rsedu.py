@@ -226,36 +226,41 @@ def _recorded_flight(mission: str):
     return fly(mission=mission, duration_s=0.0, controller_impl="sil", seed=3).arrays
 
 
-def test_rsedu_control_flies_the_sil_motor_commands_bit_for_bit(mission_lib):
-    """A recorded flight's sensors (float32, as the HAL has them) through HAL structs and
-    RSEDU_optical_flow into the host librsedu, against the SIL flight software of `drone fly`
-    fed the same readings and the mission's setpoints: the same motors every cycle, and RSE's
-    BLDC sequence (NO_CMD, START, STOP while calibrating, RUN, ..., STOP after the flight)."""
+HAL_FLOATS = ("acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z", "sonar_m", "pressure_pa",
+              "battery_v")
+
+
+def _replay(built, cfg, mission, arr, faults=None, rule="hold") -> tuple[list[int], int]:
+    """Replay recorded sensors (float32, as the HAL holds them) through HAL structs and
+    RSEDU_optical_flow into the host librsedu, and the SIL flight software of `drone fly` on the
+    same readings and the mission's setpoints; every cycle's motors must be equal. `faults`:
+    {cycle: {field: value}} written into the HAL instead (the reference gets the rule's value:
+    the last finite reading; rule "zero": 0). Returns the BLDC commands and the count of
+    spinning cycles."""
     from drone.signals import SensorReadings
     from firmware_gen.runtime import FirmwareFlightSoftware
 
-    graph, cfg, mission, built = mission_lib
-    arr = _recorded_flight(mission.name)
     ref = FirmwareFlightSoftware(cfg, impl="sil")
-    assert ref.graph.hash() == graph.hash()
     xy = (0.0, 0.0) if "x_m" in inspect.signature(ref.step).parameters else ()
     hal = _Hal(built["host"])
     imu, sonar, press, bat, flow = (arr[t] for t in ("/sensors/imu", "/sensors/sonar",
                                                      "/sensors/pressure", "/sensors/battery",
                                                      "/sensors/flow"))
-    n = len(imu["t_s"])
+    cols = {**{f: imu[f] for f in HAL_FLOATS[:6]}, "sonar_m": sonar["sonar_m"],
+            "pressure_pa": press["pressure_pa"], "battery_v": bat["battery_v"]}
     dt = cfg.vehicle.dt_s
-    commands, armed_motors = [], 0
-    for k in range(n):
-        r = {f: _f32(float(imu[f][k])) for f in ("acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y",
-                                                  "gyro_z")}
-        r.update(sonar_m=_f32(float(sonar["sonar_m"][k])),
-                 pressure_pa=_f32(float(press["pressure_pa"][k])),
-                 battery_v=_f32(float(bat["battery_v"][k])),
-                 battery_pct=float(int(bat["battery_pct"][k])))
-        for f in ("acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z", "sonar_m",
-                  "pressure_pa", "battery_v"):
-            hal.set(f, r[f])
+    commands, spinning, last = [], 0, {}
+    for k in range(len(imu["t_s"])):
+        r = {}
+        for f in HAL_FLOATS:
+            v = _f32(float(cols[f][k]))
+            bad = (faults or {}).get(k, {}).get(f)
+            hal.set(f, v if bad is None else bad)
+            if bad is None:
+                r[f] = last[f] = v
+            else:
+                r[f] = last.get(f, 0.0) if rule == "hold" else 0.0
+        r["battery_pct"] = float(int(bat["battery_pct"][k]))
         hal.set("battery_pct", int(r["battery_pct"]))
         vx, vy = (_f32(float(flow[f][k]) / rsedu.FLOW_SCALE) for f in ("flow_vx_m_s", "flow_vy_m_s"))
         fresh = flow["flow_valid"][k] > 0.5 and (vx != 0.0 or vy != 0.0)
@@ -267,12 +272,23 @@ def test_rsedu_control_flies_the_sil_motor_commands_bit_for_bit(mission_lib):
         want = ref.step(SensorReadings(**r), mission.setpoint(k * dt), *xy).as_tuple()
         command, speeds = hal.control()
         commands.append(command)
-        if command == 3:
+        if command == dict(rsedu.BLDC.values)["BLDC_CMD_RUN"]:
             assert speeds == list(want), k
-            armed_motors += any(speeds)
+            spinning += any(speeds)
         else:
             assert speeds == [0, 0, 0, 0], k
-    assert armed_motors > 1000  # the take-off, hover and landing flew
+    return commands, spinning
+
+
+def test_rsedu_control_flies_the_sil_motor_commands_bit_for_bit(mission_lib):
+    """The same motors every cycle of a recorded flight, and RSE's BLDC sequence (NO_CMD,
+    START, STOP while calibrating, RUN, ..., STOP after the flight)."""
+    graph, cfg, mission, built = mission_lib
+    arr = _recorded_flight(mission.name)
+    assert _traced_hash(cfg) == graph.hash()
+    commands, spinning = _replay(built, cfg, mission, arr)
+    n, dt = len(commands), cfg.vehicle.dt_s
+    assert spinning > 1000  # the take-off, hover and landing flew
     bldc = dict(rsedu.BLDC.values)
     assert commands[0] == bldc["BLDC_CMD_NO_CMD"] and commands[1] == bldc["BLDC_CMD_START"]
     assert set(commands[2:399]) == {bldc["BLDC_CMD_STOP"]}  # RSE's counters 3..399
@@ -282,6 +298,25 @@ def test_rsedu_control_flies_the_sil_motor_commands_bit_for_bit(mission_lib):
     end = next(k for k in range(n) if not mission.setpoint(k * dt).armed and k > first_flight)
     assert set(commands[399:end]) == {bldc["BLDC_CMD_RUN"]}
     assert set(commands[end:]) == {bldc["BLDC_CMD_STOP"]} and end < n
+
+
+def _traced_hash(cfg) -> str:
+    from firmware_gen.runtime import FirmwareFlightSoftware
+
+    return FirmwareFlightSoftware(cfg, impl="fixed").graph.hash()
+
+
+def test_a_nan_or_inf_hal_reading_holds_that_inputs_last_finite_reading(lib):
+    graph, cfg, mission, built = lib
+    arr = _recorded_flight(mission.name)
+    nan, inf = float("nan"), float("inf")
+    faults = {k: {"pressure_pa": nan} for k in range(600, 640)}  # in the take-off
+    faults.update({k: {"acc_x": inf, "gyro_z": -inf, "sonar_m": nan} for k in range(900, 905)})
+    faults[100] = {"acc_z": nan}  # while calibrating
+    _, spinning = _replay(built, cfg, mission, arr, faults)  # equal to the held readings
+    assert spinning > 1000
+    with pytest.raises(AssertionError):  # and not what reading them as 0 would fly
+        _replay(built, cfg, mission, arr, faults, rule="zero")
 
 
 def test_rsedu_control_stops_the_motors_for_good_after_a_supervisor_cut(lib):
