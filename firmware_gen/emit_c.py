@@ -160,6 +160,8 @@ class CEmitter:
         for k, (nm, _) in enumerate(g.inputs):
             out.append(f"#define {U}_IN_{c_ident(nm).upper()} {k}")
         out += ["", f"void {N}_initialize({N}_state *s);",
+                "/* Every input must lie in its range above: the int32 arithmetic relies on it.",
+                f"   The SI entries of {N}_hook.h saturate each reading to it. */",
                 f"void {N}_step(const {N}_inputs *restrict in, {N}_outputs *restrict out,",
                 f"    {N}_state *restrict s);",
                 "", "#endif", ""]

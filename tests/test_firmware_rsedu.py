@@ -369,3 +369,69 @@ def test_sensor_sources_are_the_hal_fields_rse_feeds_its_model():
     assert f"{rsedu.FLOW_SCALE:g} * of_data[0]" in src and f"{rsedu.FLOW_SCALE:g} * of_data[1]" in src
     assert _re.search(r"int calibCycles\s*=\s*400;", src)
     assert "out->command = BLDC_CMD_START;" in src
+
+
+SANITIZED_MAIN = """/* Test driver: RSEDU_optical_flow + RSEDU_control on records read from stdin. */
+#include <stdio.h>
+#include "rsedu_hal.h"
+void RSEDU_control(HAL_acquisition_t *in, HAL_command_t *out);
+void RSEDU_optical_flow(float vx, float vy, float vz, int defined, float quality);
+int main(void)
+{
+    HAL_acquisition_t acq;
+    HAL_command_t cmd;
+    int16_t speeds[4] = {0, 0, 0, 0};
+    struct { float vx, vy, vz, quality; int defined, call; } of;
+    cmd.motors_speed = speeds;
+    while (fread(&acq, sizeof acq, 1, stdin) == 1 && fread(&of, sizeof of, 1, stdin) == 1) {
+        if (of.call & 1) RSEDU_optical_flow(of.vx, of.vy, of.vz, of.defined, of.quality);
+        RSEDU_control(&acq, &cmd);
+        printf("%d %d %d %d %d\\n", (int)cmd.command, speeds[0], speeds[1], speeds[2], speeds[3]);
+    }
+    return 0;
+}
+"""
+
+
+def test_rsedu_entry_is_sanitizer_clean_for_any_bytes_the_hal_can_hold(lib, tmp_path):
+    """Every bit pattern of the HAL struct and of the flow arguments (NaN, inf, huge, subnormal
+    floats, any integers) through the drone's entry into the flight software: ASan+UBSan clean
+    and every motor command inside [0, 500]."""
+    import random
+
+    built = lib[3]
+    p = built["paths"]
+    main_c = tmp_path / "rsedu_main.c"
+    main_c.write_text(SANITIZED_MAIN)
+    exe = tmp_path / "rsedu_asan"
+    warn = [w for w in build.WARNINGS if not w.startswith("-std=")]
+    build.run(build.host_cc() + ["-std=c11", *warn, "-O1", "-g",
+                                 "-fsanitize=address,undefined,float-cast-overflow",
+                                 "-fno-sanitize-recover=all", "-fno-omit-frame-pointer",
+                                 "-I", str(p["rsedu"].parent), str(p["source"]), str(p["hook"]),
+                                 str(p["rsedu"]), str(main_c), "-o", str(exe), "-lm"],
+              "sanitizer build")
+    size = ctypes.sizeof(rsedu.ctypes_types()["HAL_acquisition_t"])
+    rng = random.Random(4)
+    specials = [float("nan"), float("inf"), -float("inf"), 3.4e38, -3.4e38, 1e-45, 0.0, -0.0]
+    records = []
+    for k in range(1500):
+        if k % 3 == 0:  # raw bytes
+            acq = bytes(rng.getrandbits(8) for _ in range(size))
+        else:  # every float field special or random, the rest random
+            hal = rsedu.ctypes_types()["HAL_acquisition_t"]()
+            ctypes.memmove(ctypes.addressof(hal), bytes(rng.getrandbits(8) for _ in range(size)),
+                           size)
+            for f in HAL_FLOATS:
+                obj, *path = rsedu.SENSOR_SOURCES[f].split(".")
+                setattr(getattr(hal, obj), path[-1], rng.choice(specials + [rng.uniform(-1e6, 1e6)]))
+            acq = bytes(hal)
+        flow = struct.pack("4f2i", *(rng.choice(specials + [rng.uniform(-1, 1)]) for _ in range(4)),
+                           rng.randint(-2**31, 2**31 - 1), rng.randint(0, 1))
+        records.append(acq + flow)
+    proc = subprocess.run([str(exe)], input=b"".join(records), capture_output=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr.decode()[-2000:]
+    assert "runtime error" not in proc.stderr.decode()
+    rows = [list(map(int, line.split())) for line in proc.stdout.decode().splitlines()]
+    assert len(rows) == 1500
+    assert all(0 <= m <= 500 for row in rows for m in row[1:])
