@@ -354,8 +354,8 @@ def source(graph: Graph, mission, dt_s: float) -> str:
            f"traced controller '{N}',\n * IR hash {em.ihash}. Do not edit.",
            " * RSE's custom-firmware entry points (dragon-prog loads /data/edu/librsedu.so):",
            " * RSEDU_control at 200 Hz, RSEDU_optical_flow at 60 Hz, RSEDU_image_processing.",
-           f" * Mission '{mission.name}': " + "; ".join(
-               f"{s.phase} from cycle {s.k0}" for s in segs) + ".",
+           f" * Mission '{mission.name}', flight-software cycles (k = counter - 1):\n *   "
+           + ";\n *   ".join(f"{s.phase} from {s.k0}" for s in segs) + ".",
            f" * Motors: motors_speed[k] = {', '.join(MOTOR_ORDER)} (front left, front right, "
            "rear right, rear left),\n * directions [1 -1 1 -1] kept by the BLDC: the "
            "commands are magnitudes, as RSE sends them. */",
@@ -392,7 +392,7 @@ def source(graph: Graph, mission, dt_s: float) -> str:
            "    flow.seq = flow.seq + 1u;", "    RSEDU_BARRIER();", "    flow.vx = vx;",
            "    flow.vy = vy;", "    flow.quality = quality;", "    RSEDU_BARRIER();",
            "    flow.seq = flow.seq + 1u;", "}", "",
-           "/* RSE's cosine ramp (drone.missions._smooth), the same operations in double */",
+           "/* the missions' cosine ramp (drone.missions._smooth), the same operations in double */",
            "static double rsedu_smooth(double a, double b, double s)", "{",
            "    s = s < 0.0 ? 0.0 : (s > 1.0 ? 1.0 : s);",
            f"    return a + (b - a) * 0.5 * (1.0 - cos({math.pi.hex()} * s));", "}", "",
