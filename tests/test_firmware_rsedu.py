@@ -3,12 +3,20 @@ table the code reads, and RSE's custom-firmware interface (`librsedu.so`) genera
 
 from __future__ import annotations
 
+import ctypes
+import inspect
 import json
+import os
 import re
+import struct
+import subprocess
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from drone.cli import main
+from firmware_gen import build, rsedu
 from firmware_gen.emit_c import CEmitter
 from firmware_gen.fsw_spec import default_fsw, trace_fsw
 
@@ -35,6 +43,14 @@ def test_drone_firmware_emits_the_configuration_drone_fly_flies(tmp_path, capsys
     assert fly["ir_hash"] == fw["ir_hash"]
     # not the repository's demo configuration (thrust table of the demo, sonar offset 0)
     assert fw["ir_hash"] != trace_fsw(default_fsw()).hash()
+    # the power gain (RSE's POWERGAIN) is part of the one configuration
+    assert main(["firmware", "--out", str(tmp_path / "fw2"), "--no-arm", "--pil-steps", "0",
+                 "--power-gain", "0.8", "--json"]) == 0
+    fw2 = json.loads(capsys.readouterr().out)
+    assert main(["fly", "--controller-impl", "sil", "--no-log", "--json", "--duration", "0",
+                 "--power-gain", "0.8"]) == 0
+    fly2 = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert fly2["ir_hash"] == fw2["ir_hash"] != fw["ir_hash"]
 
 
 def test_every_emitted_constant_macro_is_used_by_the_code():
@@ -50,17 +66,9 @@ def test_every_emitted_constant_macro_is_used_by_the_code():
 
 # --- RSE's interface -------------------------------------------------------------------------
 
-import ctypes  # noqa: E402
-import inspect  # noqa: E402
-import struct  # noqa: E402
-import subprocess  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
-
-from firmware_gen import build, rsedu  # noqa: E402
-
-RSE_REPO = Path("/work/.mirror/Parrot-Developers+RollingSpiderEdu/repo")  # a bare git mirror
+# RSE's repository as a bare git mirror (the tests that read RSE's own files skip without it)
+RSE_REPO = Path(os.environ.get("DRONE_RSE_REPO",
+                               "/work/.mirror/Parrot-Developers+RollingSpiderEdu/repo"))
 RSE_HAL = "MIT_MatlabToolbox/trunk/embcode/HAL.h"
 
 
