@@ -24,6 +24,9 @@ HELP = "emit the flight software as fixed-point C and build it for the host and 
 def add_arguments(p) -> None:
     p.add_argument("--out", default="firmware/build", help="output folder (default firmware/build)")
     p.add_argument("--controller", default="pid", help="controller to trace: open_loop | p | pid")
+    p.add_argument("--no-arm", action="store_true", help="skip the ARM926 build")
+    p.add_argument("--pil-steps", type=int, default=500,
+                   help="emulated steps for the worst-case instruction count (0: skip)")
     p.add_argument("--power-gain", type=float, default=1.0, metavar="G",
                    help="scale of all motor commands, in (0, 1] (default 1, as drone fly)")
     p.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
@@ -33,9 +36,6 @@ def add_arguments(p) -> None:
                    "(default hover, as drone fly)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="that mission's duration option (as drone fly --duration)")
-    p.add_argument("--no-arm", action="store_true", help="skip the ARM926 build")
-    p.add_argument("--pil-steps", type=int, default=500,
-                   help="emulated steps for the worst-case instruction count (0: skip)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
