@@ -50,6 +50,24 @@ def add_arguments(p) -> None:
                    help="print 'heartbeat SIM_S MONOTONIC_S' to stderr every simulated second")
 
 
+def parse_gains(items: list[str]) -> dict[str, float]:
+    """`--gain NAME=VALUE` options (repeatable) as {name: value}; ranges are checked later,
+    with the configuration (`FlightConfig.validate`)."""
+    from drone.errors import ConfigError
+
+    gains = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise ConfigError("--gain", f"{item!r} is not NAME=VALUE", "e.g. --gain kp_alt_n_m=1.5")
+        try:
+            gains[name.strip()] = float(value)
+        except ValueError:
+            raise ConfigError(f"--gain {name.strip()}", f"{value.strip()!r} is not a number",
+                              "give SI units, e.g. --gain kp_alt_n_m=1.2") from None
+    return gains
+
+
 def _default_log(controller: str, mission: str) -> str:
     """logs/<controller>_<mission>_<time>.mcap; `_reserve` makes it unique as the flight starts."""
     stem = Path(mission).stem if mission.endswith(".csv") else mission
@@ -85,16 +103,7 @@ def run(args) -> int:
     if args.no_log and args.replay:
         raise ConfigError("--replay", "a replay is made from the log, and --no-log writes none",
                           "drop one of the two")
-    gains = {}
-    for item in args.gain:
-        name, sep, value = item.partition("=")
-        if not sep or not name:
-            raise ConfigError("--gain", f"{item!r} is not NAME=VALUE", "e.g. --gain kp_alt_n_m=1.5")
-        try:
-            gains[name.strip()] = float(value)
-        except ValueError:
-            raise ConfigError(f"--gain {name.strip()}", f"{value.strip()!r} is not a number",
-                              "give SI units, e.g. --gain kp_alt_n_m=1.2") from None
+    gains = parse_gains(args.gain)
     log_path = None if args.no_log else (args.log or _default_log(args.controller, args.mission))
     cfg = FlightConfig(controller=args.controller, mission=args.mission,
                        duration_s=args.duration, power_gain=args.power_gain, seed=args.seed,
