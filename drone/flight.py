@@ -27,6 +27,7 @@ import numpy as np
 
 from drone.errors import ConfigError
 from drone.frames import vec_from_frd
+from drone.fsw.controllers import controller_label
 from drone.metrics import rms, stepinfo
 from drone.signals import ExitStatus
 
@@ -38,7 +39,9 @@ KERNEL_IMPLS = ("float", "sil")
 
 @dataclass(frozen=True)
 class FlightConfig:
-    controller: str = "pid"  # open_loop | p | pid
+    # a name (open_loop | p | pid | registered | installed), "file.py:Class",
+    # "package.module:Class", a controller class or instance: drone.fsw.controllers
+    controller: object = "pid"
     mission: str = "hover"  # hover | step | path to a setpoint CSV
     duration_s: float | None = None  # None: the mission's own duration
     power_gain: float = 1.0  # scales all motor commands, (0, 1]
@@ -146,6 +149,8 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
         log_path = rig.recorder.close()
     arrays = rig.recorder.arrays()
     summary = _summary(cfg, rig, st.status, sim_time, wall, arrays, st.phases, log_path)
+    if rig.notice:
+        summary["notice"] = rig.notice
     return FlightResult(summary=summary, arrays=arrays, events=events)
 
 
@@ -248,6 +253,8 @@ def _prepare_kernel(cfg, rig):
     from drone.kernel.entries import fsw_entry
 
     entry = fsw_entry(cfg, rig)
+    rig.fsw_runs_in = "python callback" if entry.notice else "c"
+    rig.notice = entry.notice
     return entry, Kernel(rig.plant, rig.sensors, entry, rig.fsw.internal_fields,
                          cfg.control_dt_s, wind=rig.wind)
 
@@ -337,9 +344,12 @@ def _summary(cfg, rig, status, sim_time, wall, arrays, phases, log_path) -> dict
     summary = {
         "exit_status": status.value,
         "exit_reason": status.reason,
-        "controller": cfg.controller,
+        "controller": controller_label(cfg.controller),
         "controller_impl": cfg.controller_impl,
         "engine": "kernel" if cfg.use_kernel else "python",
+        # where the flight software's step ran: C (generated), or Python (the reference loop,
+        # or called back from the kernel when the controller is not traceable)
+        "fsw_runs_in": rig.fsw_runs_in,
         "mission": cfg.mission,
         "seed": cfg.seed,
         "sim_time_s": round(sim_time, 6),

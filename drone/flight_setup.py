@@ -12,6 +12,7 @@ from typing import Callable
 import numpy as np
 
 from drone import __version__
+from drone.fsw.controllers import controller_label
 from drone.fsw.flight_software import FlightSoftware, FswConfig
 from drone.log import FlightRecorder
 from drone.log.meta import model_attachments
@@ -32,6 +33,8 @@ class FlightRig:
     motor_scale: tuple[float, float, float, float]
     wind: object = None  # drone.wind.DrydenWind, or None in still air
     after_step: Callable[[float], None] = lambda t_s: None  # per-cycle hook (PIL logs its count)
+    fsw_runs_in: str = "python"  # "c" | "python callback" (set by the kernel engine) | "python"
+    notice: str | None = None  # one line for the user (e.g. why the controller is not in C)
 
 
 def model_hash(folder: str | Path) -> str:
@@ -91,7 +94,8 @@ def _build_flight(cfg) -> FlightRig:
         "model_hash": model_hash(cfg.model_dir),
         "flight_config": _jsonable(dataclasses.asdict(cfg)),
         "model_params": model.params.as_dict(),
-        "controller": cfg.controller,
+        "controller": controller_label(cfg.controller),
+        "controller_spec": cfg.controller if isinstance(cfg.controller, str) else repr(cfg.controller),
         "controller_gains": _jsonable(_gains(fsw)),
         "mission": cfg.mission,
         "seed": cfg.seed,
@@ -102,7 +106,7 @@ def _build_flight(cfg) -> FlightRig:
         metadata["firmware_ir_hash"] = fsw.graph.hash()
     attachments = model_attachments(cfg.model_dir) if cfg.log_path else ()
     topics = [doubles_topic("/control/internals", fsw.internal_fields,
-                            f"{cfg.controller} controller terms")]
+                            f"{controller_label(cfg.controller)} controller terms")]
     if cfg.controller_impl == "pil":
         topics.append(doubles_topic("/firmware/pil", [("instr_count", "1")],
                                     "instructions the emulated ARM926 executed in each step"))
@@ -126,12 +130,18 @@ def with_gains(fsw_cfg: FswConfig, gains: dict) -> FswConfig:
     an unknown name or a non-number is a ConfigError listing the controller's fields."""
     from drone.errors import ConfigError
 
-    base = FlightSoftware(fsw_cfg).controller.cfg  # the controller's default (designed) config
+    from drone.fsw.controllers import controller_config, controller_label
+
+    label = controller_label(fsw_cfg.controller)
+    base = controller_config(FlightSoftware(fsw_cfg).controller)  # its default (designed) config
+    if base is None:
+        raise ConfigError("--gain", f"controller {label} holds no config dataclass (self.cfg)",
+                          "give it one, see docs/controllers.md")
     fields = {f.name: f for f in dataclasses.fields(base)}
     values = {}
     for name, value in gains.items():
         if name not in fields:
-            raise ConfigError(f"--gain {name}", f"{fsw_cfg.controller} has no such gain",
+            raise ConfigError(f"--gain {name}", f"{label} has no such gain",
                               f"choose from {', '.join(fields)}")
         try:
             values[name] = float(value)
@@ -153,8 +163,10 @@ def _make_fsw(cfg, fsw_cfg: FswConfig):
 
 
 def _gains(fsw) -> dict:
-    c = getattr(fsw.controller, "cfg", None) or getattr(fsw.controller, "config", None)
-    return dataclasses.asdict(c) if dataclasses.is_dataclass(c) else {"repr": repr(c)}
+    from drone.fsw.controllers import controller_config
+
+    c = controller_config(fsw.controller)
+    return dataclasses.asdict(c) if c is not None else {}
 
 
 def _jsonable(obj):

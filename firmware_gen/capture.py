@@ -23,7 +23,7 @@ from typing import Any, Callable
 from drone.errors import FirmwareError
 from drone.fsw import ops as float_ops
 from firmware_gen.ir import Graph, QFormat, StateVar, prune
-from firmware_gen.trace import Signal, Tracer
+from firmware_gen.trace import NotYetWritten, Signal, Tracer
 
 OP_NAMES = ("select", "clamp", "minimum", "maximum", "absolute", "logical_and", "logical_or",
             "logical_not", "interp", "atan2", "sqrt", "wrap_pi")
@@ -94,13 +94,101 @@ def patched_ops(tracer: Tracer, prefixes: tuple[str, ...] = ("drone.fsw",)):
             setattr(mod, name, cur)
 
 
-def _state_range(comp: Any, prefix: str, field: str, overrides: dict) -> tuple[float, float]:
+class UntraceableError(FirmwareError):
+    """The traced step is not in the traceable style (a branch on a signal, numpy, a division
+    by a signal, ...): it can run in Python only. `where` is the offending source line."""
+
+
+class UndeclaredStateError(FirmwareError):
+    """A component keeps state the tracer would freeze: an attribute that holds a signal (or
+    changes) after step() but is not in STATE_FIELDS."""
+
+
+FLOAT_ONLY_RANGE = (-1e9, 1e9)  # an undeclared state's range when tracing for C double only
+
+
+def _user_frame(tb) -> str:
+    """The innermost traceback line outside firmware_gen and drone/fsw/ops.py."""
+    where = "traced code"
+    while tb is not None:
+        name = tb.tb_frame.f_code.co_filename
+        if "firmware_gen" not in name and not name.endswith("/ops.py") and "numpy" not in name:
+            where = f"{name}:{tb.tb_lineno} ({tb.tb_frame.f_code.co_name})"
+        tb = tb.tb_next
+    return where
+
+
+def _find_signal(v, path: str, depth: int = 0, seen: set | None = None) -> str | None:
+    """The path of a Signal inside `v` (attributes, containers, numpy object arrays), or None."""
+    if isinstance(v, Signal):
+        return path
+    if depth > 4 or isinstance(v, (int, float, str, bytes, bool, type(None), type)) \
+            or callable(v) and not hasattr(v, "__dict__"):
+        return None
+    seen = set() if seen is None else seen
+    if id(v) in seen:
+        return None
+    seen.add(id(v))
+    items = ()
+    if isinstance(v, dict):
+        items = ((f"{path}[{k!r}]", x) for k, x in v.items())
+    elif isinstance(v, (list, tuple, set, frozenset)):
+        items = ((f"{path}[{i}]", x) for i, x in enumerate(v))
+    elif getattr(v, "dtype", None) is not None and getattr(v.dtype, "kind", "") == "O":
+        items = ((f"{path}[{i}]", x) for i, x in enumerate(v.flat))
+    elif hasattr(v, "__dict__") and not isinstance(v, type(sys)):
+        items = ((f"{path}.{k}", x) for k, x in vars(v).items())
+    elif hasattr(v, "__slots__"):
+        items = ((f"{path}.{k}", getattr(v, k, None)) for k in v.__slots__)
+    for p, x in items:
+        found = _find_signal(x, p, depth + 1, seen)
+        if found:
+            return found
+    return None
+
+
+def _plain(v):
+    """A comparable snapshot of a plain value (numbers, strings, tuples of them, numeric
+    numpy arrays); None for anything else."""
+    if isinstance(v, (int, float, str, bool, type(None))):
+        return ("v", v)
+    if isinstance(v, tuple) and all(isinstance(x, (int, float, str, bool)) for x in v):
+        return ("v", v)
+    if getattr(v, "dtype", None) is not None and getattr(v.dtype, "kind", "O") in "biuf":
+        return ("a", v.tobytes(), v.shape)
+    return None
+
+
+def _check_declared(prefix: str, comp: Any, before: dict) -> None:
+    """Refuse state the tracer would freeze: after step(), an attribute that is neither in
+    STATE_FIELDS nor INTERNAL_FIELDS must hold no signal and must not have changed."""
+    declared = set(getattr(comp, "STATE_FIELDS", ())) | set(getattr(comp, "INTERNAL_FIELDS", ()))
+    cls = type(comp).__name__
+    for k, v in vars(comp).items():
+        if k in declared:
+            continue
+        found = _find_signal(v, f"{prefix}.{k}")
+        changed = found is None and (k not in before or _plain(v) != before[k])
+        if found or changed:
+            what = ((f"holds a signal after step() ({found})" if found != f"{prefix}.{k}"
+                     else "holds a signal after step()") if found
+                    else "changes in step()")
+            raise UndeclaredStateError(f"{prefix}.{k}", f"{what} but is not declared state: "
+                                       "traced into C it would be a constant",
+                                       f"add {k!r} to {cls}.STATE_FIELDS (and, for the "
+                                       f"firmware, a range to {cls}.STATE_RANGES)")
+
+
+def _state_range(comp: Any, prefix: str, field: str, overrides: dict,
+                 float_only: bool = False) -> tuple[float, float]:
     key = f"{prefix}.{field}"
     if key in overrides:
         return overrides[key]
     ranges = getattr(comp, "STATE_RANGES", {}) or {}
     if field in ranges:
         return ranges[field]
+    if float_only:
+        return FLOAT_ONLY_RANGE
     raise FirmwareError(f"state {key}", "has no declared range",
                         f"add {field!r} to {type(comp).__name__}.STATE_RANGES or pass "
                         f"state_ranges={{{key!r}: (lo, hi)}}")
@@ -110,12 +198,20 @@ def trace_controller(name: str, step: Callable[[dict[str, Signal]], dict[str, An
                      inputs: dict[str, tuple[float, float]], components: dict[str, Any],
                      outputs: dict[str, OutputDecl],
                      state_ranges: dict[str, tuple[float, float]] | None = None,
-                     prefixes: tuple[str, ...] = ("drone.fsw",)) -> Graph:
-    """Run `step` once on signals and return the IR `Graph` (components are left reset)."""
+                     prefixes: tuple[str, ...] = ("drone.fsw",), strict: tuple[str, ...] = (),
+                     float_only: bool = False) -> Graph:
+    """Run `step` once on signals and return the IR `Graph` (components are left reset).
+
+    `strict`: components whose undeclared state is refused (`UndeclaredStateError`): after the
+    step none of their other attributes may hold a signal or have changed, and a logged
+    `INTERNAL_FIELDS` attribute that is not state may not be read before it is written.
+    `float_only`: the graph is for the double-precision C only: states need no declared range
+    and no fixed-point format has to fit. Any error in the traced step other than that is an
+    `UntraceableError` naming the source line."""
     if not name.isidentifier():
         raise FirmwareError("firmware name", f"{name!r} is not a C identifier", "use [a-z_0-9]")
     state_ranges = dict(state_ranges or {})
-    t = Tracer()
+    t = Tracer(float_only=float_only)
     sig_in = {nm: t.input(nm, float(lo), float(hi)) for nm, (lo, hi) in inputs.items()}
     reads: list[tuple[str, Any, str, Signal, float, tuple[float, float]]] = []
     for prefix, comp in components.items():
@@ -123,16 +219,38 @@ def trace_controller(name: str, step: Callable[[dict[str, Signal]], dict[str, An
             comp.reset()
         for fld in getattr(comp, "STATE_FIELDS", ()):
             init = float(getattr(comp, fld))
-            rng = _state_range(comp, prefix, fld, state_ranges)
+            rng = _state_range(comp, prefix, fld, state_ranges, float_only)
             s = t.state(f"{prefix}.{fld}", float(rng[0]), float(rng[1]))
             if rng[0] <= init <= rng[1]:  # stored saturated to rng and starting inside it: the
                 s.node.bounds = (float(rng[0]), float(rng[1]))  # value read is always in rng
             reads.append((f"{prefix}.{fld}", comp, fld, s, init, rng))
     for _, comp, fld, s, _, _ in reads:
         setattr(comp, fld, s)
+    before, internal = {}, []
+    for prefix in strict:
+        comp = components[prefix]
+        states = set(getattr(comp, "STATE_FIELDS", ()))
+        for fld in getattr(comp, "INTERNAL_FIELDS", ()):
+            if fld not in states:
+                internal.append((comp, fld, getattr(comp, fld, 0.0)))
+                setattr(comp, fld, NotYetWritten(f"{prefix}.{fld}", type(comp).__name__))
+        before[prefix] = {k: _plain(v) for k, v in vars(comp).items()}
     try:
         with patched_ops(t, prefixes):
-            result = step(sig_in)
+            try:
+                result = step(sig_in)
+            except UndeclaredStateError:
+                raise
+            except Exception as exc:
+                if isinstance(exc, FirmwareError):
+                    where, problem, fix = exc.where, exc.problem, exc.fix
+                else:
+                    where, problem = _user_frame(exc.__traceback__), f"{type(exc).__name__}: {exc}"
+                    fix = ("write step() in the traceable style (drone.fsw.ops, "
+                           "docs/controllers.md)")
+                raise UntraceableError(where, problem, fix) from exc
+        for prefix in strict:
+            _check_declared(prefix, components[prefix], before[prefix])
         states = []
         for nm, comp, fld, s, init, rng in reads:
             val = t.lift(getattr(comp, fld))  # what Python stores; the firmware saturates it
@@ -156,6 +274,8 @@ def trace_controller(name: str, step: Callable[[dict[str, Signal]], dict[str, An
             outs.append((nm, o.id))
     finally:  # no signal may stay behind in a component
         for _, comp, fld, _, init, _ in reads:
+            setattr(comp, fld, init)
+        for comp, fld, init in internal:
             setattr(comp, fld, init)
         for comp in components.values():
             if hasattr(comp, "reset"):

@@ -117,8 +117,17 @@ def outputs_of(fsw: FlightSoftware, cmds) -> dict:
     return out
 
 
-def trace_fsw(fsw: FlightSoftware, name: str = NAME) -> Graph:
-    """The IR of `fsw.core_step` (fsw is reset before and after)."""
+def controller_modules(fsw: FlightSoftware) -> tuple[str, ...]:
+    """The modules of the controller's class and its bases: the tracer patches the names they
+    bind from `drone.fsw.ops` (`from drone.fsw.ops import clamp` in a user's file)."""
+    return tuple(dict.fromkeys(c.__module__ for c in type(fsw.controller).__mro__
+                               if c.__module__ not in ("builtins", "abc")))
+
+
+def trace_fsw(fsw: FlightSoftware, name: str = NAME, float_only: bool = False) -> Graph:
+    """The IR of `fsw.core_step` (fsw is reset before and after). The controller's undeclared
+    state is refused (`capture.UndeclaredStateError`); `float_only`: for the double C only
+    (no ranges needed for the controller's states)."""
     def step(i: dict) -> dict:
         r = SensorReadings(**{f: i[f] for f in SENSOR_RANGES})
         cmds = fsw.core_step(r, i["alt_sp_m"], i["roll_sp_rad"], i["pitch_sp_rad"],
@@ -128,7 +137,9 @@ def trace_fsw(fsw: FlightSoftware, name: str = NAME) -> Graph:
     fsw.reset()
     try:
         return trace_controller(name, step, INPUT_RANGES, fsw.components, output_decls(fsw),
-                                state_ranges=state_ranges(fsw))
+                                state_ranges=state_ranges(fsw),
+                                prefixes=("drone.fsw",) + controller_modules(fsw),
+                                strict=("controller",), float_only=float_only)
     finally:
         fsw.reset()
 

@@ -55,7 +55,17 @@ class FirmwareFlightSoftware:
                                 f"choose one of float, {', '.join(IMPLS)}")
         self.cfg, self.impl, self.verify = config, impl, verify
         self._float = FlightSoftware(config)
-        self.graph = fsw_spec.trace_fsw(self._float)
+        from firmware_gen.capture import UntraceableError
+
+        try:
+            self.graph = fsw_spec.trace_fsw(self._float)
+        except UntraceableError as exc:
+            from drone.fsw.controllers import controller_label
+
+            raise FirmwareError(f"--controller-impl {impl}", f"the firmware needs a traceable "
+                                f"controller; {controller_label(config.controller)} is not: "
+                                f"{exc.where}: {exc.problem}",
+                                f"{exc.fix}; or fly it with --controller-impl float") from None
         self.internal_fields = self._float.internal_fields
         self.controller = self._float.controller  # its config (gains) for the flight metadata
         self.reference = None

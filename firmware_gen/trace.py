@@ -90,16 +90,56 @@ class Signal:
     __bool__ = __float__ = __int__ = __index__ = __round__ = __trunc__ = __floor__ = _refuse
 
 
+class NotYetWritten:
+    """Stands, while tracing, in an attribute the controller logs (`INTERNAL_FIELDS`) but does
+    not declare as state: any use before step() writes it is an error, since the value would
+    be the previous step's, i.e. undeclared state, which C would read as a constant."""
+
+    __slots__ = ("key", "owner")
+
+    def __init__(self, key: str, owner: str) -> None:
+        self.key, self.owner = key, owner
+
+    def refuse(self, *_):
+        from firmware_gen.capture import UndeclaredStateError
+
+        fld = self.key.rpartition(".")[2]
+        raise UndeclaredStateError(self.key, "is read in step() before step() writes it, so it "
+                                   "carries the previous step's value, but it is not declared "
+                                   "state", f"add {fld!r} to {self.owner}.STATE_FIELDS, or write "
+                                   "it before reading it")
+
+    __add__ = __radd__ = __sub__ = __rsub__ = __mul__ = __rmul__ = __truediv__ = refuse
+    __rtruediv__ = __neg__ = __pos__ = __abs__ = __lt__ = __le__ = __gt__ = __ge__ = refuse
+    __bool__ = __float__ = __int__ = __index__ = __pow__ = refuse
+
+    def __eq__(self, o):
+        self.refuse()
+
+    __ne__ = __eq__
+    __hash__ = object.__hash__
+
+
 class Tracer:
     """Builds the node list; each method returns a `Signal` (or folds constants)."""
 
-    def __init__(self) -> None:
+    def __init__(self, float_only: bool = False) -> None:
+        self.float_only = float_only  # tracing for the double-precision C only: no fixed point,
+        #   so a range that has no 32-bit format is no error (the format is never used)
         self.nodes: list[Node] = []
         self._consts: dict[tuple[float, float], int] = {}
         self._memo: dict[tuple, int] = {}
         self.bools: set[int] = set()
 
     # -- node creation ------------------------------------------------------------------
+    def _format(self, lo: float, hi: float, where: str) -> QFormat:
+        if not self.float_only:
+            return format_for_range(lo, hi, where)
+        try:
+            return format_for_range(lo, hi, where)
+        except FirmwareError:
+            return QFormat(frac=0)
+
     def _add(self, op: str, args: tuple[int, ...], lo: float, hi: float, *, fmt: QFormat | None
              = None, pad: bool = True, **kw) -> Signal:
         key = (op, args, fmt, kw.get("cmp"), kw.get("table"), kw.get("bounds"), kw.get("div"),
@@ -108,11 +148,11 @@ class Tracer:
             return Signal(self, self._memo[key])  # common subexpression
         where = f"{op} at {_caller()}"
         if fmt is None:
-            f0 = format_for_range(lo, hi, where)
+            f0 = self._format(lo, hi, where)
             if pad:
                 p = 1e-9 * max(abs(lo), abs(hi)) + 3 * f0.lsb
                 lo, hi = lo - p, hi + p
-            fmt = format_for_range(lo, hi, where)
+            fmt = self._format(lo, hi, where)
         node = Node(len(self.nodes), op, args, lo, hi, fmt, src="" if op in ("input", "state", "const") else where.split(" at ", 1)[1], **kw)
         self.nodes.append(node)
         self._memo[key] = node.id
@@ -125,23 +165,25 @@ class Tracer:
         ck = (value, math.copysign(1.0, value))  # -0.0 and 0.0 are two constants to Python
         if ck in self._consts:
             return Signal(self, self._consts[ck])
-        fmt = format_for_range(value, value, f"constant {value}")
+        fmt = self._format(value, value, f"constant {value}")
         q = fixed.quantize(value, fmt.frac) * fmt.lsb
         s = self._add("const", (), q, q, fmt=fmt, value=value)
         self._consts[ck] = s.id
         return s
 
     def input(self, name: str, lo: float, hi: float) -> Signal:
-        f = format_for_range(lo, hi, f"input {name}")
+        f = self._format(lo, hi, f"input {name}")
         return self._add("input", (), lo - f.lsb, hi + f.lsb, fmt=f, name=name, bounds=(lo, hi))
 
     def state(self, name: str, lo: float, hi: float) -> Signal:
-        return self._add("state", (), lo, hi, fmt=format_for_range(lo, hi, f"state {name}"),
+        return self._add("state", (), lo, hi, fmt=self._format(lo, hi, f"state {name}"),
                          name=name)
 
     def lift(self, x) -> Signal:
         if isinstance(x, Signal):
             return x
+        if isinstance(x, NotYetWritten):
+            x.refuse()
         if isinstance(x, bool):
             s = self.const(float(x))
             self.bools.add(s.id)
@@ -225,8 +267,8 @@ class Tracer:
         n = a.node
         rlo, rhi = min(max(n.lo, lo), hi), max(min(n.hi, hi), lo)
         if fmt is None:
-            f0 = format_for_range(rlo, rhi, f"clamp at {_caller()}")
-            fmt = format_for_range(rlo - f0.lsb, rhi + f0.lsb, f"clamp at {_caller()}")
+            f0 = self._format(rlo, rhi, f"clamp at {_caller()}")
+            fmt = self._format(rlo - f0.lsb, rhi + f0.lsb, f"clamp at {_caller()}")
         return self._add("clamp", (a.id,), rlo - fmt.lsb, rhi + fmt.lsb,
                          fmt=QFormat(fmt.word, fmt.frac, fmt.signed, rounding="nearest",
                                      saturate=True),

@@ -13,7 +13,9 @@ HELP = "fly one mission headless in the simulator and write its MCAP log"
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--controller", default="pid", help="open_loop | p | pid (default pid)")
+    p.add_argument("--controller", default="pid",
+                   help="open_loop | p | pid (default pid), a registered or installed name, "
+                   "path/file.py:Class or package.module:Class (docs/controllers.md)")
     p.add_argument("--mission", default="hover", help="hover | step | FILE.csv (default hover)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="hover time in s (hover: default 30; step: an extra final hover; CSV: "
@@ -48,8 +50,10 @@ def add_arguments(p) -> None:
 
 
 def _default_log(controller: str, mission: str) -> str:
+    from drone.fsw.controllers import controller_label
+
     stem = Path(mission).stem if mission.endswith(".csv") else mission
-    return f"logs/{controller}_{stem}_{time.strftime('%Y%m%d-%H%M%S')}.mcap"
+    return f"logs/{controller_label(controller)}_{stem}_{time.strftime('%Y%m%d-%H%M%S')}.mcap"
 
 
 def run(args) -> int:
@@ -76,6 +80,8 @@ def run(args) -> int:
         progress = None if args.json or not sys.stderr.isatty() else _progress_bar()
     result = fly(cfg, progress=progress)
     s = result.summary
+    if s.get("notice"):
+        print(f"drone: notice: {s['notice']}", file=sys.stderr)
     if args.replay and s.get("log_path"):
         from drone.replay import replay
 

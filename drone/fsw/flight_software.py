@@ -27,7 +27,7 @@ from drone.signals import ControlOutput, Estimate, ExitStatus, MotorCommands, Se
 @dataclass(frozen=True)
 class FswConfig:
     table: ThrustTable  # the measured thrust-stand table (mixer inversion, open-loop command)
-    controller: str = "pid"  # open_loop | p | pid
+    controller: object = "pid"  # a controller spec (drone.fsw.controllers): name, "file.py:Class", class, instance
     controller_config: object = None  # that controller's config dataclass; None: its defaults
     power_gain: float = 1.0  # scales all motor commands, (0, 1]
     vehicle: Vehicle = Vehicle()  # mass, inertia, dt
@@ -167,8 +167,9 @@ class FlightSoftware:
 
     @property
     def internal_fields(self) -> tuple[str, ...]:
-        return self.controller.INTERNAL_FIELDS
+        return tuple(getattr(self.controller, "INTERNAL_FIELDS", ()))
 
     def internals(self) -> tuple[float, ...]:
         """The controller's per-step terms, named by `internal_fields`."""
-        return self.controller.internals()
+        c = self.controller
+        return tuple(getattr(c, f) for f in self.internal_fields)

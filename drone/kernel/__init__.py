@@ -135,6 +135,7 @@ class FswEntry:
     note_events: Callable[[float, tuple, np.ndarray], None]
     events: list = field(default_factory=list)
     keep: tuple = ()  # objects the addresses live in
+    notice: str | None = None  # set when the step is Python called back (why, and the fix)
 
 
 ROW_OUTPUTS = (["est_" + f for f in ("roll_rad", "pitch_rad", "yaw_rad", "p_rad_s", "q_rad_s",

@@ -3,8 +3,10 @@
   * `f64_entry`: the traced FlightSoftware as generated C double (`firmware_gen.f64`), equal to
     the Python FlightSoftware bit for bit: `--controller-impl float`;
   * `sil_entry`: the fixed-point firmware C through its SI adapter: `--controller-impl sil`;
-  * `python_entry`: the Python FlightSoftware itself, called back from C (slow; it proves the
-    kernel's plant, sensors and loop equal the reference loop independently of the generator).
+  * `python_entry`: the Python FlightSoftware itself, called back from C (about 35x real time):
+    `--controller-impl float` with a controller that is not traceable (numpy, branches on
+    signals, ...), with a one-line notice why; the tests also use it to prove the kernel's
+    plant, sensors and loop equal the reference loop independently of the generator.
 Events are noted as the Python FlightSoftware / FirmwareFlightSoftware note them.
 """
 
@@ -27,12 +29,30 @@ def fsw_entry(cfg, rig) -> FswEntry:
     if cfg.controller_impl == "sil":
         return sil_entry(rig.fsw)
     if cfg.controller_impl == "float":
-        return f64_entry(rig.fsw)
+        from firmware_gen.capture import UntraceableError
+
+        try:
+            return f64_entry(rig.fsw)
+        except UntraceableError as exc:
+            entry = python_entry(rig.fsw)
+            entry.notice = untraceable_notice(rig.fsw, exc)
+            return entry
     raise ValueError(f"no kernel entry for {cfg.controller_impl}")
 
 
+def untraceable_notice(fsw: FlightSoftware, exc) -> str:
+    """One line: the controller runs through the callback, why, and how to get it into C."""
+    from drone.fsw.controllers import controller_label
+
+    return (f"controller {controller_label(fsw.cfg.controller)} runs in Python, called back "
+            f"from the C kernel (about 35x real time instead of about 200x), because it is not "
+            f"traceable: {exc.where}: {exc.problem}; to run it in C, write step() in the "
+            "traceable style (docs/controllers.md)")
+
+
 def python_entry(fsw: FlightSoftware) -> FswEntry:
-    """The Python FlightSoftware behind a C function pointer (tests and debugging)."""
+    """The Python FlightSoftware behind a C function pointer (an untraceable controller in the
+    kernel; tests and debugging)."""
     internals = [f"int_{f}" for f in fsw.internal_fields]
     outputs = (["m1", "m2", "m3", "m4", "est_calibrated", "sup_code", "sup_land"]
                + ROW_OUTPUTS + internals)
@@ -62,22 +82,39 @@ def python_entry(fsw: FlightSoftware) -> FswEntry:
                     note_events=lambda t, r, out: None, events=fsw.events, keep=(cb,))
 
 
-_GRAPHS: dict[bytes, object] = {}  # pickled FswConfig -> traced graph (this process)
+_GRAPHS: dict[bytes, object] = {}  # pickled FswConfig -> traced graph or UntraceableError
 
 
 def _traced(fsw: FlightSoftware):
-    """`fsw_spec.trace_fsw(fsw)`, once per configuration in this process (a campaign's flights
-    share one; graphs are not changed after tracing)."""
+    """`fsw_spec.trace_fsw` (for C double: `float_only`) of a copy of `fsw`, once per
+    configuration in this process (a campaign's flights share one; graphs are not changed
+    after tracing). An untraceable controller raises `UntraceableError`, also from the cache."""
+    import copy
     import pickle
 
     from firmware_gen import fsw_spec
+    from firmware_gen.capture import UntraceableError
 
-    key = pickle.dumps(fsw.cfg)
-    if key not in _GRAPHS:
+    try:
+        key = pickle.dumps(fsw.cfg)
+    except Exception:  # e.g. a controller class defined in a function: trace every time
+        key = None
+    if key is None or key not in _GRAPHS:
+        try:  # a copy: a failed trace may leave signals in a controller's own attributes
+            got = fsw_spec.trace_fsw(copy.deepcopy(fsw), float_only=True)
+        except UntraceableError as exc:
+            got = exc
+        if key is None:
+            if isinstance(got, Exception):
+                raise got
+            return got
         if len(_GRAPHS) >= 16:
             _GRAPHS.clear()
-        _GRAPHS[key] = fsw_spec.trace_fsw(fsw)
-    return _GRAPHS[key]
+        _GRAPHS[key] = got
+    got = _GRAPHS[key]
+    if isinstance(got, Exception):
+        raise UntraceableError(got.where, got.problem, got.fix)
+    return got
 
 
 def f64_entry(fsw: FlightSoftware) -> FswEntry:
