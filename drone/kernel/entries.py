@@ -45,7 +45,7 @@ def untraceable_notice(fsw: FlightSoftware, exc) -> str:
     from drone.fsw.controllers import controller_label
 
     return (f"controller {controller_label(fsw.cfg.controller)} runs in Python, called back "
-            f"from the C kernel (about 35x real time instead of about 200x), because it is not "
+            f"from the C kernel (several times slower than C), because it is not "
             f"traceable: {exc.where}: {exc.problem}; to run it in C, write step() in the "
             "traceable style (docs/controllers.md)")
 
