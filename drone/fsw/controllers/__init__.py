@@ -163,7 +163,7 @@ def controller_label(spec) -> str:
     if isinstance(spec, str):
         return spec.rpartition(":")[2] if ":" in spec else spec
     cls = spec if isinstance(spec, type) else type(spec)
-    return getattr(cls, "NAME", "") or cls.__name__
+    return cls.__dict__.get("NAME") or cls.__name__  # (not a base class's NAME)
 
 
 def controller_config(controller) -> object:

@@ -1,0 +1,68 @@
+"""The worked examples in examples/ fly as the README says: the LQR (designed from MuJoCo's
+own linearization) in the kernel's C and as fixed-point SIL, the numpy controller through the
+callback."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drone.flight import fly
+
+ROOT = Path(__file__).resolve().parents[1]
+LQR = str(ROOT / "examples" / "lqr.py") + ":Lqr"
+NUMPY_PD = str(ROOT / "examples" / "numpy_pd.py") + ":NumpyPD"
+HOVER = dict(duration_s=8.0, seed=3)  # 5 s of hover figures after the 3 s settling
+
+
+def _lqr_module():
+    from drone.fsw.controllers import resolve_controller
+
+    return sys.modules[resolve_controller(LQR).__module__]  # as --controller loads it
+
+
+def test_lqr_design_from_the_mujoco_linearization():
+    m = _lqr_module()
+    ad, bd, weight = m.linearize()
+    assert weight == pytest.approx(0.068 * 9.81, rel=0.05)
+    # FRD signs: a roll torque rolls right, a pitch torque pitches up, thrust climbs
+    assert bd[7, 1] > 0 and bd[8, 2] > 0 and bd[6, 0] > 0
+    assert ad[4, 2] < 0 and ad[5, 1] > 0  # pitch up decelerates forward; roll right drifts right
+    k = np.array(m.design_gains(m.LqrConfig()))
+    a = np.eye(13)
+    a[:10, :10] = ad
+    b = np.zeros((13, 4))
+    b[:10] = bd
+    for row, col in ((10, 0), (11, 4), (12, 5)):
+        a[row, :10], b[row] = 0.005 * ad[col], 0.005 * bd[col]
+    assert max(abs(np.linalg.eigvals(a - b @ k))) < 1.0
+    assert k[0, 0] > 0 and k[1, 1] > 0 and k[2, 2] > 0 and k[3, 3] > 0  # each loop opposes
+
+
+def test_lqr_hovers_in_the_kernel_as_c_equal_to_python():
+    from test_kernel import assert_same_flight
+
+    k = fly(controller=LQR, **HOVER)
+    s = k.summary
+    assert s["fsw_runs_in"] == "c" and "notice" not in s
+    assert s["exit_status"] == "completed"
+    assert s["altitude_rms_error_m"] < 0.01 and s["max_tilt_hover_rad"] < 0.05
+    assert s["max_drift_m"] < 1.0
+    assert_same_flight(fly(engine="python", controller=LQR, duration_s=1.0, seed=3),
+                       fly(controller=LQR, duration_s=1.0, seed=3))
+
+
+def test_lqr_flies_as_fixed_point_sil():
+    s = fly(controller=LQR, controller_impl="sil", **HOVER).summary
+    assert s["exit_status"] == "completed" and s["fsw_runs_in"] == "c"
+    assert s["altitude_rms_error_m"] < 0.01 and s["max_tilt_hover_rad"] < 0.05
+
+
+def test_numpy_pd_hovers_through_the_callback_with_the_notice():
+    s = fly(controller=NUMPY_PD, **HOVER).summary
+    assert s["fsw_runs_in"] == "python callback" and "traceable style" in s["notice"]
+    assert s["exit_status"] == "completed"
+    assert s["altitude_rms_error_m"] < 0.01 and s["max_tilt_hover_rad"] < 0.05
