@@ -188,7 +188,7 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
     n_sub = int(round(dt / cfg.physics_dt_s))
     duration = mission.duration_s  # the mission fits its phases to cfg.duration_s
     n_steps = int(round(duration / dt))
-    frame = rec.frame(FRAME_TOPICS).write  # the order of the values written below
+    frame = rec.frame(frame_topics(fsw)).write  # the order of the values written below
     truth = plant.truth()
     wind = rig.wind
     next_progress = 0
@@ -273,7 +273,7 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
     dt = cfg.control_dt_s
     duration = mission.duration_s
     n_steps = int(round(duration / dt))
-    frame = rec.frame(FRAME_TOPICS)
+    frame = rec.frame(frame_topics(rig.fsw))
     if frame.n + 1 != kern.row_len:
         raise AssertionError(f"kernel rows have {kern.row_len} values, the frame {frame.n + 1}")
     rows = np.empty((CHUNK, kern.row_len))
@@ -314,6 +314,11 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
 FRAME_TOPICS = ("/sensors/imu", "/sensors/sonar", "/sensors/pressure", "/sensors/battery",
                 "/sensors/flow", "/estimate", "/setpoint", "/control", "/motors", "/truth/pose",
                 "/truth/twist", "/control/internals")
+
+
+def frame_topics(fsw) -> tuple[str, ...]:
+    """FRAME_TOPICS, without /control/internals for a controller that logs no terms."""
+    return FRAME_TOPICS if fsw.internal_fields else FRAME_TOPICS[:-1]
 
 
 HOVER_SETTLE_S = 3.0  # hover-phase figures start this long after the hover phase begins

@@ -106,7 +106,8 @@ def _build_flight(cfg) -> FlightRig:
         metadata["firmware_ir_hash"] = fsw.graph.hash()
     attachments = model_attachments(cfg.model_dir) if cfg.log_path else ()
     topics = [doubles_topic("/control/internals", fsw.internal_fields,
-                            f"{controller_label(cfg.controller)} controller terms")]
+                            f"{controller_label(cfg.controller)} controller terms")
+              ] if fsw.internal_fields else []  # (a controller may log no terms)
     if cfg.controller_impl == "pil":
         topics.append(doubles_topic("/firmware/pil", [("instr_count", "1")],
                                     "instructions the emulated ARM926 executed in each step"))

@@ -221,3 +221,98 @@ def test_the_firmware_says_what_is_missing():
     with pytest.raises(FirmwareError, match=r"state controller\.prev_e.*no declared range.*"
                        "STATE_RANGES"):
         fly(controller=PrevErrorDeclared, controller_impl="fixed", **SHORT)
+
+
+# --- the traceable style's rules (docs/controllers.md), each checked ------------------------
+def _trace(controller_cls):
+    from drone.fsw.flight_software import FlightSoftware, FswConfig
+    from drone.model.thrust_table import ThrustTable
+    from firmware_gen.fsw_spec import trace_fsw
+
+    table = ThrustTable.load(ROOT / "models" / "rolling_spider" / "thrust_stand.csv")
+    return trace_fsw(FlightSoftware(FswConfig(table=table, controller=controller_cls)),
+                     float_only=True)
+
+
+BROKEN_RULES = {
+    "if": "if est.alt_m > 1.0:\n    thrust = thrust + 0.01",
+    "ternary": "thrust = thrust + (0.01 if est.alt_m > 1.0 else 0.0)",
+    "and": "thrust = thrust + 0.01 * (est.alt_m > 1.0 and est.roll_rad > 0.0)",
+    "builtin_min": "thrust = min(thrust, 1.0)",
+    "divide_by_signal": "thrust = thrust + 0.001 / est.alt_m",
+    "math": "thrust = thrust + 0.01 * math.sin(est.roll_rad)",
+    "numpy": "thrust = float(np.clip(np.asarray([thrust], dtype=float), 0.0, 1.0)[0])",
+}
+
+
+@pytest.mark.parametrize("rule", sorted(BROKEN_RULES))
+def test_each_broken_rule_stops_the_tracer_at_its_line(rule, tmp_path):
+    from firmware_gen.capture import UntraceableError
+
+    body = textwrap.indent(BROKEN_RULES[rule], " " * 8)
+    f = tmp_path / f"rule_{rule}.py"
+    f.write_text(textwrap.dedent('''
+        import math
+        import numpy as np
+        from drone.fsw.controllers import PidController
+        from drone.signals import ControlOutput
+
+        class Broken(PidController):
+            def step(self, est, sp):
+                u = super().step(est, sp)
+                thrust = u.thrust_n
+        ''') + body + "\n        return ControlOutput(thrust, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm)\n")
+    cls = resolve_controller(f"{f}:Broken")
+    with pytest.raises(UntraceableError) as e:
+        _trace(cls)
+    assert f"rule_{rule}.py:1" in str(e.value)  # the line in the user's file (lines 10..12)
+    r = fly(controller=f"{f}:Broken", engine="python", duration_s=0.0)  # plain Python flies it
+    assert r.summary["exit_status"] == "completed"
+
+
+class DocFirst(PidController):  # docs/controllers.md, worked example, before
+    STATE_FIELDS = INTERNAL_FIELDS = ()
+
+    def __init__(self, config=None, vehicle=None):
+        super().__init__()
+        self.weight_n = 0.068 * 9.80665
+
+    def reset(self):
+        self.prev_e, self.i = 0.0, 0.0
+
+    def step(self, est, sp):
+        e = sp.alt_m - est.alt_m
+        d = (e - self.prev_e) / self.dt
+        self.prev_e = e
+        if est.alt_m > 0.1:
+            self.i += e * self.dt
+        return ControlOutput(self.weight_n + 1.1 * e + 0.1 * d + self.i, 0.0, 0.0, 0.0)
+
+
+class DocNoIf(DocFirst):  # the `if` removed, the state still undeclared
+    def step(self, est, sp):
+        from drone.fsw import ops
+
+        e = sp.alt_m - est.alt_m
+        d = (e - self.prev_e) / self.dt
+        self.prev_e = e
+        self.i = ops.clamp(ops.select(est.alt_m > 0.1, self.i + e * self.dt, self.i), -0.5, 0.5)
+        return ControlOutput(self.weight_n + 1.1 * e + 0.1 * d + self.i, 0.0, 0.0, 0.0)
+
+
+class DocTraceable(DocNoIf):  # after: declared, with ranges for the firmware
+    STATE_FIELDS = ("prev_e", "i")
+    STATE_RANGES = {"prev_e": (-12.0, 12.0), "i": (-0.5, 0.5)}
+
+
+def test_the_documented_worked_example_behaves_as_documented():
+    from firmware_gen.capture import UntraceableError
+
+    with pytest.raises(UntraceableError, match="branching"):
+        _trace(DocFirst)
+    with pytest.raises(UndeclaredStateError, match=r"^controller\.prev_e: holds a signal after "
+                       r"step\(\) but is not declared state"):
+        _trace(DocNoIf)
+    _trace(DocTraceable)  # C double
+    s = fly(controller=DocTraceable, controller_impl="sil", duration_s=0.0).summary
+    assert s["fsw_runs_in"] == "c" and s["controller_impl"] == "sil"
