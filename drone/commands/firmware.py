@@ -17,7 +17,8 @@ HELP = "emit the flight software as fixed-point C and build it for the host and 
 
 def add_arguments(p) -> None:
     p.add_argument("--out", default="firmware/build", help="output folder (default firmware/build)")
-    p.add_argument("--controller", default="pid", help="controller to trace: open_loop | p | pid")
+    p.add_argument("--controller", default="pid", help="controller to trace: open_loop | p | pid, "
+                   "a registered or installed name, path/file.py:Class or package.module:Class")
     p.add_argument("--no-arm", action="store_true", help="skip the ARM926 build")
     p.add_argument("--pil-steps", type=int, default=500,
                    help="emulated steps for the worst-case instruction count (0: skip)")
