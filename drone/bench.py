@@ -12,6 +12,9 @@ not wired into the flight loop yet, a missing toolchain) is None with the reason
                      (drone.kernel, bit-identical to the Python loop): the flight's own
                      real_time_factor (loop only); best of REPEATS runs, interleaved with sil
   flight_rtf_python_engine   the same flight in the Python reference loop (context)
+  callback_rtf       the same flight, kernel engine, with a plain-Python controller that is not
+                     traceable (`PlainPythonPid`), so the flight software runs in Python called
+                     back from the C loop; best of REPEATS runs
   float/sil_step_ns  one flight-software step called from C (generated double / fixed point)
   loop_cost_ratio    bare_physics_rtf / flight_rtf (1.0 = the loop costs nothing over physics)
   fixed/sil/pil_rtf  the same flight with --controller-impl fixed | sil | pil
@@ -36,7 +39,8 @@ import tempfile
 import time
 from pathlib import Path
 
-FIGURES = ("bare_physics_rtf", "flight_rtf", "loop_cost_ratio", "fixed_rtf", "sil_rtf", "pil_rtf",
+FIGURES = ("bare_physics_rtf", "flight_rtf", "loop_cost_ratio", "callback_rtf", "fixed_rtf",
+           "sil_rtf", "pil_rtf",
            "batch_flights_per_s", "batch_speedup", "log_write_msgs_per_s",
            "replay_s_per_flight_min", "startup_s", "firmware_instr_per_step_max",
            "firmware_text_bytes", "firmware_state_bytes", "firmware_stack_bytes")
@@ -77,6 +81,33 @@ def flight(duration_s: float, folder: Path, impl: str = "float", log: bool = Tru
     path = str(folder / f"bench_{impl}_{engine}.mcap") if log else None
     return fly(mission="hover", duration_s=duration_s, controller_impl=impl, log_path=path,
                seed=0, engine=engine).summary
+
+
+def _plain_python_pid():
+    from drone.fsw.controllers import PidController
+    from drone.signals import ControlOutput
+
+    class PlainPythonPid(PidController):
+        """The PID with its thrust limited by Python's built-in min(): plain Python, not
+        traceable, so the kernel calls the flight software back in Python."""
+
+        def step(self, est, sp):
+            u = super().step(est, sp)
+            return ControlOutput(min(u.thrust_n, self.cfg.thrust_max_n), u.tau_x_nm,
+                                 u.tau_y_nm, u.tau_z_nm)
+
+    return PlainPythonPid
+
+
+def callback_flight(duration_s: float) -> dict:
+    """A hover through the kernel's Python callback (no log: the figure is the callback's)."""
+    from drone.flight import fly
+
+    s = fly(mission="hover", duration_s=duration_s, controller=_plain_python_pid(), seed=0,
+            log_path=None).summary
+    if s["fsw_runs_in"] != "python callback":
+        raise RuntimeError(f"the plain-Python controller ran in {s['fsw_runs_in']}")
+    return s
 
 
 def interleaved(repeats: int, duration_s: float, folder: Path, impls) -> dict:
@@ -291,6 +322,10 @@ def run_bench(quick: bool = False, jobs: int | None = None,
             out["loop_cost_ratio"] = out["bare_physics_rtf"] / out["flight_rtf"]
         else:
             notes["loop_cost_ratio"] = "needs bare_physics_rtf and flight_rtf"
+        progress("flight (plain-Python controller through the kernel's callback)")
+        cb = _attempt(out, notes, ["callback_rtf"], best_of, reps, callback_flight, dur)
+        if cb is not None:
+            out["callback_rtf"], out["callback_rtf_all"] = cb[0]["real_time_factor"], cb[1]
         sc = _attempt(out, notes, ["float_step_ns", "sil_step_ns"], step_costs)
         if sc:
             out.update(sc)
