@@ -132,7 +132,7 @@ def step_costs() -> dict:
 
     inputs = {k: v[0] for k, v in HOVER_SI.items()}
     inputs.update(alt_sp_m=1.1, roll_sp_rad=0.0, pitch_sp_rad=0.0, yaw_sp_rad=0.0, armed=1.0,
-                  takeoff=0.0, x_m=0.0, y_m=0.0)
+                  takeoff=0.0)
     out = {}
     for impl, make in (("float", f64_entry), ("sil", sil_entry)):
         rig = build_flight(FlightConfig(controller_impl=impl, engine="kernel"))

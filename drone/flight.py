@@ -205,7 +205,7 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
         if sp.phase != phase:
             phase = sp.phase
             phases.append((t, phase))
-        cmds = fsw.step(readings, sp, truth.x_m, truth.y_m)
+        cmds = fsw.step(readings, sp)  # no ground truth: the flight software has its estimate
         c = cmds.as_tuple()
         armed = fsw.armed
         if wind is not None:

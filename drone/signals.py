@@ -76,6 +76,8 @@ class Estimate:
     vx_m_s: float = 0.0  # horizontal ground velocity along body x (heading frame, level), m/s
     vy_m_s: float = 0.0  # along body y, m/s
     vel_valid: bool = False  # the velocity estimate is anchored by recent optical flow
+    x_m: float = 0.0  # horizontal position from the takeoff point (integrated velocity), m,
+    y_m: float = 0.0  #   in the heading the drone had at calibration: x forward, y right
 
 
 @dataclass(slots=True)
@@ -143,7 +145,7 @@ _REASONS = {
     ExitStatus.BATTERY_LOW_AT_TAKEOFF: "battery below 50 % at takeoff",
     ExitStatus.BATTERY_LOW_LANDED: "battery below 30 % in flight: landed",
     ExitStatus.ACCEL_LIMIT: "|acc_x| or |acc_y| over the limit after takeoff",
-    ExitStatus.POSITION_LIMIT: "|x| or |y| over 10 m",
+    ExitStatus.POSITION_LIMIT: "estimated |x| or |y| over 10 m from the takeoff point",
     ExitStatus.UPSIDE_DOWN: "tumble: upside down",
     ExitStatus.TILT_LIMIT: "tumble: tilted past 60 degrees for 0.3 s",
     ExitStatus.SIM_DIVERGED: "simulator diverged (non-finite state or MuJoCo warning)",

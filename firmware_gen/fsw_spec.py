@@ -2,7 +2,8 @@
 
 Inputs are the sensor readings (ranges of the Rolling Spider's chips: MPU6050 at +-8 g and
 +-2000 deg/s, MS5607 0..120 kPa, sonar 0..10 m, one LiPo cell) plus the setpoint numbers and
-flags and the x, y position stand-in. State ranges are physical bounds of each estimator,
+flags; no ground truth (the supervisor's range limit reads the estimator's position). State
+ranges are physical bounds of each estimator,
 controller and supervisor field; a state is saturated to its range when stored. Outputs: the four
 int16 motor commands (rounded half up, as `FlightSoftware.step` rounds), then, in int32, what
 the flight loop logs (estimate, effective setpoint, control output, controller internals,
@@ -33,7 +34,6 @@ SENSOR_RANGES = {  # SensorReadings field -> (lo, hi), SI
 COMMAND_RANGES = {
     "alt_sp_m": (-1.0, 10.0), "roll_sp_rad": (-1.0, 1.0), "pitch_sp_rad": (-1.0, 1.0),
     "yaw_sp_rad": (-PI, PI), "armed": (0.0, 1.0), "takeoff": (0.0, 1.0),
-    "x_m": (-100.0, 100.0), "y_m": (-100.0, 100.0),
 }
 INPUT_RANGES = {**SENSOR_RANGES, **COMMAND_RANGES}
 MOTORS = ("m1", "m2", "m3", "m4")
@@ -66,6 +66,7 @@ def state_ranges(fsw: FlightSoftware) -> dict[str, tuple[float, float]]:
         "estimator.sonar_same": (0.0, float(est.sonar_stuck_cycles)),
         "estimator.vx": (-20.0, 20.0), "estimator.vy": (-20.0, 20.0),  # m/s
         "estimator.flow_age": (0.0, float(est.flow_timeout_cycles)),
+        "estimator.px": (-100.0, 100.0), "estimator.py": (-100.0, 100.0),  # m from takeoff
         "supervisor.n": (0.0, n_sup),
         "supervisor.sum_az": (-(acc + 10.0) * n_sup, (acc + 10.0) * n_sup),
         "supervisor.pressure_seen": (0.0, 1.0), "supervisor.flown": (0.0, 1.0),
@@ -95,12 +96,11 @@ def output_decls(fsw: FlightSoftware) -> dict[str, OutputDecl]:
     return out
 
 
-def inputs_of(r: SensorReadings, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff, x_m, y_m
-              ) -> dict:
+def inputs_of(r: SensorReadings, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff) -> dict:
     """The graph inputs by name from `FlightSoftware.core_step`'s arguments (flags as 0/1)."""
     out = {f: getattr(r, f) for f in SENSOR_RANGES}
     out.update(alt_sp_m=alt_sp, roll_sp_rad=roll_sp, pitch_sp_rad=pitch_sp, yaw_sp_rad=yaw_sp,
-               armed=1.0 if armed else 0.0, takeoff=1.0 if takeoff else 0.0, x_m=x_m, y_m=y_m)
+               armed=1.0 if armed else 0.0, takeoff=1.0 if takeoff else 0.0)
     return out
 
 
@@ -131,7 +131,7 @@ def trace_fsw(fsw: FlightSoftware, name: str = NAME, float_only: bool = False) -
     def step(i: dict) -> dict:
         r = SensorReadings(**{f: i[f] for f in SENSOR_RANGES})
         cmds = fsw.core_step(r, i["alt_sp_m"], i["roll_sp_rad"], i["pitch_sp_rad"],
-                             i["yaw_sp_rad"], i["armed"], i["takeoff"], i["x_m"], i["y_m"])
+                             i["yaw_sp_rad"], i["armed"], i["takeoff"])
         return outputs_of(fsw, cmds)
 
     fsw.reset()

@@ -1,7 +1,7 @@
 """The traced flight software as a drop-in for `FlightSoftware` in the flight loop.
 
     fsw = FirmwareFlightSoftware(FswConfig(...), impl="fixed" | "sil" | "pil")
-    cmds = fsw.step(readings, setpoint, x_m, y_m)  # -> MotorCommands, like FlightSoftware
+    cmds = fsw.step(readings, setpoint)  # -> MotorCommands, like FlightSoftware
 
 `fixed` runs the integer interpreter, `sil` the host library, `pil` the ARM926 image on the
 emulator (`last_instructions` holds the count of the last step). With `verify=True` every step
@@ -129,11 +129,10 @@ class FirmwareFlightSoftware:
         """The last step's integer outputs by name."""
         return dict(zip(self._pos, self._raw))
 
-    def step(self, readings: SensorReadings, setpoint: Setpoint, x_m: float, y_m: float
-             ) -> MotorCommands:
+    def step(self, readings: SensorReadings, setpoint: Setpoint) -> MotorCommands:
         cmd = (setpoint.alt_m, setpoint.roll_rad, setpoint.pitch_rad, setpoint.yaw_rad,
                1.0 if setpoint.armed else 0.0,
-               1.0 if setpoint.phase in NEAR_GROUND_PHASES else 0.0, x_m, y_m)
+               1.0 if setpoint.phase in NEAR_GROUND_PHASES else 0.0)
         vals = self._sensors(readings) + cmd
         if not self._identity:
             vals = [vals[k] for k in self._order]

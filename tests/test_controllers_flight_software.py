@@ -17,11 +17,14 @@ TABLE = ThrustTable.load(Path(__file__).resolve().parents[1] / "models" / "rolli
 REST = Truth(fz_m_s2=-G, sonar_range_m=0.02, battery_v=4.1, battery_soc=0.9)
 
 
-def run(fsw, truth=REST, seconds=3.0, mission="hover", seed=0, xy=(0.0, 0.0)):
+def run(fsw, truth=REST, seconds=3.0, mission="hover", seed=0, xy=None):
+    """`xy`: the estimator's position (m from takeoff) is set to it after calibration."""
     s, m = Sensors(np.random.default_rng(seed)), make_mission(mission)
     out = []
     for k in range(int(seconds / 0.005)):
-        out.append(fsw.step(s.step(truth), m.setpoint(k * 0.005), *xy))
+        if xy is not None and k == 401:
+            fsw.estimator.px, fsw.estimator.py = xy
+        out.append(fsw.step(s.step(truth), m.setpoint(k * 0.005)))
         if fsw.status is not None:
             break
     return out

@@ -80,7 +80,7 @@ def test_core_step_traces_without_python_branches_on_signals(controller, symboli
             setattr(comp, f, Sym(f))
     r = SensorReadings(*(Sym(n) for n in SensorReadings.__slots__))
     out = fsw.core_step(r, Sym("alt"), Sym("roll"), Sym("pitch"), Sym("yaw"), Sym("armed"),
-                        Sym("takeoff"), Sym("x"), Sym("y"))
+                        Sym("takeoff"))
     assert len(out) == 4 and all(isinstance(c, Sym) for c in out)
     for name, comp in fsw.components.items():
         for f in comp.STATE_FIELDS:

@@ -78,12 +78,12 @@ def record_flight(monkeypatch, **kw):
     rows, seen = [], []
     core = FlightSoftware.core_step
 
-    def recording(self, r, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff, x_m, y_m):
-        cmds = core(self, r, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff, x_m, y_m)
+    def recording(self, r, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff):
+        cmds = core(self, r, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff)
         if not seen:
             seen.append(self)
         assert self is seen[0]
-        ins = fsw_spec.inputs_of(r, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff, x_m, y_m)
+        ins = fsw_spec.inputs_of(r, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff)
         rows.append((ins, python_outputs(self, cmds), python_states(self)))
         return cmds
 
@@ -158,10 +158,11 @@ def random_case(g, fsw, rng):
                    "supervisor.sum_az": -9.81 * n, "estimator.sum_p": 101325.0 * n})
     if rng.random() < 0.5:  # flying near a level hover: no rule trips, the motors run
         ins.update({nm: rng.gauss(m, 3 * sd) for nm, (m, sd) in HOVER_SI.items()})
-        ins.update(armed=1.0, takeoff=0.0, x_m=rng.uniform(-2, 2), y_m=rng.uniform(-2, 2),
+        ins.update(armed=1.0, takeoff=0.0,
                    flow_valid=float(rng.random() < 0.8), battery_pct=rng.uniform(20, 100))
         for nm in ("roll", "pitch", "yaw", "vx", "vy", "vz"):
             st[f"estimator.{nm}"] = rng.uniform(-0.3, 0.3)
+        st["estimator.px"], st["estimator.py"] = rng.uniform(-2, 2), rng.uniform(-2, 2)
         st.update({"supervisor.flown": 1.0, "supervisor.code": 0.0, "supervisor.tilt_time": 0.0,
                    "estimator.alt": rng.uniform(-0.5, 3.0)})
     return ins, st
@@ -173,7 +174,7 @@ def python_step(fsw, ins: dict, st: dict):
             setattr(c, f, st[f"{p}.{f}"])
     r = SensorReadings(**{f: ins[f] for f in fsw_spec.SENSOR_RANGES})
     cmds = fsw.core_step(r, ins["alt_sp_m"], ins["roll_sp_rad"], ins["pitch_sp_rad"],
-                         ins["yaw_sp_rad"], ins["armed"], ins["takeoff"], ins["x_m"], ins["y_m"])
+                         ins["yaw_sp_rad"], ins["armed"], ins["takeoff"])
     return python_outputs(fsw, cmds), python_states(fsw)
 
 
@@ -331,8 +332,8 @@ def test_configurations_differing_in_numbers_share_one_library():
                                101325.0 - 12.0 * min(k, 500) / 500, 4.0, 95.0, 0.0, 0.0, 0.0)
             armed = k >= 400
             py = [math.floor(v + 0.5) for v in
-                  fsw.core_step(r, 1.0, 0.0, 0.0, 0.0, armed, armed, 0.0, 0.0)]
-            out = lib.step(st, fsw_spec.inputs_of(r, 1.0, 0.0, 0.0, 0.0, armed, armed, 0.0, 0.0))
+                  fsw.core_step(r, 1.0, 0.0, 0.0, 0.0, armed, armed)]
+            out = lib.step(st, fsw_spec.inputs_of(r, 1.0, 0.0, 0.0, 0.0, armed, armed))
             motors = [out[lib.output_names.index(m)] for m in ("m1", "m2", "m3", "m4")]
             assert motors == py, f"cycle {k}"
 
@@ -376,7 +377,7 @@ def test_sil_f64_adapter_is_the_sil_step_dequantized(root, pid, monkeypatch):
         if k < 900:
             si = {nm: rng.gauss(*HOVER_SI[nm]) for nm in fsw_spec.SENSOR_RANGES}
             si.update(alt_sp_m=1.1, roll_sp_rad=0.0, pitch_sp_rad=0.0, yaw_sp_rad=0.0,
-                      armed=float(k >= 420), takeoff=float(420 <= k < 700), x_m=0.0, y_m=0.0)
+                      armed=float(k >= 420), takeoff=float(420 <= k < 700))
         else:
             si, _ = random_case(g, fsw, rng)
         vals = [si[nm] for nm, _ in g.inputs]

@@ -44,8 +44,7 @@ def _trace_lowpass(comp, step=None):
 def hover_inputs(rng, k):
     si = {nm: rng.gauss(*HOVER_SI[nm]) for nm in SENSOR_RANGES}
     si.update(alt_sp_m=1.1, roll_sp_rad=0.0, pitch_sp_rad=0.0, yaw_sp_rad=0.0,
-              armed=1.0 if k >= 420 else 0.0, takeoff=1.0 if 420 <= k < 700 else 0.0,
-              x_m=0.0, y_m=0.0)
+              armed=1.0 if k >= 420 else 0.0, takeoff=1.0 if 420 <= k < 700 else 0.0)
     return si
 
 
@@ -134,7 +133,7 @@ def test_float_interpreter_equals_the_plain_python_flight_software(fsw_graph):
         si = hover_inputs(rng, k)
         r = SensorReadings(**{f: si[f] for f in SENSOR_RANGES})
         py = fsw.core_step(r, si["alt_sp_m"], 0.0, 0.0, 0.0, si["armed"] > 0.5,
-                           si["takeoff"] > 0.5, 0.0, 0.0)
+                           si["takeoff"] > 0.5)
         out = fi.step(si)
         worst = max(worst, max(abs(a - out[m]) for a, m in zip(py, MOTORS)))
         top = max(top, *py)

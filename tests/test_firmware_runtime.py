@@ -27,7 +27,7 @@ def test_fixed_implementation_follows_the_float_flight_software_step_by_step():
     ref, fx = FlightSoftware(cfg), FirmwareFlightSoftware(cfg, impl="fixed")
     worst_cmd = worst_att = 0.0
     for r, sp in _sequence(800, 1):
-        a, b = ref.step(r, sp, 0.0, 0.0), fx.step(r, sp, 0.0, 0.0)
+        a, b = ref.step(r, sp), fx.step(r, sp)
         assert isinstance(b, MotorCommands)
         worst_cmd = max(worst_cmd, max(abs(x - y) for x, y in zip(a.as_tuple(), b.as_tuple())))
         worst_att = max(worst_att, abs(ref.estimate.roll_rad - fx.estimate.roll_rad))
@@ -43,7 +43,7 @@ def test_compiled_implementations_verify_bit_exactly_against_their_reference(imp
     fw = FirmwareFlightSoftware(default_fsw().cfg, impl=impl, build_dir=tmp_path, verify=True)
     fixed = FirmwareFlightSoftware(default_fsw().cfg, impl="fixed")
     for r, sp in _sequence(700, 2):
-        assert fw.step(r, sp, 0.0, 0.0) == fixed.step(r, sp, 0.0, 0.0)
+        assert fw.step(r, sp) == fixed.step(r, sp)
     assert fw.engine.state == fixed.engine.state
     if impl == "pil":
         assert fw.last_instructions > 0
@@ -56,8 +56,7 @@ def test_sil_fast_path_gives_the_verified_paths_commands_and_read_outs(tmp_path,
     checked = FirmwareFlightSoftware(cfg, impl="sil", verify=True)  # Python quantizes, compares
     assert fast._fast and not checked._fast
     for k, (r, sp) in enumerate(_sequence(700, 3)):
-        x, y = 0.01 * (k % 7), -0.02 * (k % 5)
-        assert fast.step(r, sp, x, y) == checked.step(r, sp, x, y), k
+        assert fast.step(r, sp) == checked.step(r, sp), k
         assert fast.estimate == checked.estimate and fast.setpoint == checked.setpoint
         assert fast.control == checked.control and fast.internals() == checked.internals()
         assert fast.armed == checked.armed and fast.status == checked.status

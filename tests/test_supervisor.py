@@ -1,6 +1,7 @@
 """Safety supervisor: each rule trips in a scenario built for it, none in a nominal flight."""
 
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -17,10 +18,11 @@ def rd(**kw) -> SensorReadings:
 
 
 def fly(steps, sup=None):
-    """steps: iterable of (readings, estimate, armed, takeoff, x, y); returns the supervisor."""
+    """steps: iterable of (readings, estimate, armed, takeoff, x, y), x, y the estimated
+    position (put into the estimate); returns the supervisor."""
     sup = sup or Supervisor()
     for r, e, armed, takeoff, x, y in steps:
-        sup.step(r, e, armed, takeoff, x, y)
+        sup.step(r, replace(e, x_m=x, y_m=y), armed, takeoff)
     return sup
 
 
@@ -68,7 +70,7 @@ def test_battery_below_30_percent_in_flight_lands_then_cuts():
         if not takeoff and armed:
             # follow the landing setpoint like a perfect controller would
             e = Estimate(alt_m=alt[0])
-        cut, land, land_alt = s.step(r, e, armed, takeoff, x, y)
+        cut, land, land_alt = s.step(r, replace(e, x_m=x, y_m=y), armed, takeoff)
         if land:
             assert s.status is None or s.status is ExitStatus.BATTERY_LOW_LANDED
             alt[0] = max(land_alt, 0.02)
@@ -112,12 +114,12 @@ def test_tilt_past_60_degrees_trips_only_after_0_3_s():
 
 def test_first_trip_latches_even_when_the_condition_clears():
     s = fly(nominal(xy=(11.0, 0.0), n_flight=10))
-    s.step(rd(), Estimate(alt_m=1.0), True, False, 0.0, 0.0)
+    s.step(rd(), Estimate(alt_m=1.0), True, False)
     assert s.status is ExitStatus.POSITION_LIMIT
 
 
 def test_disarmed_drone_on_the_ground_trips_no_flight_rule():
     s = Supervisor(SupervisorConfig())
     for _ in range(2000):
-        s.step(rd(acc_x=20.0), Estimate(roll_rad=3.0), False, False, 20.0, 0.0)
+        s.step(rd(acc_x=20.0), Estimate(roll_rad=3.0, x_m=20.0), False, False)
     assert s.status is None

@@ -30,6 +30,16 @@ def sin_approx(x):
     return x * (1.0 - x2 * (1.0 / 6.0 - x2 * (1.0 / 120.0 - x2 * (1.0 / 5040.0))))
 
 
+def cos_sin_angle(a):
+    """(cos a, sin a) for any a in [-pi, pi] (a heading), from one reduced argument
+    b = min(|a|, pi - |a|) in [0, pi/2]: cos a = +-cos b (- beyond pi/2), sin a = sign(a) sin b."""
+    aa = ops.absolute(a)
+    wide = aa > HALF_PI
+    b = ops.select(wide, math.pi - aa, aa)
+    c, s = cos_approx(b), sin_approx(b)
+    return ops.select(wide, -c, c), ops.select(a < 0.0, -s, s)
+
+
 def cos_tilt(roll, pitch):
     """cos of the tilt between body z and world z, cos(roll) * cos(pitch), valid for
     |pitch| <= pi/2 and any roll in [-pi, pi] (cos(roll) = -cos(pi - |roll|))."""

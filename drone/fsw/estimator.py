@@ -23,6 +23,10 @@
    predicted with the horizontal body acceleration (gravity along the tilted axes plus the
    accelerometer's x/y, i.e. drag), corrected with each fresh optical-flow frame (60 Hz, only
    above ~0.2 m); `vel_valid` is False when no frame came for `flow_timeout_cycles`.
+5. Horizontal position from the takeoff point (`x_m`, `y_m`, in the heading frame the drone had
+   when calibration ended: x forward, y right): that velocity turned by the estimated yaw and
+   integrated. It drifts as the velocity does; it is what the supervisor's range limit reads
+   (the flight software is given no ground truth).
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from drone.fsw import ops
-from drone.fsw.approx import cos_approx, sin_approx
+from drone.fsw.approx import cos_approx, cos_sin_angle, sin_approx
 from drone.signals import Estimate, SensorReadings
 
 G = 9.80665  # m/s^2
@@ -112,7 +116,7 @@ class Estimator:
     STATE_FIELDS: tuple[str, ...] = (
         "n", "sum_gx", "sum_gy", "sum_gz", "sum_ax", "sum_ay", "sum_az", "sum_p",
         "roll", "pitch", "yaw", "alt", "vz", "sonar_rejects", "sonar_last", "sonar_same",
-        "vx", "vy", "flow_age")
+        "vx", "vy", "flow_age", "px", "py")
 
     def __init__(self, config: EstimatorConfig = EstimatorConfig()) -> None:
         self.cfg = config
@@ -210,6 +214,11 @@ class Estimator:
         self.flow_age = ops.select(fresh, 0.0, ops.minimum(self.flow_age + 1.0,
                                                            float(c.flow_timeout_cycles)))
         vel_ok = self.flow_age < c.flow_timeout_cycles - 0.5
+        # --- 5. position from the takeoff point: the velocity turned by the yaw, integrated ----
+        cy, sy = cos_sin_angle(self.yaw)
+        self.px = ops.select(cal, 0.0, self.px + dt * (cy * self.vx - sy * self.vy))
+        self.py = ops.select(cal, 0.0, self.py + dt * (sy * self.vx + cy * self.vy))
         self.estimate = Estimate(self.roll, self.pitch, self.yaw, p, q, rr, self.alt, self.vz,
-                                 ops.logical_not(self.n < c.cal_cycles), self.vx, self.vy, vel_ok)
+                                 ops.logical_not(self.n < c.cal_cycles), self.vx, self.vy, vel_ok,
+                                 self.px, self.py)
         return self.estimate

@@ -2,7 +2,7 @@
 
     SensorReadings -> Estimator -> Estimate --+--> Controller -> ControlOutput -> Mixer -> commands
     Setpoint (mission) -----------------------+        ^                          ^
-    x, y (optical-flow stand-in) -> Supervisor: cut (motors 0), battery-low landing setpoint
+    Estimate -> Supervisor: cut (motors 0), battery-low landing setpoint (no ground truth)
 
 `core_step` is the traceable part (numbers and booleans in, four float commands out; see
 `drone.fsw.ops`), the one `firmware_gen` turns into fixed point. `step` is the simulator's
@@ -103,12 +103,11 @@ class FlightSoftware:
         self._was = (False, 0.0, False, None)  # calibrated, flown, land, status
 
     # --- the traceable core -----------------------------------------------------------------
-    def core_step(self, r: SensorReadings, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff,
-                  x_m, y_m):
+    def core_step(self, r: SensorReadings, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff):
         """Readings + setpoint numbers + flags -> four float commands (0 or [10, 500]).
         `takeoff`: the mission is in a phase near the ground (takeoff or land)."""
         est = self.estimator.step(r)
-        cut, land, land_alt = self.supervisor.step(r, est, armed, takeoff, x_m, y_m)
+        cut, land, land_alt = self.supervisor.step(r, est, armed, takeoff)
         run = ops.logical_and(armed, ops.logical_not(cut))
         sp = Setpoint(alt_m=ops.select(land, land_alt, alt_sp),
                       roll_rad=ops.select(land, 0.0, roll_sp),
@@ -119,12 +118,11 @@ class FlightSoftware:
         return self.mixer.step(u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm, run)
 
     # --- the simulator's wrapper --------------------------------------------------------------
-    def step(self, readings: SensorReadings, setpoint: Setpoint, x_m: float, y_m: float
-             ) -> MotorCommands:
+    def step(self, readings: SensorReadings, setpoint: Setpoint) -> MotorCommands:
         t = self.cycle * self.cfg.vehicle.dt_s
         near_ground = setpoint.phase in NEAR_GROUND_PHASES
         cmds = self.core_step(readings, setpoint.alt_m, setpoint.roll_rad, setpoint.pitch_rad,
-                              setpoint.yaw_rad, setpoint.armed, near_ground, x_m, y_m)
+                              setpoint.yaw_rad, setpoint.armed, near_ground)
         self.setpoint.phase = setpoint.phase
         self.commands_float = cmds
         self.cycle += 1

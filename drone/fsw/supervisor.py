@@ -13,8 +13,8 @@ Rules (data README, "Safety rules of the firmware that flew it"), checked every 
     * ACCEL_LIMIT            |acc_x| or |acc_y| > 6 m/s^2 (3 x that while `takeoff` is set:
                              FlightSoftware sets it in the takeoff and land phases, where
                              ground contact shakes the IMU)
-    * POSITION_LIMIT         |x| or |y| > 10 m (x, y: an input; the firmware used optical flow,
-                             the simulator feeds ground truth as its stand-in)
+    * POSITION_LIMIT         estimated |x| or |y| > 10 m from the takeoff point (the estimator's
+                             optical-flow velocity integrated: no ground truth)
     * UPSIDE_DOWN            estimated cos(roll) cos(pitch) < 0
     * TILT_LIMIT             estimated tilt > 60 deg for 0.3 s
 The first rule that trips latches: `cut` stays True and `code` indexes `TRIP_STATUSES`
@@ -83,7 +83,7 @@ class Supervisor:
     def status(self) -> ExitStatus | None:
         return TRIP_STATUSES[int(self.code)]
 
-    def step(self, r: SensorReadings, est: Estimate, armed, takeoff, x_m, y_m):
+    def step(self, r: SensorReadings, est: Estimate, armed, takeoff):
         """One cycle. `armed`: the mission lets motors spin; `takeoff`: the mission is in its
         takeoff phase. Returns (cut, land, land_alt_m)."""
         c = self.cfg
@@ -107,8 +107,8 @@ class Supervisor:
         lim = ops.select(takeoff, c.accel_limit_m_s2 * c.accel_takeoff_factor, c.accel_limit_m_s2)
         accel = ops.logical_and(flying, ops.logical_or(ops.absolute(r.acc_x) > lim,
                                                        ops.absolute(r.acc_y) > lim))
-        position = ops.logical_and(armed, ops.logical_or(ops.absolute(x_m) > c.position_limit_m,
-                                                         ops.absolute(y_m) > c.position_limit_m))
+        position = ops.logical_and(armed, ops.logical_or(
+            ops.absolute(est.x_m) > c.position_limit_m, ops.absolute(est.y_m) > c.position_limit_m))
         ct = cos_tilt(est.roll_rad, est.pitch_rad)
         upside = ops.logical_and(armed, ct < 0.0)
         tilted = ops.logical_and(armed, ct < self.cos_tilt_limit)

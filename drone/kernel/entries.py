@@ -60,8 +60,8 @@ def python_entry(fsw: FlightSoftware) -> FswEntry:
 
     def step(inp, out, _state):
         r = SensorReadings(*inp[0:n_read])
-        alt, roll, pitch, yaw, armed, near, x, y = inp[n_read:n_read + 8]
-        c = fsw.core_step(r, alt, roll, pitch, yaw, armed > 0.5, near > 0.5, x, y)
+        alt, roll, pitch, yaw, armed, near = inp[n_read:n_read + 6]  # (the sources' x, y: unused)
+        c = fsw.core_step(r, alt, roll, pitch, yaw, armed > 0.5, near > 0.5)
         fsw.commands_float = c
         t = fsw.cycle * fsw.cfg.vehicle.dt_s
         fsw.cycle += 1
