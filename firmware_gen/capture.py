@@ -152,8 +152,10 @@ def _plain(v):
     numpy arrays); None for anything else."""
     if isinstance(v, (int, float, str, bool, type(None))):
         return ("v", v)
-    if isinstance(v, tuple) and all(isinstance(x, (int, float, str, bool)) for x in v):
-        return ("v", v)
+    if isinstance(v, (tuple, list)) and all(isinstance(x, (int, float, str, bool)) for x in v):
+        return ("v", tuple(v))  # (a list appended to in step() is a change)
+    if isinstance(v, dict) and all(isinstance(x, (int, float, str, bool)) for x in v.values()):
+        return ("d", tuple(sorted(v.items(), key=repr)))
     if getattr(v, "dtype", None) is not None and getattr(v.dtype, "kind", "O") in "biuf":
         return ("a", v.tobytes(), v.shape)
     return None

@@ -316,3 +316,17 @@ def test_the_documented_worked_example_behaves_as_documented():
     _trace(DocTraceable)  # C double
     s = fly(controller=DocTraceable, controller_impl="sil", duration_s=0.0).summary
     assert s["fsw_runs_in"] == "c" and s["controller_impl"] == "sil"
+
+
+def test_a_python_list_grown_in_step_is_undeclared_state():
+    class Remembers(PidController):
+        def reset(self):
+            super().reset()
+            self.history = []
+
+        def step(self, est, sp):
+            self.history.append(1.0)
+            return super().step(est, sp)
+
+    with pytest.raises(UndeclaredStateError, match=r"^controller\.history: changes in step\(\)"):
+        _trace(Remembers)

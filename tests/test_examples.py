@@ -56,9 +56,13 @@ def test_lqr_hovers_in_the_kernel_as_c_equal_to_python():
 
 
 def test_lqr_flies_as_fixed_point_sil():
+    from test_kernel import assert_same_flight
+
     s = fly(controller=LQR, controller_impl="sil", **HOVER).summary
     assert s["exit_status"] == "completed" and s["fsw_runs_in"] == "c"
     assert s["altitude_rms_error_m"] < 0.01 and s["max_tilt_hover_rad"] < 0.05
+    kw = dict(controller=LQR, controller_impl="sil", duration_s=1.0, seed=4)
+    assert_same_flight(fly(engine="python", **kw), fly(engine="kernel", **kw))
 
 
 def test_numpy_pd_hovers_through_the_callback_with_the_notice():

@@ -32,6 +32,11 @@ class Vehicle:
 
 
 class Controller:
+    """Base of every controller (the protocol: docs/controllers.md). Subclasses hold their
+    config dataclass as `self.cfg`, take `(config=None, vehicle=Vehicle())`, and name their
+    state in STATE_FIELDS (ranges, for the firmware, in STATE_RANGES) and their logged
+    per-step terms in INTERNAL_FIELDS; `reset()` sets all of those to 0.0."""
+
     NAME = ""
     STATE_FIELDS: tuple[str, ...] = ()
     INTERNAL_FIELDS: tuple[str, ...] = ()
