@@ -3,7 +3,7 @@
   * `f64_entry`: the traced FlightSoftware as generated C double (`firmware_gen.f64`), equal to
     the Python FlightSoftware bit for bit: `--controller-impl float`;
   * `sil_entry`: the fixed-point firmware C through its SI adapter: `--controller-impl sil`;
-  * `python_entry`: the Python FlightSoftware itself, called back from C (about 35x real time):
+  * `python_entry`: the Python FlightSoftware itself, called back from C (several times slower):
     `--controller-impl float` with a controller that is not traceable (numpy, branches on
     signals, ...), with a one-line notice why; the tests also use it to prove the kernel's
     plant, sensors and loop equal the reference loop independently of the generator.
