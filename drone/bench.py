@@ -128,11 +128,12 @@ def step_costs() -> dict:
     from drone.flight_setup import build_flight
     from drone.kernel import time_step
     from drone.kernel.entries import f64_entry, sil_entry
+    from firmware_gen.fsw_spec import DEFAULT_EXTRA_INPUTS
     from firmware_gen.stimulus import HOVER_SI
 
     inputs = {k: v[0] for k, v in HOVER_SI.items()}
     inputs.update(alt_sp_m=1.1, roll_sp_rad=0.0, pitch_sp_rad=0.0, yaw_sp_rad=0.0, armed=1.0,
-                  takeoff=0.0)
+                  takeoff=0.0, **DEFAULT_EXTRA_INPUTS)
     out = {}
     for impl, make in (("float", f64_entry), ("sil", sil_entry)):
         rig = build_flight(FlightConfig(controller_impl=impl, engine="kernel"))

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import math
+from operator import attrgetter
 import subprocess
 import time
 from dataclasses import dataclass, field, replace
@@ -29,7 +30,7 @@ from drone.errors import ConfigError
 from drone.frames import vec_from_frd
 from drone.fsw.controllers import controller_label
 from drone.metrics import rms, stepinfo
-from drone.signals import ExitStatus
+from drone.signals import SETPOINT_EXTRAS, ExitStatus
 
 MODEL_DIR = Path(__file__).resolve().parent.parent / "models" / "rolling_spider"
 CONTROLLER_IMPLS = ("float", "fixed", "sil", "pil")
@@ -189,6 +190,7 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
     duration = mission.duration_s  # the mission fits its phases to cfg.duration_s
     n_steps = int(round(duration / dt))
     frame = rec.frame(frame_topics(fsw)).write  # the order of the values written below
+    sp_extras = attrgetter(*SETPOINT_EXTRAS)
     truth = plant.truth()
     wind = rig.wind
     next_progress = 0
@@ -228,7 +230,7 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
                   px, py, pz, w.qw, w.qx, w.qy, w.qz,
                   w.x_m, w.y_m, w.alt_m, w.vx_m_s, w.vy_m_s, w.vz_m_s, w.roll_rad,
                   w.pitch_rad, w.yaw_rad, w.p_rad_s, w.q_rad_s, w.r_rad_s)
-              + fsw.internals())
+              + sp_extras(sp_eff) + fsw.internals())
         rig.after_step(t)
         # --- next state, health, supervisor ------------------------------------------------
         truth = plant.truth()
@@ -313,7 +315,7 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
 # Topics logged every cycle, in the order of the frame's values in `fly`.
 FRAME_TOPICS = ("/sensors/imu", "/sensors/sonar", "/sensors/pressure", "/sensors/battery",
                 "/sensors/flow", "/estimate", "/setpoint", "/control", "/motors", "/truth/pose",
-                "/truth/twist", "/control/internals")
+                "/truth/twist", "/setpoint/modes", "/control/internals")
 
 
 def frame_topics(fsw) -> tuple[str, ...]:

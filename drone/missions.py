@@ -15,7 +15,12 @@ ends disarmed (`idle`). Altitudes are CoG heights above the floor (m); angles ra
     the setpoint holds each row until the next (zero-order hold). The rows are flown after the
     2 s calibration and a 3 s takeoff to the first row's z (row times count from the end of
     the takeoff); the mission lands 1 s after the last row's time, or at row time `duration_s`
-    when given.
+    when given. Optional further columns, named as the `Setpoint` fields in
+    `drone.signals.SETPOINT_EXTRAS`, give the per-axis modes and their references (e.g.
+    `mode_x,x_m,mode_y,y_m` with modes 0 = position: fly to x, y metres from the takeoff
+    point; 1 = velocity with `vx_m_s`; `mode_z` 1 climbs at `vz_up_m_s`; `mode_yaw` 1 turns
+    at `yaw_rate_rad_s`); a column left out keeps the default (altitude hold, attitude x/y,
+    yaw angle). The takeoff and landing fly the first row's modes and the defaults.
 """
 
 from __future__ import annotations
@@ -27,7 +32,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from drone.errors import ConfigError
-from drone.signals import Setpoint
+from drone.signals import SETPOINT_EXTRAS, Setpoint
+
+_DEFAULT = Setpoint()
+DEFAULT_EXTRAS = tuple(getattr(_DEFAULT, f) for f in SETPOINT_EXTRAS)  # modes, references
 
 CALIBRATE_S = 2.0  # s, 400 cycles at 200 Hz
 TAKEOFF_S = 3.0  # s
@@ -54,7 +62,7 @@ class Mission:
     name: str
     times: list[float]  # segment start times, s, increasing
     phases: list[str]
-    values: list[tuple[float, float, float, float]]  # alt m, roll, pitch, yaw rad
+    values: list[tuple[float, ...]]  # alt m, roll, pitch, yaw rad, then SETPOINT_EXTRAS
     duration_s: float  # s
     steps: list[tuple[float, str, float, float]] = field(default_factory=list)
 
@@ -64,28 +72,27 @@ class Mission:
     def setpoint(self, t_s: float) -> Setpoint:
         i = self.phase_at(t_s)
         phase = self.phases[i] if t_s < self.duration_s else "idle"
-        alt, roll, pitch, yaw = self.values[i]
+        alt, roll, pitch, yaw, *ext = self.values[i]
         if phase in ("takeoff", "land"):
             t0 = self.times[i]
             t1 = self.times[i + 1] if i + 1 < len(self.times) else self.duration_s
             prev = self.values[i - 1][0] if phase == "land" else GROUND_ALT_M
             alt = _smooth(prev, alt, (t_s - t0) / (t1 - t0))
         armed = phase not in ("calibrate", "idle")
-        return Setpoint(alt_m=alt, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw, armed=armed,
-                        phase=phase)
+        return Setpoint(alt, roll, pitch, yaw, armed, phase, *ext)
 
 
     def setpoint_block(self, k0: int, n: int, dt_s: float):
-        """`setpoint((k0 + j) * dt_s)` for j < n in one go (the C kernel's input): an (n, 6)
-        array of alt, roll, pitch, yaw, armed (0/1), near ground (0/1, takeoff or land) and
-        the phase changes [(j, t_s, phase)] against the phase before cycle k0. Equal to the
+        """`setpoint((k0 + j) * dt_s)` for j < n in one go (the C kernel's input): an
+        (n, 6 + len(SETPOINT_EXTRAS)) array of alt, roll, pitch, yaw, armed (0/1), near ground
+        (0/1, takeoff or land), the modes and references, and the phase changes [(j, t_s, phase)] against the phase before cycle k0. Equal to the
         per-cycle calls bit for bit (ramps use the same `_smooth`)."""
         import numpy as np
 
         t = np.arange(k0, k0 + n, dtype=np.float64) * dt_s
         seg = np.maximum(np.searchsorted(np.asarray(self.times, dtype=np.float64), t,
                                          side="right") - 1, 0)
-        out = np.empty((n, 6))
+        out = np.empty((n, 6 + len(SETPOINT_EXTRAS)))
         changes = []
         prev = self.setpoint((k0 - 1) * dt_s).phase if k0 > 0 else None
         starts = np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]]) if n else []
@@ -98,9 +105,9 @@ class Mission:
                 if lo >= hi:
                     continue
                 phase = "idle" if idle else self.phases[i]
-                alt, roll, pitch, yaw = self.values[i]
+                alt, roll, pitch, yaw, *ext = self.values[i]
                 out[lo:hi] = (alt, roll, pitch, yaw, 0.0 if phase in ("calibrate", "idle") else 1.0,
-                              1.0 if phase in ("takeoff", "land") else 0.0)
+                              1.0 if phase in ("takeoff", "land") else 0.0, *ext)
                 if phase in ("takeoff", "land"):  # the ramp, as `setpoint` computes it
                     t0 = self.times[i]
                     t1 = self.times[i + 1] if i + 1 < len(self.times) else self.duration_s
@@ -120,7 +127,7 @@ class _Builder:
         self.steps: list[tuple[float, str, float, float]] = []
         self.add("calibrate", CALIBRATE_S, GROUND_ALT_M)
 
-    def add(self, phase, dur, alt, roll=0.0, pitch=0.0, yaw=0.0):
+    def add(self, phase, dur, alt, roll=0.0, pitch=0.0, yaw=0.0, extras=DEFAULT_EXTRAS):
         if self.values:
             prev = self.values[-1]
             for k, (fname, v) in enumerate(zip(("alt_m", "roll_rad", "pitch_rad", "yaw_rad"),
@@ -130,7 +137,7 @@ class _Builder:
                         self.steps.append((self.t, fname, prev[k], v))
         self.times.append(self.t)
         self.phases.append(phase)
-        self.values.append((alt, roll, pitch, yaw))
+        self.values.append((alt, roll, pitch, yaw, *extras))
         self.t += dur
         return self
 
@@ -182,7 +189,13 @@ def _csv(path: Path, duration_s: float | None) -> Mission:
         raise ConfigError(f"{path}:1", f"missing column(s) {', '.join(missing)}",
                           f"the header must name {','.join(CSV_COLUMNS)} (s, m, rad)")
     idx = [header.index(c) for c in CSV_COLUMNS]
-    data = []
+    unknown = [h for h in header if h not in CSV_COLUMNS and h not in SETPOINT_EXTRAS]
+    if unknown:
+        raise ConfigError(f"{path}:1", f"unknown column(s) {', '.join(unknown)}",
+                          f"the columns are {','.join(CSV_COLUMNS)} and optionally "
+                          f"{','.join(SETPOINT_EXTRAS)}")
+    extra = [(j, SETPOINT_EXTRAS.index(h)) for j, h in enumerate(header) if h in SETPOINT_EXTRAS]
+    data, extras = [], []
     for line, row in rows:
         if not any(cell.strip() for cell in row):
             continue
@@ -203,18 +216,32 @@ def _csv(path: Path, duration_s: float | None) -> Mission:
         if not data and vals[0] < 0:
             raise ConfigError(f"{path}:{line}", f"time {vals[0]} s is negative", "start at >= 0")
         data.append(vals)
+        ext = list(DEFAULT_EXTRAS)
+        for j, k in extra:
+            cell = row[j] if j < len(row) else ""
+            try:
+                v = float(cell)
+            except ValueError:
+                raise ConfigError(f"{path}:{line}", f"column {header[j]!r} is not a number: "
+                                  f"{cell!r}", "fix that row") from None
+            if not math.isfinite(v):
+                raise ConfigError(f"{path}:{line}", f"column {header[j]!r} is {cell!r}",
+                                  "give a finite number")
+            ext[k] = v
+        extras.append(tuple(ext))
     if not data:
         raise ConfigError(path, "no setpoint rows", "add rows after the header")
-    b = _Builder(path.stem).add("takeoff", TAKEOFF_S, data[0][1], *data[0][2:])
+    b = _Builder(path.stem).add("takeoff", TAKEOFF_S, data[0][1], *data[0][2:],
+                                extras=extras[0])
     if data[0][0] > 0.0:  # hold the first row's z until its time
-        b.add("hover", data[0][0], data[0][1], *data[0][2:])
+        b.add("hover", data[0][0], data[0][1], *data[0][2:], extras=extras[0])
     t0 = b.t - data[0][0]
     end = data[-1][0] + 1.0 if duration_s is None else duration_s
     for k, (t, z, roll, pitch, yaw) in enumerate(data):
         if t >= end:
             break
         nxt = data[k + 1][0] if k + 1 < len(data) else end
-        b.add("hover", min(nxt, end) - t, z, roll, pitch, yaw)
+        b.add("hover", min(nxt, end) - t, z, roll, pitch, yaw, extras=extras[k])
         b.times[-1] = t0 + t
         b.t = t0 + min(nxt, end)
     return b.finish()

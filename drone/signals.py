@@ -80,9 +80,19 @@ class Estimate:
     y_m: float = 0.0  #   in the heading the drone had at calibration: x forward, y right
 
 
+# Setpoint modes, per axis (numbers, so that they are signals of the flight software)
+MODE_POSITION = 0.0  # x, y: hold x_m / y_m (from the takeoff point); z: hold alt_m
+MODE_VELOCITY = 1.0  # x, y: hold vx_m_s / vy_m_s (heading frame); z: hold vz_up_m_s
+MODE_ATTITUDE = 2.0  # x, y: fly roll_rad / pitch_rad (the PID still damps drift)
+YAW_ANGLE = 0.0  # hold yaw_rad
+YAW_RATE = 1.0  # turn at yaw_rate_rad_s
+
+
 @dataclass(slots=True)
 class Setpoint:
-    """What the mission asks for at one instant."""
+    """What the mission asks for at one instant: a reference per axis and, per axis, which
+    one is meant (in the spirit of Crazyflie's setpoint_t). The defaults are altitude hold
+    with attitude references for x and y and a yaw angle."""
 
     alt_m: float = 0.0
     roll_rad: float = 0.0
@@ -90,6 +100,24 @@ class Setpoint:
     yaw_rad: float = 0.0
     armed: bool = False  # motors may spin
     phase: str = "idle"  # mission phase: calibrate, takeoff, hover, step, land, idle
+    mode_x: float = MODE_ATTITUDE  # forward axis: MODE_POSITION | MODE_VELOCITY | MODE_ATTITUDE
+    mode_y: float = MODE_ATTITUDE  # right axis: the same
+    mode_z: float = MODE_POSITION  # vertical: MODE_POSITION (alt_m) | MODE_VELOCITY (vz_up_m_s)
+    mode_yaw: float = YAW_ANGLE  # YAW_ANGLE | YAW_RATE
+    x_m: float = 0.0  # position from the takeoff point (as Estimate.x_m), m
+    y_m: float = 0.0
+    vx_m_s: float = 0.0  # velocity in the heading frame (as Estimate.vx_m_s), m/s
+    vy_m_s: float = 0.0
+    vz_up_m_s: float = 0.0  # climb rate, m/s
+    yaw_rate_rad_s: float = 0.0  # rad/s (FRD z: positive turns right)
+
+
+# The Setpoint fields beyond altitude, attitude and armed, in this order everywhere they travel
+# (mission rows, the kernel's setpoint columns, the firmware's inputs "cmd_<field>", the log's
+# /setpoint/modes topic)
+SETPOINT_EXTRAS = ("mode_x", "mode_y", "mode_z", "mode_yaw", "x_m", "y_m", "vx_m_s", "vy_m_s",
+                   "vz_up_m_s", "yaw_rate_rad_s")
+SETPOINT_EXTRA_UNITS = ("1", "1", "1", "1", "m", "m", "m/s", "m/s", "m/s", "rad/s")
 
 
 @dataclass(slots=True)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 
 from drone.fsw.flight_software import FlightSoftware, FswConfig
-from drone.signals import SensorReadings
+from drone.signals import SETPOINT_EXTRAS, SensorReadings, Setpoint
 from firmware_gen.capture import OutputDecl, trace_controller
 from firmware_gen.ir import Graph
 
@@ -34,12 +34,20 @@ SENSOR_RANGES = {  # SensorReadings field -> (lo, hi), SI
 COMMAND_RANGES = {
     "alt_sp_m": (-1.0, 10.0), "roll_sp_rad": (-1.0, 1.0), "pitch_sp_rad": (-1.0, 1.0),
     "yaw_sp_rad": (-PI, PI), "armed": (0.0, 1.0), "takeoff": (0.0, 1.0),
+    # the setpoint's modes and references (drone.signals.SETPOINT_EXTRAS), as "cmd_<field>"
+    "cmd_mode_x": (0.0, 2.0), "cmd_mode_y": (0.0, 2.0), "cmd_mode_z": (0.0, 1.0),
+    "cmd_mode_yaw": (0.0, 1.0), "cmd_x_m": (-20.0, 20.0), "cmd_y_m": (-20.0, 20.0),  # m
+    "cmd_vx_m_s": (-5.0, 5.0), "cmd_vy_m_s": (-5.0, 5.0), "cmd_vz_up_m_s": (-3.0, 3.0),  # m/s
+    "cmd_yaw_rate_rad_s": (-3.0, 3.0),  # rad/s
 }
+assert [k[4:] for k in COMMAND_RANGES if k.startswith("cmd_")] == list(SETPOINT_EXTRAS)
+# the default modes and references (altitude hold, attitude x/y, yaw angle) as graph inputs
+DEFAULT_EXTRA_INPUTS = {f"cmd_{f}": float(getattr(Setpoint(), f)) for f in SETPOINT_EXTRAS}
 INPUT_RANGES = {**SENSOR_RANGES, **COMMAND_RANGES}
 MOTORS = ("m1", "m2", "m3", "m4")
 ESTIMATE = ("roll_rad", "pitch_rad", "yaw_rad", "p_rad_s", "q_rad_s", "r_rad_s", "alt_m",
             "vz_up_m_s", "calibrated", "vx_m_s", "vy_m_s", "vel_valid")
-SETPOINT = ("alt_m", "roll_rad", "pitch_rad", "yaw_rad", "armed")
+SETPOINT = ("alt_m", "roll_rad", "pitch_rad", "yaw_rad", "armed") + SETPOINT_EXTRAS
 CONTROL = ("thrust_n", "tau_x_nm", "tau_y_nm", "tau_z_nm")
 WIDE = (-1e9, 1e9)  # saturation bounds of logged outputs: their own range decides the format
 
@@ -96,12 +104,21 @@ def output_decls(fsw: FlightSoftware) -> dict[str, OutputDecl]:
     return out
 
 
-def inputs_of(r: SensorReadings, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff) -> dict:
+def inputs_of(r: SensorReadings, sp: Setpoint, takeoff) -> dict:
     """The graph inputs by name from `FlightSoftware.core_step`'s arguments (flags as 0/1)."""
     out = {f: getattr(r, f) for f in SENSOR_RANGES}
-    out.update(alt_sp_m=alt_sp, roll_sp_rad=roll_sp, pitch_sp_rad=pitch_sp, yaw_sp_rad=yaw_sp,
-               armed=1.0 if armed else 0.0, takeoff=1.0 if takeoff else 0.0)
+    out.update(alt_sp_m=sp.alt_m, roll_sp_rad=sp.roll_rad, pitch_sp_rad=sp.pitch_rad,
+               yaw_sp_rad=sp.yaw_rad, armed=1.0 if sp.armed else 0.0,
+               takeoff=1.0 if takeoff else 0.0)
+    out.update({f"cmd_{f}": getattr(sp, f) for f in SETPOINT_EXTRAS})
     return out
+
+
+def setpoint_of(i: dict) -> Setpoint:
+    """The Setpoint from graph inputs by name (`inputs_of`'s inverse; armed stays a number)."""
+    return Setpoint(alt_m=i["alt_sp_m"], roll_rad=i["roll_sp_rad"], pitch_rad=i["pitch_sp_rad"],
+                    yaw_rad=i["yaw_sp_rad"], armed=i["armed"],
+                    **{f: i[f"cmd_{f}"] for f in SETPOINT_EXTRAS})
 
 
 def outputs_of(fsw: FlightSoftware, cmds) -> dict:
@@ -130,8 +147,7 @@ def trace_fsw(fsw: FlightSoftware, name: str = NAME, float_only: bool = False) -
     (no ranges needed for the controller's states)."""
     def step(i: dict) -> dict:
         r = SensorReadings(**{f: i[f] for f in SENSOR_RANGES})
-        cmds = fsw.core_step(r, i["alt_sp_m"], i["roll_sp_rad"], i["pitch_sp_rad"],
-                             i["yaw_sp_rad"], i["armed"], i["takeoff"])
+        cmds = fsw.core_step(r, setpoint_of(i), i["takeoff"])
         return outputs_of(fsw, cmds)
 
     fsw.reset()

@@ -24,7 +24,8 @@ from pathlib import Path
 from drone.errors import FirmwareError
 from drone.fsw.flight_software import NEAR_GROUND_PHASES, FlightSoftware, FswConfig
 from drone.fsw.supervisor import TRIP_STATUSES
-from drone.signals import ControlOutput, Estimate, ExitStatus, MotorCommands, SensorReadings, Setpoint
+from drone.signals import (SETPOINT_EXTRAS, ControlOutput, Estimate, ExitStatus, MotorCommands,
+                           SensorReadings, Setpoint)
 from firmware_gen import fsw_spec
 from firmware_gen.intinterp import IntInterpreter
 from firmware_gen.ir import Graph
@@ -107,6 +108,8 @@ class FirmwareFlightSoftware:
         fields = tuple(f.name for f in dataclasses.fields(Estimate))
         self._est_positional = fields[:len(fsw_spec.ESTIMATE)] == tuple(fsw_spec.ESTIMATE)
         self._sp_idx = [pos[f"sp_{f}"] for f in ("alt_m", "roll_rad", "pitch_rad", "yaw_rad")]
+        self._sp_extra_idx = [pos[f"sp_{f}"] for f in SETPOINT_EXTRAS]
+        self._extras = attrgetter(*SETPOINT_EXTRAS)
         self._u_idx = [pos[f"u_{f}"] for f in fsw_spec.CONTROL]
         self._int_idx = [pos[f"int_{f}"] for f in self.internal_fields]
         self._motor_idx = [pos[m] for m in fsw_spec.MOTORS]
@@ -132,7 +135,7 @@ class FirmwareFlightSoftware:
     def step(self, readings: SensorReadings, setpoint: Setpoint) -> MotorCommands:
         cmd = (setpoint.alt_m, setpoint.roll_rad, setpoint.pitch_rad, setpoint.yaw_rad,
                1.0 if setpoint.armed else 0.0,
-               1.0 if setpoint.phase in NEAR_GROUND_PHASES else 0.0)
+               1.0 if setpoint.phase in NEAR_GROUND_PHASES else 0.0) + self._extras(setpoint)
         vals = self._sensors(readings) + cmd
         if not self._identity:
             vals = [vals[k] for k in self._order]
@@ -181,7 +184,8 @@ class FirmwareFlightSoftware:
     def setpoint(self) -> Setpoint:
         si, k = self._si, self._sp_idx
         return Setpoint(si[k[0]], si[k[1]], si[k[2]], si[k[3]], armed=self.armed,
-                        phase=self.phase)
+                        phase=self.phase,
+                        **{f: si[i] for f, i in zip(SETPOINT_EXTRAS, self._sp_extra_idx)})
 
     @property
     def control(self) -> ControlOutput:

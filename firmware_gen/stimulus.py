@@ -21,6 +21,9 @@ HOVER_SI = {"acc_x": (0.0, 0.3), "acc_y": (0.0, 0.3), "acc_z": (-9.81, 0.3),
             "battery_pct": (90.0, 3.0), "flow_vx_m_s": (0.0, 0.1), "flow_vy_m_s": (0.0, 0.1),
             "flow_valid": (1.0, 0.0)}  # name -> (mean, std), SI
 HOVER_COMMANDS = {"alt_sp_m": 1.0, "armed": 1.0}  # the rest 0
+# setpoint modes of the hover cases, exactly (drone.signals: x, y attitude, z position, yaw
+# angle, as the built-in missions fly); other cases draw them at random like every input
+HOVER_MODES = {"cmd_mode_x": 2.0, "cmd_mode_y": 2.0, "cmd_mode_z": 0.0, "cmd_mode_yaw": 0.0}
 
 
 def hover_states(graph: Graph, rng: random.Random, steps: int = 700) -> list[dict[str, int]]:
@@ -32,8 +35,9 @@ def hover_states(graph: Graph, rng: random.Random, steps: int = 700) -> list[dic
     ii = IntInterpreter(graph)
     out = []
     for k in range(steps):
-        si = {nm: rng.gauss(*HOVER_SI[nm]) if nm in HOVER_SI else
-              (HOVER_COMMANDS.get(nm, 0.0) if k >= 450 else 0.0) for nm, _ in graph.inputs}
+        si = {nm: rng.gauss(*HOVER_SI[nm]) if nm in HOVER_SI else HOVER_MODES[nm]
+              if nm in HOVER_MODES else (HOVER_COMMANDS.get(nm, 0.0) if k >= 450 else 0.0)
+              for nm, _ in graph.inputs}
         up = 1.0 if k >= 450 else 0.0  # m: the readings of a drone 1 m up once armed
         si.update(sonar_m=up + rng.gauss(0.0, 0.01),
                   pressure_pa=101325.0 - 12.0 * up + rng.gauss(0.0, 2.0))
@@ -66,7 +70,9 @@ def random_case(graph: Graph, rng: random.Random, hover: bool = False,
     inputs = {}
     for nm, i in graph.inputs:
         n = graph.nodes[i]
-        if hover and (nm in HOVER_SI or rng.random() < 0.8):
+        if hover and nm in HOVER_MODES:
+            inputs[nm] = quantize(HOVER_MODES[nm], n.fmt.frac)
+        elif hover and (nm in HOVER_SI or rng.random() < 0.8):
             mu, sd = HOVER_SI.get(nm, (HOVER_COMMANDS.get(nm, 0.0), 0.3))
             v = min(max(rng.gauss(mu, sd), n.bounds[0]), n.bounds[1])
             inputs[nm] = quantize(v, n.fmt.frac)

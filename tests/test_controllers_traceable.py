@@ -12,7 +12,7 @@ import pytest
 from drone.fsw import ops
 from drone.fsw.flight_software import FlightSoftware, FswConfig
 from drone.model.thrust_table import ThrustTable
-from drone.signals import SensorReadings
+from drone.signals import SETPOINT_EXTRAS, SensorReadings, Setpoint
 
 TABLE = ThrustTable.load(Path(__file__).resolve().parents[1] / "models" / "rolling_spider"
                          / "thrust_stand.csv")
@@ -79,8 +79,9 @@ def test_core_step_traces_without_python_branches_on_signals(controller, symboli
         for f in comp.STATE_FIELDS:
             setattr(comp, f, Sym(f))
     r = SensorReadings(*(Sym(n) for n in SensorReadings.__slots__))
-    out = fsw.core_step(r, Sym("alt"), Sym("roll"), Sym("pitch"), Sym("yaw"), Sym("armed"),
-                        Sym("takeoff"))
+    cmd = Setpoint(*(Sym(f) for f in ("alt", "roll", "pitch", "yaw", "armed")), "hover",
+                   *(Sym(f) for f in SETPOINT_EXTRAS))
+    out = fsw.core_step(r, cmd, Sym("takeoff"))
     assert len(out) == 4 and all(isinstance(c, Sym) for c in out)
     for name, comp in fsw.components.items():
         for f in comp.STATE_FIELDS:

@@ -16,7 +16,7 @@ from drone.errors import FirmwareError
 from drone.flight import FlightConfig, fly
 from drone.fsw import ops
 from drone.fsw.flight_software import FlightSoftware
-from drone.signals import SensorReadings
+from drone.signals import SensorReadings, Setpoint
 from firmware_gen import fsw_spec
 from firmware_gen.cache import cached_build
 from firmware_gen.capture import OutputDecl, trace_controller
@@ -78,12 +78,12 @@ def record_flight(monkeypatch, **kw):
     rows, seen = [], []
     core = FlightSoftware.core_step
 
-    def recording(self, r, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff):
-        cmds = core(self, r, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff)
+    def recording(self, r, cmd, takeoff):
+        cmds = core(self, r, cmd, takeoff)
         if not seen:
             seen.append(self)
         assert self is seen[0]
-        ins = fsw_spec.inputs_of(r, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff)
+        ins = fsw_spec.inputs_of(r, cmd, takeoff)
         rows.append((ins, python_outputs(self, cmds), python_states(self)))
         return cmds
 
@@ -173,8 +173,7 @@ def python_step(fsw, ins: dict, st: dict):
         for f in getattr(c, "STATE_FIELDS", ()):
             setattr(c, f, st[f"{p}.{f}"])
     r = SensorReadings(**{f: ins[f] for f in fsw_spec.SENSOR_RANGES})
-    cmds = fsw.core_step(r, ins["alt_sp_m"], ins["roll_sp_rad"], ins["pitch_sp_rad"],
-                         ins["yaw_sp_rad"], ins["armed"], ins["takeoff"])
+    cmds = fsw.core_step(r, fsw_spec.setpoint_of(ins), ins["takeoff"])
     return python_outputs(fsw, cmds), python_states(fsw)
 
 
@@ -332,8 +331,8 @@ def test_configurations_differing_in_numbers_share_one_library():
                                101325.0 - 12.0 * min(k, 500) / 500, 4.0, 95.0, 0.0, 0.0, 0.0)
             armed = k >= 400
             py = [math.floor(v + 0.5) for v in
-                  fsw.core_step(r, 1.0, 0.0, 0.0, 0.0, armed, armed)]
-            out = lib.step(st, fsw_spec.inputs_of(r, 1.0, 0.0, 0.0, 0.0, armed, armed))
+                  fsw.core_step(r, Setpoint(alt_m=1.0, armed=armed), armed)]
+            out = lib.step(st, fsw_spec.inputs_of(r, Setpoint(alt_m=1.0, armed=armed), armed))
             motors = [out[lib.output_names.index(m)] for m in ("m1", "m2", "m3", "m4")]
             assert motors == py, f"cycle {k}"
 
@@ -377,7 +376,8 @@ def test_sil_f64_adapter_is_the_sil_step_dequantized(root, pid, monkeypatch):
         if k < 900:
             si = {nm: rng.gauss(*HOVER_SI[nm]) for nm in fsw_spec.SENSOR_RANGES}
             si.update(alt_sp_m=1.1, roll_sp_rad=0.0, pitch_sp_rad=0.0, yaw_sp_rad=0.0,
-                      armed=float(k >= 420), takeoff=float(420 <= k < 700))
+                      armed=float(k >= 420), takeoff=float(420 <= k < 700),
+                      **fsw_spec.DEFAULT_EXTRA_INPUTS)
         else:
             si, _ = random_case(g, fsw, rng)
         vals = [si[nm] for nm, _ in g.inputs]

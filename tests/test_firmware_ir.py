@@ -9,13 +9,13 @@ import pytest
 
 from drone.errors import FirmwareError
 from drone.fsw import ops
-from drone.signals import SensorReadings
+from drone.signals import SensorReadings, Setpoint
 from firmware_gen import fixed
 from firmware_gen.capture import OutputDecl, trace_controller
 from firmware_gen.demo import DemoController, trace_demo
 from firmware_gen.intinterp import IntInterpreter
 from firmware_gen.floatinterp import FloatInterpreter
-from firmware_gen.fsw_spec import MOTORS, SENSOR_RANGES, default_fsw, trace_fsw
+from firmware_gen.fsw_spec import DEFAULT_EXTRA_INPUTS, MOTORS, SENSOR_RANGES, default_fsw, trace_fsw
 from firmware_gen.stimulus import HOVER_SI, random_case
 
 
@@ -44,7 +44,8 @@ def _trace_lowpass(comp, step=None):
 def hover_inputs(rng, k):
     si = {nm: rng.gauss(*HOVER_SI[nm]) for nm in SENSOR_RANGES}
     si.update(alt_sp_m=1.1, roll_sp_rad=0.0, pitch_sp_rad=0.0, yaw_sp_rad=0.0,
-              armed=1.0 if k >= 420 else 0.0, takeoff=1.0 if 420 <= k < 700 else 0.0)
+              armed=1.0 if k >= 420 else 0.0, takeoff=1.0 if 420 <= k < 700 else 0.0,
+              **DEFAULT_EXTRA_INPUTS)
     return si
 
 
@@ -132,7 +133,7 @@ def test_float_interpreter_equals_the_plain_python_flight_software(fsw_graph):
     for k in range(900):
         si = hover_inputs(rng, k)
         r = SensorReadings(**{f: si[f] for f in SENSOR_RANGES})
-        py = fsw.core_step(r, si["alt_sp_m"], 0.0, 0.0, 0.0, si["armed"] > 0.5,
+        py = fsw.core_step(r, Setpoint(alt_m=si["alt_sp_m"], armed=si["armed"] > 0.5),
                            si["takeoff"] > 0.5)
         out = fi.step(si)
         worst = max(worst, max(abs(a - out[m]) for a, m in zip(py, MOTORS)))

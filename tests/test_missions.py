@@ -4,6 +4,7 @@ import pytest
 
 from drone.errors import ConfigError
 from drone.missions import ALT_STEP_T_S, HOVER_ALT_M, make_mission
+from drone.signals import SETPOINT_EXTRAS
 
 
 def test_hover_calibrates_disarmed_takes_off_smoothly_holds_and_lands():
@@ -110,7 +111,8 @@ def test_setpoint_block_equals_the_per_cycle_setpoints(spec, chunk, tmp_path):
     for k in range(n_total):
         sp = m.setpoint(k * dt)
         ref.append((sp.alt_m, sp.roll_rad, sp.pitch_rad, sp.yaw_rad, float(sp.armed),
-                    float(sp.phase in ("takeoff", "land"))))
+                    float(sp.phase in ("takeoff", "land")),
+                    *(getattr(sp, f) for f in SETPOINT_EXTRAS)))
         if sp.phase != prev:
             prev = sp.phase
             changes.append((k, k * dt, sp.phase))

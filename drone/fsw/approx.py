@@ -16,27 +16,36 @@ from drone.fsw import ops
 HALF_PI = math.pi / 2
 
 
-def cos_approx(x):
-    """cos(x) for |x| <= pi/2 (x is clamped there): 1 - x^2/2 + x^4/24 - x^6/720."""
-    x = ops.clamp(x, -HALF_PI, HALF_PI)
+def _cos_poly(x):
+    """1 - x^2/2 + x^4/24 - x^6/720 (for |x| <= pi/2)."""
     x2 = x * x
     return 1.0 - x2 * (0.5 - x2 * (1.0 / 24.0 - x2 * (1.0 / 720.0)))
 
 
-def sin_approx(x):
-    """sin(x) for |x| <= pi/2 (x is clamped there): x - x^3/6 + x^5/120 - x^7/5040."""
-    x = ops.clamp(x, -HALF_PI, HALF_PI)
+def _sin_poly(x):
+    """x - x^3/6 + x^5/120 - x^7/5040 (for |x| <= pi/2)."""
     x2 = x * x
     return x * (1.0 - x2 * (1.0 / 6.0 - x2 * (1.0 / 120.0 - x2 * (1.0 / 5040.0))))
 
 
+def cos_approx(x):
+    """cos(x) for |x| <= pi/2 (x is clamped there)."""
+    return _cos_poly(ops.clamp(x, -HALF_PI, HALF_PI))
+
+
+def sin_approx(x):
+    """sin(x) for |x| <= pi/2 (x is clamped there)."""
+    return _sin_poly(ops.clamp(x, -HALF_PI, HALF_PI))
+
+
 def cos_sin_angle(a):
     """(cos a, sin a) for any a in [-pi, pi] (a heading), from one reduced argument
-    b = min(|a|, pi - |a|) in [0, pi/2]: cos a = +-cos b (- beyond pi/2), sin a = sign(a) sin b."""
+    b = min(|a|, pi - |a|) in [0, pi/2]: cos a = +-cos b (- beyond pi/2), sin a = sign(a) sin b.
+    (b needs no clamp: it is in [0, pi/2] by construction.)"""
     aa = ops.absolute(a)
     wide = aa > HALF_PI
     b = ops.select(wide, math.pi - aa, aa)
-    c, s = cos_approx(b), sin_approx(b)
+    c, s = _cos_poly(b), _sin_poly(b)
     return ops.select(wide, -c, c), ops.select(a < 0.0, -s, s)
 
 

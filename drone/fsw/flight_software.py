@@ -21,7 +21,8 @@ from drone.fsw.estimator import Estimator, EstimatorConfig
 from drone.fsw.mixer import DEFAULT_ROTOR_XY, DEFAULT_SPIN, K_OVER_B, Mixer, MixerConfig
 from drone.fsw.supervisor import Supervisor, SupervisorConfig
 from drone.model.thrust_table import ThrustTable
-from drone.signals import ControlOutput, Estimate, ExitStatus, MotorCommands, SensorReadings, Setpoint
+from drone.signals import (MODE_ATTITUDE, MODE_POSITION, ControlOutput, Estimate, ExitStatus,
+                           MotorCommands, SensorReadings, Setpoint)
 
 
 @dataclass(frozen=True)
@@ -103,16 +104,24 @@ class FlightSoftware:
         self._was = (False, 0.0, False, None)  # calibrated, flown, land, status
 
     # --- the traceable core -----------------------------------------------------------------
-    def core_step(self, r: SensorReadings, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff):
-        """Readings + setpoint numbers + flags -> four float commands (0 or [10, 500]).
-        `takeoff`: the mission is in a phase near the ground (takeoff or land)."""
+    def core_step(self, r: SensorReadings, cmd: Setpoint, takeoff):
+        """Readings + the mission's setpoint (numbers and modes; `phase` unused) + a flag ->
+        four float commands (0 or [10, 500]). `takeoff`: the mission is in a phase near the
+        ground (takeoff or land). A battery landing overrides the setpoint: altitude from the
+        supervisor, level attitude, x and y in attitude mode."""
         est = self.estimator.step(r)
-        cut, land, land_alt = self.supervisor.step(r, est, armed, takeoff)
-        run = ops.logical_and(armed, ops.logical_not(cut))
-        sp = Setpoint(alt_m=ops.select(land, land_alt, alt_sp),
-                      roll_rad=ops.select(land, 0.0, roll_sp),
-                      pitch_rad=ops.select(land, 0.0, pitch_sp),
-                      yaw_rad=yaw_sp, armed=run)
+        cut, land, land_alt = self.supervisor.step(r, est, cmd.armed, takeoff)
+        run = ops.logical_and(cmd.armed, ops.logical_not(cut))
+        sp = Setpoint(alt_m=ops.select(land, land_alt, cmd.alt_m),
+                      roll_rad=ops.select(land, 0.0, cmd.roll_rad),
+                      pitch_rad=ops.select(land, 0.0, cmd.pitch_rad),
+                      yaw_rad=cmd.yaw_rad, armed=run,
+                      mode_x=ops.select(land, MODE_ATTITUDE, cmd.mode_x),
+                      mode_y=ops.select(land, MODE_ATTITUDE, cmd.mode_y),
+                      mode_z=ops.select(land, MODE_POSITION, cmd.mode_z),
+                      mode_yaw=cmd.mode_yaw, x_m=cmd.x_m, y_m=cmd.y_m, vx_m_s=cmd.vx_m_s,
+                      vy_m_s=cmd.vy_m_s, vz_up_m_s=cmd.vz_up_m_s,
+                      yaw_rate_rad_s=cmd.yaw_rate_rad_s)
         self.setpoint = sp
         self.control = u = self.controller.step(est, sp)
         return self.mixer.step(u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm, run)
@@ -121,8 +130,7 @@ class FlightSoftware:
     def step(self, readings: SensorReadings, setpoint: Setpoint) -> MotorCommands:
         t = self.cycle * self.cfg.vehicle.dt_s
         near_ground = setpoint.phase in NEAR_GROUND_PHASES
-        cmds = self.core_step(readings, setpoint.alt_m, setpoint.roll_rad, setpoint.pitch_rad,
-                              setpoint.yaw_rad, setpoint.armed, near_ground)
+        cmds = self.core_step(readings, setpoint, near_ground)
         self.setpoint.phase = setpoint.phase
         self.commands_float = cmds
         self.cycle += 1

@@ -36,6 +36,7 @@ import numpy as np
 
 from drone.errors import DroneError
 from drone.kernel import layout
+from drone.signals import SETPOINT_EXTRAS
 
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "kernel.c"
@@ -142,6 +143,9 @@ ROW_OUTPUTS = (["est_" + f for f in ("roll_rad", "pitch_rad", "yaw_rad", "p_rad_
                                      "r_rad_s", "alt_m", "vz_up_m_s", "vx_m_s", "vy_m_s")]
                + ["sp_" + f for f in ("alt_m", "roll_rad", "pitch_rad", "yaw_rad", "armed")]
                + ["u_" + f for f in ("thrust_n", "tau_x_nm", "tau_y_nm", "tau_z_nm")])
+# after the truth, before the controller's internals: the setpoint's modes and references
+# (the /setpoint/modes topic)
+ROW_TAIL_SETPOINT = ["sp_" + f for f in SETPOINT_EXTRAS]
 
 
 class Stream:
@@ -195,7 +199,7 @@ class Kernel:
         src = {name: i for i, name in enumerate(layout.SOURCES)}
         out = {name: i for i, name in enumerate(fsw.outputs)}
         missing = [n for n in fsw.inputs if n not in src]
-        wanted = ROW_OUTPUTS + [f"int_{f}" for f in internal_fields]
+        wanted = ROW_OUTPUTS + ROW_TAIL_SETPOINT + [f"int_{f}" for f in internal_fields]
         missing += [n for n in wanted + ["sup_code", "sup_land", "est_calibrated", "m1", "m2",
                                          "m3", "m4"] if n not in out]
         if missing or len(fsw.inputs) > layout.MAX_IO or len(wanted) > layout.MAX_IO:

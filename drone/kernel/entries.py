@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import ctypes
 import math
+from operator import attrgetter
 
 import numpy as np
 
 from drone.fsw.flight_software import FlightSoftware
-from drone.kernel import ROW_OUTPUTS, FswEntry, layout
-from drone.signals import SensorReadings
+from drone.kernel import ROW_OUTPUTS, ROW_TAIL_SETPOINT, FswEntry, layout
+from drone.signals import SETPOINT_EXTRAS, SensorReadings, Setpoint
 
 STEP_FN = ctypes.CFUNCTYPE(None, ctypes.POINTER(ctypes.c_double),
                            ctypes.POINTER(ctypes.c_double), ctypes.c_void_p)
@@ -55,13 +56,15 @@ def python_entry(fsw: FlightSoftware) -> FswEntry:
     kernel; tests and debugging)."""
     internals = [f"int_{f}" for f in fsw.internal_fields]
     outputs = (["m1", "m2", "m3", "m4", "est_calibrated", "sup_code", "sup_land"]
-               + ROW_OUTPUTS + internals)
-    n_read = layout.N_READ
+               + ROW_OUTPUTS + ROW_TAIL_SETPOINT + internals)
+    n_read, n_sp = layout.N_READ, layout.SETPOINT_COLS
+    extras = attrgetter(*SETPOINT_EXTRAS)
 
     def step(inp, out, _state):
         r = SensorReadings(*inp[0:n_read])
-        alt, roll, pitch, yaw, armed, near = inp[n_read:n_read + 6]  # (the sources' x, y: unused)
-        c = fsw.core_step(r, alt, roll, pitch, yaw, armed > 0.5, near > 0.5)
+        alt, roll, pitch, yaw, armed, near, *ext = inp[n_read:n_read + n_sp]
+        cmd = Setpoint(alt, roll, pitch, yaw, armed > 0.5, "", *ext)
+        c = fsw.core_step(r, cmd, near > 0.5)
         fsw.commands_float = c
         t = fsw.cycle * fsw.cfg.vehicle.dt_s
         fsw.cycle += 1
@@ -72,7 +75,7 @@ def python_entry(fsw: FlightSoftware) -> FswEntry:
             e.roll_rad, e.pitch_rad, e.yaw_rad, e.p_rad_s, e.q_rad_s, e.r_rad_s, e.alt_m,
             e.vz_up_m_s, e.vx_m_s, e.vy_m_s, sp.alt_m, sp.roll_rad, sp.pitch_rad, sp.yaw_rad,
             1.0 if sp.armed else 0.0, u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm,
-            *fsw.internals()]
+            *extras(sp), *fsw.internals()]
         for i, v in enumerate(vals):
             out[i] = v
 

@@ -304,7 +304,7 @@ int kernel_run(Kernel *K, mjModel *m, mjData *d, int k0, int n, const double *sp
 {
     step_fn step = (step_fn)K->mj_step;
     fsw_fn fsw = (fsw_fn)K->fsw_step;
-    double now[N_READ], src[N_READ + 8];
+    double now[N_READ], src[N_READ + SETPOINT_COLS];
     int stop = STOP_DONE, j;
     for (j = 0; j < n && stop == STOP_DONE; j++) {
         const double *T = K->truth;
@@ -318,9 +318,7 @@ int kernel_run(Kernel *K, mjModel *m, mjData *d, int k0, int n, const double *sp
         K->has_prev = 1;
         /* the flight software */
         const double *s = sp + (size_t)j * SETPOINT_COLS;
-        for (int i = 0; i < SETPOINT_COLS; i++) src[N_READ + i] = s[i];
-        src[N_READ + 6] = T[T_X_M];
-        src[N_READ + 7] = T[T_Y_M];
+        for (int i = 0; i < SETPOINT_COLS; i++) src[N_READ + i] = s[i];  /* no truth */
         for (int i = 0; i < K->n_in; i++) K->fsw_in[i] = src[K->in_map[i]];
         fsw(K->fsw_in, K->fsw_out, K->fsw_state);
         const double *o = K->fsw_out;

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import ctypes
 
+from drone.signals import SETPOINT_EXTRAS
+
 MAX_TABLE = 64  # thrust-stand rows
 MAX_IO = 160  # flight-software inputs / outputs
 MAX_ROW = 256  # values in one logged frame
@@ -22,12 +24,14 @@ TRUTH = ("t_s", "x_m", "y_m", "alt_m", "vx_m_s", "vy_m_s", "vz_m_s", "roll_rad",
          "yaw_rad", "qw", "qx", "qy", "qz", "p_rad_s", "q_rad_s", "r_rad_s", "fx_m_s2",
          "fy_m_s2", "fz_m_s2", "sonar_range_m", "battery_v", "battery_soc", "w1", "w2", "w3",
          "w4", "tilt_rad")
-# FSW input sources, in this order: the 13 readings, then these
+# FSW input sources, in this order: the 13 readings, then the setpoint columns (no truth)
 SOURCES = ("acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z", "sonar_m", "pressure_pa",
            "battery_v", "battery_pct", "flow_vx_m_s", "flow_vy_m_s", "flow_valid",
            "alt_sp_m", "roll_sp_rad", "pitch_sp_rad", "yaw_sp_rad", "armed", "takeoff",
-           "x_m", "y_m")
-SETPOINT_COLS = 6  # per cycle: alt, roll, pitch, yaw (rad, m), armed (0/1), near ground (0/1)
+           *(f"cmd_{f}" for f in SETPOINT_EXTRAS))
+# per cycle: alt, roll, pitch, yaw (rad, m), armed (0/1), near ground (0/1), then the
+# setpoint's modes and references (drone.signals.SETPOINT_EXTRAS)
+SETPOINT_COLS = 6 + len(SETPOINT_EXTRAS)
 NOISE_COLS = 12
 GUST_NOISE_COLS = 5  # drone.wind: u, lateral (2), vertical (2)
 

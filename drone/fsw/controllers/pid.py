@@ -29,6 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from drone.fsw import ops
+from drone.fsw.approx import cos_sin_angle
 from drone.fsw.controllers.base import Controller, Vehicle, tilt_compensation
 from drone.signals import ControlOutput, Estimate, Setpoint
 
@@ -70,6 +71,11 @@ class PidConfig:
     # below the attitude loop; off (0) when the estimate is not anchored by recent flow.
     kv_rad_s_m: float = 0.15  # rad of tilt per m/s of velocity
     vel_tilt_limit_rad: float = 0.15  # |tilt| the velocity loop may add, rad
+    # Setpoint modes (drone.signals): in velocity mode the hold's reference is the setpoint's
+    # velocity; in position mode it is kp_pos x the position error (turned into the heading
+    # frame), limited to vel_ref_limit; pole at kp_pos = 0.5 rad/s, a third of the velocity loop's
+    kp_pos_1_s: float = 0.5  # m/s of velocity reference per m of position error
+    vel_ref_limit_m_s: float = 0.5  # |velocity reference| in position mode, m/s
 
     @classmethod
     def design(cls, v: Vehicle = Vehicle(), w_att: float = 15.0, zeta_att: float = 0.8,
@@ -116,11 +122,23 @@ class PidController(Controller):
         active = ops.logical_and(sp.armed, est.alt_m > c.integrate_above_m)
         active_att = ops.logical_and(sp.armed, est.alt_m > c.integrate_att_above_m)
         lim = c.torque_limit_nm
-        # velocity hold: moving right (vy > 0) -> roll left; moving forward -> pitch up
+        # velocity hold: moving right (vy > 0) -> roll left; moving forward -> pitch up; the
+        # reference velocity is 0 in attitude mode, the setpoint's in velocity mode, and from
+        # the position error (turned from the takeoff frame into the heading frame) in position
         hold = ops.logical_and(active, est.vel_valid)
         vlim = c.vel_tilt_limit_rad
-        self.v_roll = ops.select(hold, ops.clamp(-c.kv_rad_s_m * est.vy_m_s, -vlim, vlim), 0.0)
-        self.v_pitch = ops.select(hold, ops.clamp(c.kv_rad_s_m * est.vx_m_s, -vlim, vlim), 0.0)
+        cy, sy = cos_sin_angle(est.yaw_rad)
+        ex, ey = sp.x_m - est.x_m, sp.y_m - est.y_m
+        rl = c.vel_ref_limit_m_s
+        v_fwd = ops.clamp(c.kp_pos_1_s * (cy * ex + sy * ey), -rl, rl)
+        v_right = ops.clamp(c.kp_pos_1_s * (cy * ey - sy * ex), -rl, rl)
+        ref_x = ops.select(sp.mode_x < 0.5, v_fwd, ops.select(sp.mode_x < 1.5, sp.vx_m_s, 0.0))
+        ref_y = ops.select(sp.mode_y < 0.5, v_right, ops.select(sp.mode_y < 1.5, sp.vy_m_s, 0.0))
+        att_x, att_y = sp.mode_x > 1.5, sp.mode_y > 1.5
+        self.v_roll = ops.select(hold, ops.clamp(-c.kv_rad_s_m * ops.select(
+            att_y, est.vy_m_s, est.vy_m_s - ref_y), -vlim, vlim), 0.0)
+        self.v_pitch = ops.select(hold, ops.clamp(c.kv_rad_s_m * ops.select(
+            att_x, est.vx_m_s, est.vx_m_s - ref_x), -vlim, vlim), 0.0)
         # roll
         e = ops.wrap_pi(sp.roll_rad + self.v_roll - est.roll_rad)
         self.p_roll = c.kp_roll_nm_rad * e
@@ -139,19 +157,24 @@ class PidController(Controller):
             self.i_pitch, c.ki_pitch_nm_rad_s * dt * e, c.i_limit_att_nm, active_att, e,
             c.i_band_att_rad, u, -lim, lim), 0.0)
         tau_y = ops.clamp(self.p_pitch + self.i_pitch + self.d_pitch, -lim, lim)
-        # yaw (PD)
-        self.p_yaw = c.kp_yaw_nm_rad * ops.wrap_pi(sp.yaw_rad - est.yaw_rad)
-        self.d_yaw = -c.kd_yaw_nm_s_rad * est.r_rad_s
+        # yaw (PD; in rate mode D on the rate error alone)
+        rate = sp.mode_yaw > 0.5
+        self.p_yaw = ops.select(rate, 0.0, c.kp_yaw_nm_rad * ops.wrap_pi(sp.yaw_rad - est.yaw_rad))
+        self.d_yaw = ops.select(rate, c.kd_yaw_nm_s_rad * (sp.yaw_rate_rad_s - est.r_rad_s),
+                                -c.kd_yaw_nm_s_rad * est.r_rad_s)
         ylim = c.yaw_torque_limit_nm
         tau_z = ops.clamp(self.p_yaw + self.d_yaw, -ylim, ylim)
-        # altitude
+        # altitude (in velocity mode: D on the climb-rate error, no P, the integrator frozen)
+        climb = sp.mode_z > 0.5
         e = sp.alt_m - est.alt_m
         comp = tilt_compensation(est.roll_rad, est.pitch_rad)
         self.ff_alt = c.weight_n * comp
-        self.p_alt = c.kp_alt_n_m * e * comp
-        self.d_alt = -c.kd_alt_n_s_m * est.vz_up_m_s * comp
+        self.p_alt = ops.select(climb, 0.0, c.kp_alt_n_m * e * comp)
+        self.d_alt = ops.select(climb, c.kd_alt_n_s_m * (sp.vz_up_m_s - est.vz_up_m_s) * comp,
+                                -c.kd_alt_n_s_m * est.vz_up_m_s * comp)
         u = self.ff_alt + self.p_alt + self.i_alt + self.d_alt
-        steady = ops.logical_and(active, ops.absolute(est.vz_up_m_s) < c.i_band_vz_m_s)
+        steady = ops.logical_and(ops.logical_and(active, ops.logical_not(climb)),
+                                 ops.absolute(est.vz_up_m_s) < c.i_band_vz_m_s)
         self.i_alt = ops.select(sp.armed, _integrate(
             self.i_alt, c.ki_alt_n_m_s * dt * e, c.i_limit_alt_n, steady, e, c.i_band_alt_m,
             u, c.thrust_min_n, c.thrust_max_n), 0.0)
