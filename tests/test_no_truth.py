@@ -11,7 +11,7 @@ import pytest
 
 from drone.fsw.estimator import Estimator, EstimatorConfig
 from drone.fsw.flight_software import FlightSoftware
-from drone.signals import SensorReadings
+from drone.signals import SETPOINT_EXTRAS, SensorReadings
 from firmware_gen import fsw_spec
 
 G = 9.80665
@@ -57,5 +57,7 @@ def test_the_flight_softwares_inputs_hold_no_truth():
                                                                        "setpoint"]
     graph = fsw_spec.trace_fsw(fsw_spec.default_fsw())
     names = {nm for nm, _ in graph.inputs}
-    assert names == set(SensorReadings.__slots__) | {"alt_sp_m", "roll_sp_rad", "pitch_sp_rad",
-                                                     "yaw_sp_rad", "armed", "takeoff"}
+    assert names == (set(SensorReadings.__slots__)
+                     | {"alt_sp_m", "roll_sp_rad", "pitch_sp_rad", "yaw_sp_rad", "armed",
+                        "takeoff"} | {f"cmd_{f}" for f in SETPOINT_EXTRAS})
+    assert not names & {"x_m", "y_m", "alt_m", "truth"}
