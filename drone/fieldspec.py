@@ -24,14 +24,14 @@ from typing import Any
 
 from drone.errors import ConfigError
 
-NUMBER, INT, BOOL, STR, PATH, DICT = "number", "int", "bool", "str", "path", "dict"
+NUMBER, INT, BOOL, STR, PATH, DICT, ANY = "number", "int", "bool", "str", "path", "dict", "any"
 _WHAT = {NUMBER: "a number", INT: "a whole number", BOOL: "True or False", STR: "a string",
-         PATH: "a path (str or pathlib.Path)", DICT: "a dict"}
+         PATH: "a path (str or pathlib.Path)", DICT: "a dict", ANY: "anything"}
 
 
 @dataclass(frozen=True)
 class Spec:
-    kind: str = NUMBER  # NUMBER, INT, BOOL, STR, PATH or DICT
+    kind: str = NUMBER  # NUMBER, INT, BOOL, STR, PATH, DICT or ANY
     lo: float | None = None  # physical range (inclusive unless lo_open), in `unit`
     hi: float | None = None
     unit: str = ""
@@ -108,6 +108,8 @@ def _is_kind(value, kind: str) -> bool:
         return isinstance(value, (str, os.PathLike))
     if kind == DICT:
         return isinstance(value, dict)
+    if kind == ANY:  # checked by its own resolver (e.g. the controller spec)
+        return True
     raise ValueError(f"unknown kind {kind!r}")
 
 

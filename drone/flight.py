@@ -20,6 +20,7 @@ import functools
 import inspect
 import math
 import os
+from operator import attrgetter
 import subprocess
 import time
 from dataclasses import dataclass, field, fields, replace
@@ -29,12 +30,12 @@ from typing import Callable
 import numpy as np
 
 from drone.errors import ConfigError
-from drone.fieldspec import (BOOL, DICT, INT, PATH, PYTHON, STR, Naming, check_fields, spec,
-                             spec_of)
+from drone.fieldspec import (ANY, BOOL, DICT, INT, PATH, PYTHON, STR, Naming, check_fields,
+                             spec, spec_of)
 from drone.frames import vec_from_frd
-from drone.fsw.controllers import CONTROLLERS
+from drone.fsw.controllers import controller_label
 from drone.metrics import rms, stepinfo
-from drone.signals import ExitStatus
+from drone.signals import SETPOINT_EXTRAS, ExitStatus
 
 MODEL_DIR = Path(__file__).resolve().parent.parent / "models" / "rolling_spider"
 CONTROLLER_IMPLS = ("float", "fixed", "sil", "pil")
@@ -48,7 +49,9 @@ class FlightConfig:
     """One flight. Every field is declared with its type, physical range and unit (and the
     `drone fly` option that sets it); `validate` checks them all before anything is built."""
 
-    controller: str = spec("pid", kind=STR, choices=tuple(CONTROLLERS), option="--controller")
+    # a name (open_loop | p | pid | registered | installed), "file.py:Class",
+    # "package.module:Class", a controller class or instance (drone.fsw.controllers)
+    controller: object = spec("pid", kind=ANY, option="--controller")
     # hover | step | a setpoint CSV path
     mission: str | os.PathLike = spec("hover", kind=PATH, option="--mission")
     duration_s: float | None = spec(None, lo=0.0, hi=MAX_DURATION_S, unit="s", optional=True,
@@ -95,12 +98,13 @@ class FlightConfig:
         declared ranges and the mission (a CSV is read and checked) before anything is built.
         A ConfigError names the field as the user wrote it: `naming` PYTHON (keywords, the
         default) or CLI (`drone fly`'s options)."""
-        from drone.fsw.controllers import check_gains
+        from drone.fsw.controllers import check_gains, resolve_controller
         from drone.missions import make_mission
         from drone.outputs import output_file
 
         check_fields(self, naming)
         where = lambda name: naming.where(name, spec_of(_FIELDS[name]))  # noqa: E731
+        resolve_controller(self.controller)  # an unknown one lists the available ones
         check_gains(self.controller, self.gains, naming, spec_of(_FIELDS["gains"]))
         if self.engine == "kernel" and self.controller_impl not in KERNEL_IMPLS:
             raise ConfigError(where("engine"), f"the C kernel cannot run the "
@@ -193,6 +197,8 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
         log_path = rig.recorder.close()
     arrays = rig.recorder.arrays()
     summary = _summary(cfg, rig, st.status, sim_time, wall, arrays, st.phases, log_path)
+    if rig.notice:
+        summary["notice"] = rig.notice
     return FlightResult(summary=summary, arrays=arrays, events=events)
 
 
@@ -275,7 +281,8 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
     n_sub = int(round(dt / cfg.physics_dt_s))
     duration = mission.duration_s  # the mission fits its phases to cfg.duration_s
     n_steps = int(round(duration / dt))
-    frame = rec.frame(FRAME_TOPICS).write  # the order of the values written below
+    frame = rec.frame(frame_topics(fsw)).write  # the order of the values written below
+    sp_extras = attrgetter(*SETPOINT_EXTRAS)
     truth = plant.truth()
     wind = rig.wind
     next_progress = 0
@@ -292,7 +299,7 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
         if sp.phase != phase:
             phase = sp.phase
             phases.append((t, phase))
-        cmds = fsw.step(readings, sp, truth.x_m, truth.y_m)
+        cmds = fsw.step(readings, sp)  # no ground truth: the flight software has its estimate
         c = cmds.as_tuple()
         armed = fsw.armed
         if wind is not None:
@@ -317,7 +324,7 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
                   px, py, pz, w.qw, w.qx, w.qy, w.qz,
                   w.x_m, w.y_m, w.alt_m, w.vx_m_s, w.vy_m_s, w.vz_m_s, w.roll_rad,
                   w.pitch_rad, w.yaw_rad, w.p_rad_s, w.q_rad_s, w.r_rad_s)
-              + fsw.internals())
+              + sp_extras(sp_eff) + fsw.internals())
         rig.after_step(t)
         # --- next state, health, supervisor ------------------------------------------------
         truth = plant.truth()
@@ -342,6 +349,8 @@ def _prepare_kernel(cfg, rig):
     from drone.kernel.entries import fsw_entry
 
     entry = fsw_entry(cfg, rig)
+    rig.fsw_runs_in = "python callback" if entry.notice else "c"
+    rig.notice = entry.notice
     return entry, Kernel(rig.plant, rig.sensors, entry, rig.fsw.internal_fields,
                          cfg.control_dt_s, wind=rig.wind)
 
@@ -360,7 +369,7 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
     dt = cfg.control_dt_s
     duration = mission.duration_s
     n_steps = int(round(duration / dt))
-    frame = rec.frame(FRAME_TOPICS)
+    frame = rec.frame(frame_topics(rig.fsw))
     if frame.n + 1 != kern.row_len:
         raise AssertionError(f"kernel rows have {kern.row_len} values, the frame {frame.n + 1}")
     rows = np.empty((CHUNK, kern.row_len))
@@ -401,7 +410,12 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
 # Topics logged every cycle, in the order of the frame's values in `fly`.
 FRAME_TOPICS = ("/sensors/imu", "/sensors/sonar", "/sensors/pressure", "/sensors/battery",
                 "/sensors/flow", "/estimate", "/setpoint", "/control", "/motors", "/truth/pose",
-                "/truth/twist", "/control/internals")
+                "/truth/twist", "/setpoint/modes", "/control/internals")
+
+
+def frame_topics(fsw) -> tuple[str, ...]:
+    """FRAME_TOPICS, without /control/internals for a controller that logs no terms."""
+    return FRAME_TOPICS if fsw.internal_fields else FRAME_TOPICS[:-1]
 
 
 HOVER_SETTLE_S = 3.0  # hover-phase figures start this long after the hover phase begins
@@ -432,9 +446,12 @@ def _summary(cfg, rig, status, sim_time, wall, arrays, phases, log_path) -> dict
     summary = {
         "exit_status": status.value,
         "exit_reason": status.reason,
-        "controller": cfg.controller,
+        "controller": controller_label(cfg.controller),
         "controller_impl": cfg.controller_impl,
         "engine": "kernel" if cfg.use_kernel else "python",
+        # where the flight software's step ran: C (generated), or Python (the reference loop,
+        # or called back from the kernel when the controller is not traceable)
+        "fsw_runs_in": rig.fsw_runs_in,
         "mission": cfg.mission,
         "seed": cfg.seed,
         "sim_time_s": round(sim_time, 6),

@@ -12,6 +12,7 @@ from typing import Callable
 import numpy as np
 
 from drone import __version__
+from drone.fsw.controllers import controller_label
 from drone.fsw.flight_software import FlightSoftware, FswConfig
 from drone.log import FlightRecorder
 from drone.log.meta import model_attachments
@@ -19,6 +20,7 @@ from drone.log.topics import doubles_topic
 from drone.missions import make_mission
 from drone.model import DroneModel, Plant
 from drone.sensors import Sensors
+from drone.signals import SETPOINT_EXTRA_UNITS, SETPOINT_EXTRAS
 
 
 @dataclass
@@ -32,6 +34,8 @@ class FlightRig:
     motor_scale: tuple[float, float, float, float]
     wind: object = None  # drone.wind.DrydenWind, or None in still air
     after_step: Callable[[float], None] = lambda t_s: None  # per-cycle hook (PIL logs its count)
+    fsw_runs_in: str = "python"  # "c" | "python callback" (set by the kernel engine) | "python"
+    notice: str | None = None  # one line for the user (e.g. why the controller is not in C)
 
 
 def model_hash(folder: str | Path) -> str:
@@ -75,7 +79,8 @@ def _build_flight(cfg) -> FlightRig:
         "model_hash": model_hash(cfg.model_dir),
         "flight_config": _jsonable(dataclasses.asdict(cfg)),
         "model_params": model.params.as_dict(),
-        "controller": cfg.controller,
+        "controller": controller_label(cfg.controller),
+        "controller_spec": cfg.controller if isinstance(cfg.controller, str) else repr(cfg.controller),
         "controller_gains": _jsonable(_gains(fsw)),
         "mission": cfg.mission,
         "seed": cfg.seed,
@@ -85,8 +90,13 @@ def _build_flight(cfg) -> FlightRig:
     if cfg.controller_impl != "float":
         metadata["firmware_ir_hash"] = fsw.graph.hash()
     attachments = model_attachments(cfg.model_dir) if cfg.log_path else ()
-    topics = [doubles_topic("/control/internals", fsw.internal_fields,
-                            f"{cfg.controller} controller terms")]
+    topics = [doubles_topic("/setpoint/modes", list(zip(SETPOINT_EXTRAS, SETPOINT_EXTRA_UNITS)),
+                            "the setpoint's per-axis modes (x, y: 0 position, 1 velocity, "
+                            "2 attitude; z: 0 position, 1 velocity; yaw: 0 angle, 1 rate) "
+                            "and their references, as the controller got them")]
+    if fsw.internal_fields:  # (a controller may log no terms)
+        topics.append(doubles_topic("/control/internals", fsw.internal_fields,
+                                    f"{controller_label(cfg.controller)} controller terms"))
     if cfg.controller_impl == "pil":
         topics.append(doubles_topic("/firmware/pil", [("instr_count", "1")],
                                     "instructions the emulated ARM926 executed in each step"))
@@ -138,10 +148,14 @@ def fsw_config(cfg, model: DroneModel | None = None, plant: Plant | None = None)
 def with_gains(fsw_cfg: FswConfig, gains: dict) -> FswConfig:
     """`fsw_cfg` with fields of its controller's config replaced (e.g. {"kp_alt_n_m": 1.5}),
     checked by `drone.fsw.controllers.check_gains` (names and declared ranges)."""
-    from drone.fsw.controllers import check_gains
+    from drone.errors import ConfigError
+    from drone.fsw.controllers import check_gains, controller_config
 
-    values = check_gains(fsw_cfg.controller, gains)
-    base = FlightSoftware(fsw_cfg).controller.cfg  # the controller's default (designed) config
+    base = controller_config(FlightSoftware(fsw_cfg).controller)  # its default (designed) config
+    if base is None:
+        raise ConfigError("gains", f"controller {controller_label(fsw_cfg.controller)} holds no "
+                          "config dataclass (self.cfg)", "give it one, see docs/controllers.md")
+    values = check_gains(fsw_cfg.controller, gains, config=type(base))
     return dataclasses.replace(fsw_cfg, controller_config=dataclasses.replace(base, **values))
 
 
@@ -157,8 +171,10 @@ def _make_fsw(cfg, fsw_cfg: FswConfig):
 
 
 def _gains(fsw) -> dict:
-    c = getattr(fsw.controller, "cfg", None) or getattr(fsw.controller, "config", None)
-    return dataclasses.asdict(c) if dataclasses.is_dataclass(c) else {"repr": repr(c)}
+    from drone.fsw.controllers import controller_config
+
+    c = controller_config(fsw.controller)
+    return dataclasses.asdict(c) if c is not None else {}
 
 
 def _jsonable(obj):

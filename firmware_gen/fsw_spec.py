@@ -2,7 +2,8 @@
 
 Inputs are the sensor readings (ranges of the Rolling Spider's chips: MPU6050 at +-8 g and
 +-2000 deg/s, MS5607 0..120 kPa, sonar 0..10 m, one LiPo cell) plus the setpoint numbers and
-flags and the x, y position stand-in. State ranges are physical bounds of each estimator,
+flags; no ground truth (the supervisor's range limit reads the estimator's position). State
+ranges are physical bounds of each estimator,
 controller and supervisor field; a state is saturated to its range when stored. Outputs: the four
 int16 motor commands (rounded half up, as `FlightSoftware.step` rounds), then, in int32, what
 the flight loop logs (estimate, effective setpoint, control output, controller internals,
@@ -15,7 +16,7 @@ import math
 
 from drone.fsw.flight_software import NEAR_GROUND_PHASES, FlightSoftware, FswConfig
 from drone.missions import ENVELOPE
-from drone.signals import SensorReadings, Setpoint
+from drone.signals import SETPOINT_EXTRAS, SensorReadings, Setpoint
 from firmware_gen.capture import OutputDecl, trace_controller
 from firmware_gen.ir import Graph
 
@@ -36,13 +37,20 @@ COMMAND_RANGES = {  # the setpoints over the missions' flight envelope (drone.mi
        (("alt", "m", ENVELOPE["z"]), ("roll", "rad", ENVELOPE["roll"]),
         ("pitch", "rad", ENVELOPE["pitch"]), ("yaw", "rad", ENVELOPE["yaw"]))},
     "armed": (0.0, 1.0), "takeoff": (0.0, 1.0),
-    "x_m": (-100.0, 100.0), "y_m": (-100.0, 100.0),
+    # the setpoint's modes and references (drone.signals.SETPOINT_EXTRAS), as "cmd_<field>"
+    "cmd_mode_x": (0.0, 2.0), "cmd_mode_y": (0.0, 2.0), "cmd_mode_z": (0.0, 1.0),
+    "cmd_mode_yaw": (0.0, 1.0), "cmd_x_m": (-20.0, 20.0), "cmd_y_m": (-20.0, 20.0),  # m
+    "cmd_vx_m_s": (-5.0, 5.0), "cmd_vy_m_s": (-5.0, 5.0), "cmd_vz_up_m_s": (-3.0, 3.0),  # m/s
+    "cmd_yaw_rate_rad_s": (-3.0, 3.0),  # rad/s
 }
+assert [k[4:] for k in COMMAND_RANGES if k.startswith("cmd_")] == list(SETPOINT_EXTRAS)
+# the default modes and references (altitude hold, attitude x/y, yaw angle) as graph inputs
+DEFAULT_EXTRA_INPUTS = {f"cmd_{f}": float(getattr(Setpoint(), f)) for f in SETPOINT_EXTRAS}
 INPUT_RANGES = {**SENSOR_RANGES, **COMMAND_RANGES}
 MOTORS = ("m1", "m2", "m3", "m4")
 ESTIMATE = ("roll_rad", "pitch_rad", "yaw_rad", "p_rad_s", "q_rad_s", "r_rad_s", "alt_m",
             "vz_up_m_s", "calibrated", "vx_m_s", "vy_m_s", "vel_valid")
-SETPOINT = ("alt_m", "roll_rad", "pitch_rad", "yaw_rad", "armed")
+SETPOINT = ("alt_m", "roll_rad", "pitch_rad", "yaw_rad", "armed") + SETPOINT_EXTRAS
 CONTROL = ("thrust_n", "tau_x_nm", "tau_y_nm", "tau_z_nm")
 WIDE = (-1e9, 1e9)  # saturation bounds of logged outputs: their own range decides the format
 
@@ -69,6 +77,7 @@ def state_ranges(fsw: FlightSoftware) -> dict[str, tuple[float, float]]:
         "estimator.sonar_same": (0.0, float(est.sonar_stuck_cycles)),
         "estimator.vx": (-20.0, 20.0), "estimator.vy": (-20.0, 20.0),  # m/s
         "estimator.flow_age": (0.0, float(est.flow_timeout_cycles)),
+        "estimator.px": (-100.0, 100.0), "estimator.py": (-100.0, 100.0),  # m from takeoff
         "supervisor.n": (0.0, n_sup),
         "supervisor.sum_az": (-(acc + 10.0) * n_sup, (acc + 10.0) * n_sup),
         "supervisor.pressure_seen": (0.0, 1.0), "supervisor.flown": (0.0, 1.0),
@@ -98,23 +107,30 @@ def output_decls(fsw: FlightSoftware) -> dict[str, OutputDecl]:
     return out
 
 
-def inputs_of(r: SensorReadings, alt_sp, roll_sp, pitch_sp, yaw_sp, armed, takeoff, x_m, y_m
-              ) -> dict:
+def inputs_of(r: SensorReadings, sp: Setpoint, takeoff) -> dict:
     """The graph inputs by name from `FlightSoftware.core_step`'s arguments (flags as 0/1)."""
     out = {f: getattr(r, f) for f in SENSOR_RANGES}
-    out.update(alt_sp_m=alt_sp, roll_sp_rad=roll_sp, pitch_sp_rad=pitch_sp, yaw_sp_rad=yaw_sp,
-               armed=1.0 if armed else 0.0, takeoff=1.0 if takeoff else 0.0, x_m=x_m, y_m=y_m)
+    out.update(alt_sp_m=sp.alt_m, roll_sp_rad=sp.roll_rad, pitch_sp_rad=sp.pitch_rad,
+               yaw_sp_rad=sp.yaw_rad, armed=1.0 if sp.armed else 0.0,
+               takeoff=1.0 if takeoff else 0.0)
+    out.update({f"cmd_{f}": getattr(sp, f) for f in SETPOINT_EXTRAS})
     return out
 
 
 def command_inputs(sp: Setpoint) -> dict:
     """The graph's non-sensor inputs by name from a mission setpoint, as the flight loop gives
-    them (`FirmwareFlightSoftware.step`; the position stand-in reads 0: the drone has no ground
-    truth). The on-board mission of `firmware_gen.rsedu` derives its inputs from this."""
+    them (`FirmwareFlightSoftware.step`). The on-board mission of `firmware_gen.rsedu` derives
+    its inputs from this."""
     near_ground = sp.phase in NEAR_GROUND_PHASES
-    return {k: v for k, v in inputs_of(SensorReadings(), sp.alt_m, sp.roll_rad, sp.pitch_rad,
-                                       sp.yaw_rad, sp.armed, near_ground, 0.0, 0.0).items()
+    return {k: v for k, v in inputs_of(SensorReadings(), sp, near_ground).items()
             if k not in SENSOR_RANGES}
+
+
+def setpoint_of(i: dict) -> Setpoint:
+    """The Setpoint from graph inputs by name (`inputs_of`'s inverse; armed stays a number)."""
+    return Setpoint(alt_m=i["alt_sp_m"], roll_rad=i["roll_sp_rad"], pitch_rad=i["pitch_sp_rad"],
+                    yaw_rad=i["yaw_sp_rad"], armed=i["armed"],
+                    **{f: i[f"cmd_{f}"] for f in SETPOINT_EXTRAS})
 
 
 def outputs_of(fsw: FlightSoftware, cmds) -> dict:
@@ -130,18 +146,28 @@ def outputs_of(fsw: FlightSoftware, cmds) -> dict:
     return out
 
 
-def trace_fsw(fsw: FlightSoftware, name: str = NAME) -> Graph:
-    """The IR of `fsw.core_step` (fsw is reset before and after)."""
+def controller_modules(fsw: FlightSoftware) -> tuple[str, ...]:
+    """The modules of the controller's class and its bases: the tracer patches the names they
+    bind from `drone.fsw.ops` (`from drone.fsw.ops import clamp` in a user's file)."""
+    return tuple(dict.fromkeys(c.__module__ for c in type(fsw.controller).__mro__
+                               if c.__module__ not in ("builtins", "abc")))
+
+
+def trace_fsw(fsw: FlightSoftware, name: str = NAME, float_only: bool = False) -> Graph:
+    """The IR of `fsw.core_step` (fsw is reset before and after). The controller's undeclared
+    state is refused (`capture.UndeclaredStateError`); `float_only`: for the double C only
+    (no ranges needed for the controller's states)."""
     def step(i: dict) -> dict:
         r = SensorReadings(**{f: i[f] for f in SENSOR_RANGES})
-        cmds = fsw.core_step(r, i["alt_sp_m"], i["roll_sp_rad"], i["pitch_sp_rad"],
-                             i["yaw_sp_rad"], i["armed"], i["takeoff"], i["x_m"], i["y_m"])
+        cmds = fsw.core_step(r, setpoint_of(i), i["takeoff"])
         return outputs_of(fsw, cmds)
 
     fsw.reset()
     try:
         return trace_controller(name, step, INPUT_RANGES, fsw.components, output_decls(fsw),
-                                state_ranges=state_ranges(fsw))
+                                state_ranges=state_ranges(fsw),
+                                prefixes=("drone.fsw",) + controller_modules(fsw),
+                                strict=("controller",), float_only=float_only)
     finally:
         fsw.reset()
 

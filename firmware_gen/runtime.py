@@ -1,7 +1,7 @@
 """The traced flight software as a drop-in for `FlightSoftware` in the flight loop.
 
     fsw = FirmwareFlightSoftware(FswConfig(...), impl="fixed" | "sil" | "pil")
-    cmds = fsw.step(readings, setpoint, x_m, y_m)  # -> MotorCommands, like FlightSoftware
+    cmds = fsw.step(readings, setpoint)  # -> MotorCommands, like FlightSoftware
 
 `fixed` runs the integer interpreter, `sil` the host library, `pil` the ARM926 image on the
 emulator (`last_instructions` holds the count of the last step). With `verify=True` every step
@@ -24,7 +24,8 @@ from pathlib import Path
 from drone.errors import FirmwareError
 from drone.fsw.flight_software import NEAR_GROUND_PHASES, FlightSoftware, FswConfig
 from drone.fsw.supervisor import TRIP_STATUSES
-from drone.signals import ControlOutput, Estimate, ExitStatus, MotorCommands, SensorReadings, Setpoint
+from drone.signals import (SETPOINT_EXTRAS, ControlOutput, Estimate, ExitStatus, MotorCommands,
+                           SensorReadings, Setpoint)
 from firmware_gen import fsw_spec
 from firmware_gen.intinterp import IntInterpreter
 from firmware_gen.ir import Graph
@@ -55,7 +56,17 @@ class FirmwareFlightSoftware:
                                 f"choose one of float, {', '.join(IMPLS)}")
         self.cfg, self.impl, self.verify = config, impl, verify
         self._float = FlightSoftware(config)
-        self.graph = fsw_spec.trace_fsw(self._float)
+        from firmware_gen.capture import UntraceableError
+
+        try:
+            self.graph = fsw_spec.trace_fsw(self._float)
+        except UntraceableError as exc:
+            from drone.fsw.controllers import controller_label
+
+            raise FirmwareError(f"--controller-impl {impl}", f"the firmware needs a traceable "
+                                f"controller; {controller_label(config.controller)} is not: "
+                                f"{exc.where}: {exc.problem}",
+                                f"{exc.fix}; or fly it with --controller-impl float") from None
         self.internal_fields = self._float.internal_fields
         self.controller = self._float.controller  # its config (gains) for the flight metadata
         self.reference = None
@@ -97,6 +108,8 @@ class FirmwareFlightSoftware:
         fields = tuple(f.name for f in dataclasses.fields(Estimate))
         self._est_positional = fields[:len(fsw_spec.ESTIMATE)] == tuple(fsw_spec.ESTIMATE)
         self._sp_idx = [pos[f"sp_{f}"] for f in ("alt_m", "roll_rad", "pitch_rad", "yaw_rad")]
+        self._sp_extra_idx = [pos[f"sp_{f}"] for f in SETPOINT_EXTRAS]
+        self._extras = attrgetter(*SETPOINT_EXTRAS)
         self._u_idx = [pos[f"u_{f}"] for f in fsw_spec.CONTROL]
         self._int_idx = [pos[f"int_{f}"] for f in self.internal_fields]
         self._motor_idx = [pos[m] for m in fsw_spec.MOTORS]
@@ -119,11 +132,10 @@ class FirmwareFlightSoftware:
         """The last step's integer outputs by name."""
         return dict(zip(self._pos, self._raw))
 
-    def step(self, readings: SensorReadings, setpoint: Setpoint, x_m: float, y_m: float
-             ) -> MotorCommands:
+    def step(self, readings: SensorReadings, setpoint: Setpoint) -> MotorCommands:
         cmd = (setpoint.alt_m, setpoint.roll_rad, setpoint.pitch_rad, setpoint.yaw_rad,
                1.0 if setpoint.armed else 0.0,
-               1.0 if setpoint.phase in NEAR_GROUND_PHASES else 0.0, x_m, y_m)
+               1.0 if setpoint.phase in NEAR_GROUND_PHASES else 0.0) + self._extras(setpoint)
         vals = self._sensors(readings) + cmd
         if not self._identity:
             vals = [vals[k] for k in self._order]
@@ -172,7 +184,8 @@ class FirmwareFlightSoftware:
     def setpoint(self) -> Setpoint:
         si, k = self._si, self._sp_idx
         return Setpoint(si[k[0]], si[k[1]], si[k[2]], si[k[3]], armed=self.armed,
-                        phase=self.phase)
+                        phase=self.phase,
+                        **{f: si[i] for f, i in zip(SETPOINT_EXTRAS, self._sp_extra_idx)})
 
     @property
     def control(self) -> ControlOutput:

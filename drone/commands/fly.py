@@ -16,7 +16,9 @@ HELP = "fly one mission headless in the simulator and write its MCAP log"
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--controller", default="pid", help="open_loop | p | pid (default pid)")
+    p.add_argument("--controller", default="pid",
+                   help="open_loop | p | pid (default pid), a registered or installed name, "
+                   "path/file.py:Class or package.module:Class (docs/controllers.md)")
     p.add_argument("--mission", default="hover", help="hover | step | FILE.csv (default hover)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="hover time in s (hover: default 30; step: an extra final hover; CSV: "
@@ -70,8 +72,10 @@ def parse_gains(items: list[str]) -> dict[str, float]:
 
 def _default_log(controller: str, mission: str) -> str:
     """logs/<controller>_<mission>_<time>.mcap; `_reserve` makes it unique as the flight starts."""
+    from drone.fsw.controllers import controller_label
+
     stem = Path(mission).stem if mission.endswith(".csv") else mission
-    return f"logs/{controller}_{stem}_{time.strftime('%Y%m%d-%H%M%S')}.mcap"
+    return f"logs/{controller_label(controller)}_{stem}_{time.strftime('%Y%m%d-%H%M%S')}.mcap"
 
 
 def _reserve(path: str) -> str:
@@ -130,6 +134,8 @@ def run(args) -> int:
             reserved.unlink()  # reserved, never written: a refused flight leaves nothing
         raise
     s = result.summary
+    if s.get("notice"):
+        print(f"drone: notice: {s['notice']}", file=sys.stderr)
     if rrd is not None and s.get("log_path"):
         from drone.replay import replay
 

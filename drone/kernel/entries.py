@@ -3,8 +3,10 @@
   * `f64_entry`: the traced FlightSoftware as generated C double (`firmware_gen.f64`), equal to
     the Python FlightSoftware bit for bit: `--controller-impl float`;
   * `sil_entry`: the fixed-point firmware C through its SI adapter: `--controller-impl sil`;
-  * `python_entry`: the Python FlightSoftware itself, called back from C (slow; it proves the
-    kernel's plant, sensors and loop equal the reference loop independently of the generator).
+  * `python_entry`: the Python FlightSoftware itself, called back from C (several times slower):
+    `--controller-impl float` with a controller that is not traceable (numpy, branches on
+    signals, ...), with a one-line notice why; the tests also use it to prove the kernel's
+    plant, sensors and loop equal the reference loop independently of the generator.
 Events are noted as the Python FlightSoftware / FirmwareFlightSoftware note them.
 """
 
@@ -12,12 +14,13 @@ from __future__ import annotations
 
 import ctypes
 import math
+from operator import attrgetter
 
 import numpy as np
 
 from drone.fsw.flight_software import FlightSoftware
-from drone.kernel import ROW_OUTPUTS, FswEntry, layout
-from drone.signals import SensorReadings
+from drone.kernel import ROW_OUTPUTS, ROW_TAIL_SETPOINT, FswEntry, layout
+from drone.signals import SETPOINT_EXTRAS, SensorReadings, Setpoint
 
 STEP_FN = ctypes.CFUNCTYPE(None, ctypes.POINTER(ctypes.c_double),
                            ctypes.POINTER(ctypes.c_double), ctypes.c_void_p)
@@ -27,21 +30,41 @@ def fsw_entry(cfg, rig) -> FswEntry:
     if cfg.controller_impl == "sil":
         return sil_entry(rig.fsw)
     if cfg.controller_impl == "float":
-        return f64_entry(rig.fsw)
+        from firmware_gen.capture import UntraceableError
+
+        try:
+            return f64_entry(rig.fsw)
+        except UntraceableError as exc:
+            entry = python_entry(rig.fsw)
+            entry.notice = untraceable_notice(rig.fsw, exc)
+            return entry
     raise ValueError(f"no kernel entry for {cfg.controller_impl}")
 
 
+def untraceable_notice(fsw: FlightSoftware, exc) -> str:
+    """One line: the controller runs through the callback, why, and how to get it into C."""
+    from drone.fsw.controllers import controller_label
+
+    return (f"controller {controller_label(fsw.cfg.controller)} runs in Python, called back "
+            f"from the C kernel (several times slower than C), because it is not "
+            f"traceable: {exc.where}: {exc.problem}; to run it in C, write step() in the "
+            "traceable style (docs/controllers.md)")
+
+
 def python_entry(fsw: FlightSoftware) -> FswEntry:
-    """The Python FlightSoftware behind a C function pointer (tests and debugging)."""
+    """The Python FlightSoftware behind a C function pointer (an untraceable controller in the
+    kernel; tests and debugging)."""
     internals = [f"int_{f}" for f in fsw.internal_fields]
     outputs = (["m1", "m2", "m3", "m4", "est_calibrated", "sup_code", "sup_land"]
-               + ROW_OUTPUTS + internals)
-    n_read = layout.N_READ
+               + ROW_OUTPUTS + ROW_TAIL_SETPOINT + internals)
+    n_read, n_sp = layout.N_READ, layout.SETPOINT_COLS
+    extras = attrgetter(*SETPOINT_EXTRAS)
 
     def step(inp, out, _state):
         r = SensorReadings(*inp[0:n_read])
-        alt, roll, pitch, yaw, armed, near, x, y = inp[n_read:n_read + 8]
-        c = fsw.core_step(r, alt, roll, pitch, yaw, armed > 0.5, near > 0.5, x, y)
+        alt, roll, pitch, yaw, armed, near, *ext = inp[n_read:n_read + n_sp]
+        cmd = Setpoint(alt, roll, pitch, yaw, armed > 0.5, "", *ext)
+        c = fsw.core_step(r, cmd, near > 0.5)
         fsw.commands_float = c
         t = fsw.cycle * fsw.cfg.vehicle.dt_s
         fsw.cycle += 1
@@ -52,7 +75,7 @@ def python_entry(fsw: FlightSoftware) -> FswEntry:
             e.roll_rad, e.pitch_rad, e.yaw_rad, e.p_rad_s, e.q_rad_s, e.r_rad_s, e.alt_m,
             e.vz_up_m_s, e.vx_m_s, e.vy_m_s, sp.alt_m, sp.roll_rad, sp.pitch_rad, sp.yaw_rad,
             1.0 if sp.armed else 0.0, u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm,
-            *fsw.internals()]
+            *extras(sp), *fsw.internals()]
         for i, v in enumerate(vals):
             out[i] = v
 
@@ -62,22 +85,39 @@ def python_entry(fsw: FlightSoftware) -> FswEntry:
                     note_events=lambda t, r, out: None, events=fsw.events, keep=(cb,))
 
 
-_GRAPHS: dict[bytes, object] = {}  # pickled FswConfig -> traced graph (this process)
+_GRAPHS: dict[bytes, object] = {}  # pickled FswConfig -> traced graph or UntraceableError
 
 
 def _traced(fsw: FlightSoftware):
-    """`fsw_spec.trace_fsw(fsw)`, once per configuration in this process (a campaign's flights
-    share one; graphs are not changed after tracing)."""
+    """`fsw_spec.trace_fsw` (for C double: `float_only`) of a copy of `fsw`, once per
+    configuration in this process (a campaign's flights share one; graphs are not changed
+    after tracing). An untraceable controller raises `UntraceableError`, also from the cache."""
+    import copy
     import pickle
 
     from firmware_gen import fsw_spec
+    from firmware_gen.capture import UntraceableError
 
-    key = pickle.dumps(fsw.cfg)
-    if key not in _GRAPHS:
+    try:
+        key = pickle.dumps(fsw.cfg)
+    except Exception:  # e.g. a controller class defined in a function: trace every time
+        key = None
+    if key is None or key not in _GRAPHS:
+        try:  # a copy: a failed trace may leave signals in a controller's own attributes
+            got = fsw_spec.trace_fsw(copy.deepcopy(fsw), float_only=True)
+        except UntraceableError as exc:
+            got = exc
+        if key is None:
+            if isinstance(got, Exception):
+                raise got
+            return got
         if len(_GRAPHS) >= 16:
             _GRAPHS.clear()
-        _GRAPHS[key] = fsw_spec.trace_fsw(fsw)
-    return _GRAPHS[key]
+        _GRAPHS[key] = got
+    got = _GRAPHS[key]
+    if isinstance(got, Exception):
+        raise UntraceableError(got.where, got.problem, got.fix)
+    return got
 
 
 def f64_entry(fsw: FlightSoftware) -> FswEntry:
