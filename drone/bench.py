@@ -55,7 +55,8 @@ NUMBER = (int, float)
 # saying why; the detail keys of a measurement are None (with the same note) when it failed.
 REPORT = {**{k: NUMBER for k in FIGURES + CONTEXT},
           "bare_physics_rtf_all": list, "flight_rtf_all": list, "sil_rtf_all": list,
-          "fixed_rtf_all": list, "pil_rtf_all": list, "flight_engine": str,
+          "fixed_rtf_all": list, "pil_rtf_all": list, "callback_rtf_all": list,
+          "flight_engine": str,
           "batch_flights": int, "batch_jobs": int, "batch_rounds": int,
           "batch_serial_s": float, "batch_parallel_s": float, "batch_serial_s_all": list,
           "batch_parallel_s_all": list, "batch_ceiling_serial_s_all": list,
@@ -357,7 +358,8 @@ def run_bench(cfg: BenchConfig = FULL, jobs: int | None = None,
         else:
             notes["loop_cost_ratio"] = "needs bare_physics_rtf and flight_rtf"
         progress("flight (plain-Python controller through the kernel's callback)")
-        cb = _attempt(out, notes, ["callback_rtf"], best_of, reps, callback_flight, dur)
+        cb = _attempt(out, notes, ["callback_rtf", "callback_rtf_all"], best_of, cfg.repeats,
+                      callback_flight, cfg.hover_s)
         if cb is not None:
             out["callback_rtf"], out["callback_rtf_all"] = cb[0]["real_time_factor"], cb[1]
         sc = _attempt(out, notes, ["float_step_ns", "sil_step_ns"], step_costs)

@@ -104,7 +104,10 @@ class FlightConfig:
 
         check_fields(self, naming)
         where = lambda name: naming.where(name, spec_of(_FIELDS[name]))  # noqa: E731
-        resolve_controller(self.controller)  # an unknown one lists the available ones
+        try:
+            resolve_controller(self.controller)  # an unknown one lists the available ones
+        except ConfigError as exc:  # named as the user named it (keyword or option)
+            raise ConfigError(where("controller"), exc.problem, exc.fix) from None
         check_gains(self.controller, self.gains, naming, spec_of(_FIELDS["gains"]))
         if self.engine == "kernel" and self.controller_impl not in KERNEL_IMPLS:
             raise ConfigError(where("engine"), f"the C kernel cannot run the "

@@ -195,16 +195,16 @@ def _csv(path: Path, duration_s: float | None) -> Mission:
     if missing:
         raise ConfigError(f"{path}:1", f"missing column(s) {', '.join(missing)}",
                           f"the header must name {columns} (s, m, rad)")
-    extra = [h for h in header if h not in CSV_COLUMNS]
-    if extra or len(header) != len(CSV_COLUMNS):
-        what = f"unknown column(s) {', '.join(extra)}" if extra else "a column named twice"
-        raise ConfigError(f"{path}:1", what, f"the header must be exactly {columns} (s, m, rad)")
-    idx = [header.index(c) for c in CSV_COLUMNS]
     unknown = [h for h in header if h not in CSV_COLUMNS and h not in SETPOINT_EXTRAS]
     if unknown:
         raise ConfigError(f"{path}:1", f"unknown column(s) {', '.join(unknown)}",
-                          f"the columns are {','.join(CSV_COLUMNS)} and optionally "
+                          f"the columns are {columns} (s, m, rad) and optionally "
                           f"{','.join(SETPOINT_EXTRAS)}")
+    if len(set(header)) != len(header):
+        twice = sorted({h for h in header if header.count(h) > 1})
+        raise ConfigError(f"{path}:1", f"column(s) named twice: {', '.join(twice)}",
+                          "name each column once")
+    idx = [header.index(c) for c in CSV_COLUMNS]
     extra = [(j, SETPOINT_EXTRAS.index(h)) for j, h in enumerate(header) if h in SETPOINT_EXTRAS]
     data, extras = [], []
     for line, row in rows:

@@ -122,6 +122,7 @@ def design_gains(cfg: LqrConfig, dt_s: float = 0.005) -> tuple[tuple[float, ...]
 
 class Lqr(Controller):
     NAME = "lqr"
+    CONFIG = LqrConfig
     STATE_FIELDS = ("i_alt", "i_vx", "i_vy")
     INTERNAL_FIELDS = ("i_alt", "i_vx", "i_vy")
 

@@ -41,6 +41,7 @@ class NumpyPDConfig:
 
 class NumpyPD(Controller):
     NAME = "numpy_pd"
+    CONFIG = NumpyPDConfig
     STATE_FIELDS = ()  # not traced: the state is the numpy arrays below, reset in reset()
     INTERNAL_FIELDS = ("i_roll", "i_pitch", "i_alt")
 

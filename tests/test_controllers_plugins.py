@@ -5,6 +5,7 @@ state the tracer would freeze refused, naming the attribute."""
 from __future__ import annotations
 
 import dataclasses
+import math
 import subprocess
 import sys
 import textwrap
@@ -122,8 +123,12 @@ def test_gain_works_for_a_user_controllers_config():
 
     table = ThrustTable.load(ROOT / "models" / "rolling_spider" / "thrust_stand.csv")
     base = FswConfig(table=table, controller="examples/lqr.py:Lqr")
-    cfg = with_gains(base, {"alt_max_m": "0.1"})
+    cfg = with_gains(base, {"alt_max_m": 0.1})
     assert cfg.controller_config.alt_max_m == 0.1
+    with pytest.raises(ConfigError, match=r"gains\['alt_max_m'\]: '0.1' is not a number"):
+        with_gains(base, {"alt_max_m": "0.1"})
+    with pytest.raises(ConfigError, match="not finite"):
+        with_gains(base, {"alt_max_m": math.inf})
     with pytest.raises(ConfigError) as e:
         with_gains(base, {"nonsense": 1})
     assert "Lqr has no such gain" in str(e.value) and "tilt_max_rad" in str(e.value)

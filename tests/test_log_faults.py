@@ -236,7 +236,7 @@ def test_log_to_dev_full_is_refused_before_the_flight(capsys):
     assert err.count("\n") == 1 and err.startswith("drone: error: ") and "/dev/full" in err
 
 
-DISK_BYTES = 700_000  # the simulated disk: the model attachments (~200 kB) and some flight
+DISK_BYTES = 1_000_000  # the simulated disk: the model attachments (~200 kB) and some flight
 
 
 @pytest.mark.parametrize("engine", ["kernel", "python"])

@@ -236,6 +236,9 @@ def check_gains(controller, gains, naming: Naming = PYTHON, gains_spec: Spec | N
         where = naming.item("gains", str(name), gains_spec)
         if name not in names:
             raise ConfigError(where, f"{label} has no such gain", f"choose from {', '.join(names)}")
-        s = declared.get(name) or Spec(lo=-math.inf, hi=math.inf)  # undeclared: any finite
-        out[name] = float(check_value(value, s, where, naming))
+        value = float(check_value(value, declared.get(name) or Spec(), where, naming))
+        if not math.isfinite(value):  # a field without a declared range: any finite number
+            raise ConfigError(where, f"{value} is not finite", f"give a finite number ({label} "
+                              "declares no range for it)")
+        out[name] = value
     return out

@@ -32,12 +32,14 @@ class Vehicle:
 
 
 class Controller:
-    """Base of every controller (the protocol: docs/controllers.md). Subclasses hold their
-    config dataclass as `self.cfg`, take `(config=None, vehicle=Vehicle())`, and name their
+    """Base of every controller (the protocol: docs/controllers.md). Subclasses declare their
+    config dataclass as CONFIG and hold it as `self.cfg`, take `(config=None,
+    vehicle=Vehicle())`, and name their
     state in STATE_FIELDS (ranges, for the firmware, in STATE_RANGES) and their logged
     per-step terms in INTERNAL_FIELDS; `reset()` sets all of those to 0.0."""
 
     NAME = ""
+    CONFIG: type | None = None  # the config dataclass (`--gain` sets and checks its fields)
     STATE_FIELDS: tuple[str, ...] = ()
     INTERNAL_FIELDS: tuple[str, ...] = ()
 
