@@ -16,7 +16,8 @@ from drone.errors import ConfigError, DroneError
 
 # import name -> the extra that installs it
 EXTRA_OF = {"matplotlib": "plot", "ziglang": "firmware", "unicorn": "firmware",
-            "elftools": "firmware", "ray": "ray", "manifold3d": "cad", "scipy": "mat"}
+            "elftools": "firmware", "ray": "ray", "manifold3d": "cad", "dm_control": "envs",
+            "gymnasium": "envs", "scipy": "mat"}
 
 
 def require(module: str, where: str, purpose: str,
