@@ -1,0 +1,116 @@
+"""Gymnasium environments over the dm_control ones: `drone/Hover-v0`, `drone/Goto-v0`,
+`drone/Track-v0` (each with `action=` position | velocity | attitude | motors).
+
+Observations: one float32 Box, the dm_control observations concatenated in their order
+(`env.unwrapped.observation_names` names every element, `observation_units` its unit).
+`terminated`: the supervisor cut the motors or the simulation diverged (`info["termination"]`
+says which); `truncated`: the task's time limit. Seeding as Gymnasium specifies: `reset(seed=s)`
+seeds `np_random`, from which each episode draws its vehicle, gusts and target; the same seed
+gives the same episode.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drone.extras import require
+
+gymnasium = require("gymnasium", "drone.envs.gym", "the Gymnasium environments")
+from gymnasium import spaces  # noqa: E402
+
+from drone.envs import dm  # noqa: E402
+
+IDS = {"hover": "drone/Hover-v0", "goto": "drone/Goto-v0", "track": "drone/Track-v0"}
+
+
+class DroneEnv(gymnasium.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(self, task: str = "hover", action: str = "position",
+                 render_mode: str | None = None, record=None, privileged: bool = False,
+                 time_limit_s: float | None = None, width: int = 320, height: int = 240,
+                 **flight) -> None:
+        from drone.errors import ConfigError
+
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ConfigError("render_mode", f"{render_mode!r} is not supported",
+                              "use None or 'rgb_array'")
+        self.render_mode = render_mode
+        self.dm = dm.load(task, action, seed=0, privileged=privileged, record=record,
+                          time_limit_s=time_limit_s, **flight)
+        self.task_name = task
+        a = self.dm.action_spec()
+        self.action_space = spaces.Box(a.minimum.astype(np.float32),
+                                       a.maximum.astype(np.float32), dtype=np.float32)
+        self._keys = list(self.dm.observation_spec())
+        n = sum(self.dm.observation_spec()[k].shape[0] for k in self._keys)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (n,), dtype=np.float32)
+        self._size = (width, height)
+        self._renderer = None
+        self.observation_names: tuple[str, ...] = ()
+        self.observation_units: tuple[str, ...] = ()
+
+    def _flat(self, obs: dict) -> np.ndarray:
+        return np.concatenate([obs[k] for k in self._keys]).astype(np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.dm.task.random = np.random.RandomState(int(self.np_random.integers(0, 2**32)))
+        ts = self.dm.reset()
+        f = self.dm.task.observation_fields(self.dm.physics)
+        self.observation_names = tuple(f"{k}.{n}" for k in self._keys for n, _ in f[k])
+        self.observation_units = tuple(u for k in self._keys for _, u in f[k])
+        return self._flat(ts.observation), {}
+
+    def step(self, action):
+        ts = self.dm.step(np.asarray(action, dtype=np.float64))
+        info = dict(ts.info)
+        terminated = ts.last() and info.get("termination") != "time_limit"
+        truncated = ts.last() and not terminated
+        return self._flat(ts.observation), float(ts.reward), terminated, truncated, info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        import mujoco
+
+        plant = self.dm.physics.sim.rig.plant
+        if self._renderer is None:
+            w, h = self._size
+            try:
+                self._renderer = mujoco.Renderer(plant.mj_model, height=h, width=w)
+            except mujoco.FatalError as exc:
+                from drone.errors import ConfigError
+
+                raise ConfigError("render_mode='rgb_array'", f"no OpenGL context ({exc})",
+                                  "headless: set MUJOCO_GL=egl before Python starts; or "
+                                  "render_mode=None") from None
+            self._camera = mujoco.MjvCamera()
+            self._camera.distance, self._camera.elevation, self._camera.azimuth = 1.2, -20, 135
+        if self._renderer.model is not plant.mj_model:  # a new episode, a new rig
+            self._renderer.close()
+            self._renderer = None
+            return self.render()
+        self._camera.lookat[:] = plant.mj_data.qpos[:3]
+        self._renderer.update_scene(plant.mj_data, self._camera)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        self.dm.close()
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def register_envs() -> None:
+    """Register drone/Hover-v0, drone/Goto-v0, drone/Track-v0 (the `gymnasium.envs` entry
+    point in pyproject.toml names this function)."""
+    from gymnasium.envs.registration import register, registry
+
+    for task, env_id in IDS.items():
+        if env_id not in registry:
+            register(id=env_id, entry_point="drone.envs.gym:DroneEnv", kwargs={"task": task},
+                     max_episode_steps=None)
+
+
+register_envs()
