@@ -26,6 +26,12 @@ not wired into the flight loop yet, a missing toolchain) is None with the reason
   replay_s_per_flight_min  read + Rerun conversion of the flight_rtf log, per simulated minute
   startup_s          `drone fly --duration 1 --json` as a subprocess, end to end
   firmware_*         `drone firmware --json` (ARM926 image on the emulator: worst step)
+  env_steps_per_s    drone.envs' dm_control environment (hover, position-setpoint action held,
+                     one env, 5 ms control steps through the C kernel): steps / wall s,
+                     resets excluded; best of `repeats` episodes of `env_steps`
+  gym_env_steps_per_s  the same through the Gymnasium env (drone/Hover-v0)
+  batched_env_steps_per_s  drone.envs' batched environment, N = 64 drones per call (steps of
+                     all drones / wall s)
 """
 
 from __future__ import annotations
@@ -44,10 +50,11 @@ FIGURES = ("bare_physics_rtf", "flight_rtf", "loop_cost_ratio", "callback_rtf", 
            "sil_rtf", "pil_rtf",
            "batch_flights_per_s", "batch_speedup", "log_write_msgs_per_s",
            "replay_s_per_flight_min", "startup_s", "firmware_instr_per_step_max",
-           "firmware_text_bytes", "firmware_state_bytes", "firmware_stack_bytes")
+           "firmware_text_bytes", "firmware_state_bytes", "firmware_stack_bytes",
+           "env_steps_per_s", "batched_env_steps_per_s")
 # Figures beside the headline ones, for context
 CONTEXT = ("flight_rtf_python_engine", "float_step_ns", "sil_step_ns", "batch_ceiling_speedup",
-           "batch_efficiency")
+           "batch_efficiency", "gym_env_steps_per_s")
 # Peers at 1 kHz physics, 200 Hz control, one drone, this kind of machine
 PEERS_RTF = {"gym-pybullet-drones": 8.4, "RotorPy": 2.4}
 NUMBER = (int, float)
@@ -61,6 +68,8 @@ REPORT = {**{k: NUMBER for k in FIGURES + CONTEXT},
           "batch_serial_s": float, "batch_parallel_s": float, "batch_serial_s_all": list,
           "batch_parallel_s_all": list, "batch_ceiling_serial_s_all": list,
           "batch_ceiling_parallel_s_all": list, "logging_detail": dict, "firmware_budgets": dict,
+          "env_steps_per_s_all": list, "gym_env_steps_per_s_all": list,
+          "batched_env_steps_per_s_all": list, "batched_env_n": int,
           "notes": dict, "peers_rtf": dict, "machine": dict, "quick": bool, "config": dict,
           "bench_wall_s": float}
 
@@ -78,12 +87,13 @@ class BenchConfig:
     batch_rounds: int = 5
     ceiling_steps: int = 40000  # MuJoCo steps per worker of the batch ceiling (~0.15 s)
     log_s: float = 60.0  # synthetic flight of the logging figure
+    env_steps: int = 4000  # control steps of each env-speed episode (20 s of flight)
 
 
 FULL = BenchConfig()
 QUICK = BenchConfig(repeats=1, hover_s=2.0, bare_physics_s=2.0, pil_hover_s=0.0,
                     batch_flights_per_job=1, batch_hover_s=0.5, batch_rounds=2, ceiling_steps=10000,
-                    log_s=5.0)
+                    log_s=5.0, env_steps=400)
 
 
 def bare_physics_rtf(sim_s: float = 20.0) -> float:
@@ -306,6 +316,51 @@ def firmware_figures(folder: Path) -> dict:
             "firmware_budgets": d.get("budgets")}
 
 
+def env_speed(steps: int, gym: bool = False) -> float:
+    """Steps / wall s of one drone.envs environment hovering on a held position setpoint."""
+    import numpy as np
+
+    hold = np.array([0.0, 0.0, 1.1, 0.0])
+    if gym:
+        import gymnasium
+
+        import drone.envs  # noqa: F401  (registers drone/Hover-v0)
+
+        env = gymnasium.make("drone/Hover-v0", time_limit_s=steps * 0.005 + 1.0)
+        env.reset(seed=0)
+        hold = hold.astype(np.float32)
+        step = env.step
+    else:
+        import drone.envs
+
+        env = drone.envs.load("hover", seed=0, time_limit_s=steps * 0.005 + 1.0)
+        env.reset()
+        step = env.step
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        step(hold)
+    wall = time.perf_counter() - t0
+    env.close()
+    return steps / wall
+
+
+def batched_env_speed(steps: int, n: int = 64) -> float:
+    """Drone-steps / wall s of drone.envs' batched environment, `n` drones per call."""
+    import numpy as np
+
+    from drone.envs.batch import BatchedEnv
+
+    env = BatchedEnv("hover", n=n)
+    env.reset(seed=0)
+    hold = np.tile([0.0, 0.0, 1.1, 0.0], (n, 1))
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        env.step(hold)
+    wall = time.perf_counter() - t0
+    env.close()
+    return steps * n / wall
+
+
 def _attempt(out: dict, notes: dict, keys, fn, *args):
     """Run one measurement; on failure set its keys to None and note why."""
     try:
@@ -382,6 +437,17 @@ def run_bench(cfg: BenchConfig = FULL, jobs: int | None = None,
                       cfg.log_s)
         if lg:
             out.update(lg)
+        progress("environments")
+        for key, fn, args in (("env_steps_per_s", env_speed, (cfg.env_steps,)),
+                              ("gym_env_steps_per_s", env_speed, (cfg.env_steps, True)),
+                              ("batched_env_steps_per_s", batched_env_speed,
+                               (max(1, cfg.env_steps // 20),))):
+            got = _attempt(out, notes, [key, f"{key}_all"],
+                           lambda: [fn(*args) for _ in range(reps)])
+            if got:
+                out[key], out[f"{key}_all"] = max(got), got
+        if out["batched_env_steps_per_s"] is not None:
+            out["batched_env_n"] = 64
         progress("startup")
         out["startup_s"] = _attempt(out, notes, ["startup_s"], startup, folder)
         progress("firmware")
