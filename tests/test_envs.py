@@ -95,9 +95,9 @@ def test_same_seed_same_episode():
     assert not np.array_equal(a[:len(c)], c[:len(a)])  # another seed: another vehicle, target
     # without a seed, resets continue the seeded stream: the next episode differs
     env.reset(seed=11)
-    first = env.unwrapped.dm.task._target.copy()
+    first = env.unwrapped.dm.task.params.copy()
     env.reset()
-    assert not np.array_equal(first, env.unwrapped.dm.task._target)
+    assert not np.array_equal(first, env.unwrapped.dm.task.params)
 
 
 def test_supervisor_ends_the_episode_with_its_reason():
