@@ -211,3 +211,58 @@ def test_render_rgb_array():
                     + out.stderr.strip().splitlines()[-1])
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "(240, 320, 3) uint8 1"
+
+
+# --- the batched environment -------------------------------------------------------------------
+
+def test_batched_drones_equal_single_drones():
+    """Each drone of the batch flies exactly as a DroneSim flown alone on the same seed and
+    actions (the C batch loop adds nothing and mixes no drones), for setpoint and motor
+    actions."""
+    from drone.envs.batch import BatchedEnv
+    from drone.envs.sim import DroneSim
+
+    for action, make in (("position", lambda k: np.array([[0.2, -0.1, 1.2, 0.1],
+                                                          [0.0, 0.3, 0.9, 0.0],
+                                                          [-0.4, 0.0, 1.1, -0.2]])),
+                         ("motors", lambda k: np.full((3, 4), 200.0 + (k % 7)))):
+        env = BatchedEnv("goto", n=3, action=action, wind_sigma_m_s=0.3)
+        obs0 = env.reset(seed=4)
+        steps = [env.step(make(k))[0] for k in range(30)]
+        for i in range(3):
+            sim = DroneSim(action, {"wind_sigma_m_s": 0.3})
+            sim.start(env.seeds[i])
+            assert np.array_equal(obs0[i, :13], sim.sensors())
+            for k in range(30):
+                sim.set_action(make(k)[i])
+                sim.advance(1)
+                got = steps[k][i]
+                assert np.array_equal(got[:13], sim.sensors()), (action, i, k)
+                assert np.array_equal(got[13:13 + len(sim.estimate_fields)], sim.estimate())
+                assert np.array_equal(got[env.privileged_columns], sim.truth())
+        env.close()
+
+
+def test_batched_termination_and_autoreset():
+    from drone.envs.batch import BatchedEnv
+
+    env = BatchedEnv("hover", n=2, action="motors", time_limit_s=0.5)
+    env.reset(seed=0)
+    flip = np.array([[500.0, 500.0, 10.0, 10.0], [10.0, 10.0, 10.0, 10.0]])
+    ended = None
+    for k in range(200):
+        obs, r, term, trunc, info = env.step(flip)
+        if term[0]:
+            ended = k
+            assert r[0] == 0.0 and info["termination"][0] in ("upside_down", "tilt_limit",
+                                                               "accel_limit")
+            break
+    assert ended is not None and ended < 100
+    seed_before = env.seeds[0]
+    obs, r, term, trunc, info = env.step(flip)  # drone 0 starts again, a new vehicle
+    assert env.seeds[0] != seed_before and r[0] == 0.0 and not term[0]
+    env = BatchedEnv("hover", n=2, time_limit_s=0.05)
+    env.reset(seed=1)
+    for _ in range(10):
+        obs, r, term, trunc, info = env.step(np.tile([0.0, 0.0, 1.1, 0.0], (2, 1)))
+    assert trunc.all() and not term.any() and info["termination"] == ["time_limit"] * 2
