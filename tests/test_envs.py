@@ -44,6 +44,7 @@ TestConformanceTrack = _conformance("track")
 TestConformanceHoverMotors = _conformance("hover", "motors")
 TestConformanceHoverVelocity = _conformance("hover", "velocity")
 TestConformanceHoverAttitude = _conformance("hover", "attitude")
+TestConformanceHoverThrustRates = _conformance("hover", "thrust_rates")
 
 
 @pytest.mark.parametrize("env_id", ["drone/Hover-v0", "drone/Goto-v0", "drone/Track-v0"])
@@ -155,6 +156,27 @@ def test_motor_commands_reach_the_plant():
     assert ts.observation["truth"][2] < alt0 - 0.05
 
 
+def test_thrust_and_body_rates_fly():
+    """thrust_rates: a roll rate command rolls the drone right at about that rate, and no
+    thrust over the hover thrust climbs."""
+    env = drone.envs.load("hover", "thrust_rates", seed=1, privileged=True)
+    ts = env.reset()
+    hold = env.physics.sim.hold_action()  # the thrust at handover, no rates
+    assert 0.5 < hold[0] < 0.9  # about the weight, N
+    for _ in range(40):  # 0.2 s at +1 rad/s
+        ts = env.step(hold + np.array([0.0, 1.0, 0.0, 0.0]))
+    roll = ts.observation["truth"][6]
+    assert 0.1 < roll < 0.3, roll
+    ts = env.reset()
+    alt0 = ts.observation["truth"][2]
+    up = env.physics.sim.hold_action() * np.array([1.3, 0.0, 0.0, 0.0])
+    for _ in range(100):
+        ts = env.step(up)
+    assert ts.observation["truth"][2] > alt0 + 0.1
+    with pytest.raises(ConfigError, match="controller"):
+        drone.envs.load("hover", "thrust_rates", controller="p")
+
+
 def test_observation_fields_are_named_in_si():
     env = drone.envs.load("track", privileged=True)
     fields = env.task.observation_fields(env.physics)
@@ -225,7 +247,8 @@ def test_batched_drones_equal_single_drones():
     for action, make in (("position", lambda k: np.array([[0.2, -0.1, 1.2, 0.1],
                                                           [0.0, 0.3, 0.9, 0.0],
                                                           [-0.4, 0.0, 1.1, -0.2]])),
-                         ("motors", lambda k: np.full((3, 4), 200.0 + (k % 7)))):
+                         ("motors", lambda k: np.full((3, 4), 200.0 + (k % 7))),
+                         ("thrust_rates", lambda k: np.array([[0.7, 0.5, 0.0, 0.1]] * 3))):
         env = BatchedEnv("goto", n=3, action=action, wind_sigma_m_s=0.3)
         obs0 = env.reset(seed=4)
         steps = [env.step(make(k))[0] for k in range(30)]

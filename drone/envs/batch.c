@@ -13,7 +13,8 @@ typedef int (*run_fn)(Kernel *K, void *m, void *d, int k0, int n, const double *
                       int *done);
 
 /* act: n x n_act actions, already within their bounds; cols[j] >= 0: the setpoint column
-   action j sets (in sp, n x SETPOINT_COLS); cols[j] < 0: motor j of the drone's override.
+   action j sets (in sp, n x SETPOINT_COLS); cols[j] < 0: slot -cols[j] - 1 of the drone's
+   command array (the motor override's commands, or the rate controller's command states).
    obs: n x (N_READ + n_est + n_truth). stop[i]: kernel_run's stop reason, code[i]: the
    supervisor's code. Drones with skip set are left alone. */
 void batch_step(void *run_addr, int n, BatchDrone *dr, const double *act, int n_act,
@@ -30,7 +31,7 @@ void batch_step(void *run_addr, int n, BatchDrone *dr, const double *act, int n_
         const double *a = act + (size_t)i * n_act;
         for (int j = 0; j < n_act; j++) {
             if (cols[j] >= 0) s[cols[j]] = a[j];
-            else ((OverrideState *)b->override)->cmd[-cols[j] - 1] = a[j];
+            else ((double *)b->cmd)[-cols[j] - 1] = a[j];
         }
         int done = 0;
         stop[i] = run(K, b->m, b->d, b->k, 1, s, (const double *)b->gust,

@@ -62,8 +62,8 @@ class BatchedEnv:
         self._stop = np.zeros(n, dtype=np.int32)
         self._code = np.zeros(n, dtype=np.int32)
         self._act = np.zeros((n, len(self.action.fields)))
-        if self.action.modes is None:
-            self._cols = -np.arange(1, 5, dtype=np.int32)
+        if not self.action.is_setpoint:  # into each drone's command slots (BatchDrone.cmd)
+            self._cols = -np.arange(1, len(self.action.fields) + 1, dtype=np.int32)
         else:
             self._cols = np.array([SP_COLUMNS.index(f) for f in self.action.names], dtype=np.int32)
         from drone.kernel import layout
@@ -101,7 +101,7 @@ class BatchedEnv:
         d = self._drones[i]
         d.kernel = ctypes.addressof(sim.kern.k)
         d.m, d.d = sim._m, sim._d
-        d.override = ctypes.addressof(sim._override) if sim._override is not None else None
+        d.cmd = sim.cmd_address
         d.k = sim.k
         d.skip = 0
         self._sp[i] = sim._row

@@ -5,9 +5,10 @@ through the C kernel (`drone.kernel`), with the agent's action in the loop.
 Per episode: a new rig from the episode's seed (its motor spread, sensor biases, gusts), the
 hover mission's calibration (2 s at rest) and takeoff (3 s) flown by the flight software, a
 second of hover, then the agent takes over at t = 0. Per step: one `kernel_run` of one cycle
-(no Python per physics step), the action placed in that cycle's setpoint row (setpoint
-actions) or in the motor override (`override.c`); the supervisor's cut or a diverged simulation
-ends the episode with its `ExitStatus`.
+(no Python per physics step), the action placed in that cycle's setpoint row (position,
+velocity, attitude), in the motor override (`override.c`: motors) or in the rate controller's
+command states (`drone.envs.rates`: thrust_rates); the supervisor's cut or a diverged
+simulation ends the episode with its `ExitStatus`.
 
 No dm_control or Gymnasium here: `drone.envs.dm` and `drone.envs.gym` wrap this.
 """
@@ -43,8 +44,13 @@ class ActionKind:
 
     name: str
     fields: tuple[tuple[str, float, float, str], ...]
-    modes: tuple[float, float, float, float] | None = None  # None: motor commands
+    modes: tuple[float, float, float, float] | None = None  # None: a command action (below)
     doc: str = ""
+    controller: str | None = None  # the flight software's controller this action needs
+
+    @property
+    def is_setpoint(self) -> bool:
+        return self.modes is not None
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -78,6 +84,11 @@ ACTIONS = {a.name: a for a in (
                             ("yaw_rate_rad_s", -2.0, 2.0, "rad/s")),
                (MODE_ATTITUDE, MODE_ATTITUDE, MODE_VELOCITY, YAW_RATE),
                "roll and pitch angles, climb rate, yaw rate: the attitude (inner) loops"),
+    ActionKind("thrust_rates", (("thrust_n", 0.05, 1.2, "N"), ("p_rad_s", -5.0, 5.0, "rad/s"),
+                                ("q_rad_s", -5.0, 5.0, "rad/s"), ("r_rad_s", -2.0, 2.0, "rad/s")),
+               None, "collective thrust (sum of the four motors) and FRD body rates: a rate "
+               "loop (drone.envs.rates.RatePid) and the mixer turn them into motor commands",
+               controller="drone.envs.rates:RatePid"),
     ActionKind("motors", tuple((f"m{i}", 0.0, 500.0, "1") for i in range(1, 5)), None,
                "the four motor commands (firmware units 0..500; armed commands are clamped to "
                "[10, 500]); the estimator and supervisor still run, the supervisor's cut wins"),
@@ -104,7 +115,7 @@ I, D, P = "int32_t", "double", "void *"
 OVERRIDE_FIELDS = [("inner_step", P, 1), ("inner_state", P, 1), ("active", I, 1),
                    ("o_motor", I, 4), ("cmd", D, 4)]
 BATCH_FIELDS = [("kernel", P, 1), ("m", P, 1), ("d", P, 1), ("noise", P, 1), ("gust", P, 1),
-                ("override", P, 1), ("k", I, 1), ("skip", I, 1)]
+                ("cmd", P, 1), ("k", I, 1), ("skip", I, 1)]
 STRUCTS = {"OverrideState": OVERRIDE_FIELDS, "BatchDrone": BATCH_FIELDS}
 _CT = {I: ctypes.c_int32, D: ctypes.c_double, P: ctypes.c_void_p}
 
@@ -189,10 +200,16 @@ class DroneSim:
             if key in flight:
                 raise ConfigError(f"flight[{key!r}]", "is set by the environment per episode",
                                   "leave it out (seed: reset(seed=...); log: record=PATH)")
+        self.action = ACTIONS[action]
+        if self.action.controller is not None:
+            if "controller" in flight:
+                raise ConfigError("controller", f"the {action} action flies its own controller "
+                                  f"({self.action.controller})",
+                                  "leave `controller` out (its gains: gains={...})")
+            flight["controller"] = self.action.controller
         self.base = replace(FlightConfig(mission="hover", duration_s=1e5, engine="kernel"),
                             **flight)
         self.base.validate()
-        self.action = ACTIONS[action]
         self.dt_s = self.base.control_dt_s
         self.record = None if record is None else str(record)
         if self.record is not None:
@@ -283,15 +300,40 @@ class DroneSim:
         self.k0 = self.k
         self._row[:] = block[-1]  # hover at the takeoff altitude, as the mission set it
         a = self.action
-        if a.modes is not None:
+        if a.is_setpoint:
             for name, value in zip(("mode_x", "mode_y", "mode_z", "mode_yaw"), a.modes):
                 self._row[SP_COLUMNS.index(name)] = value
             self._cols = np.array([SP_COLUMNS.index(n) for n in a.names])
             self._row[self._cols] = self.hold_action()
-        else:
+            self.cmd_address = None
+            return
+        hold = self.hold_action()
+        if self._override is not None:  # motors: the override's commands
             self._cmd = np.ctypeslib.as_array(self._override.cmd)
-            self._cmd[:] = self._out[[entry.outputs.index(f"m{i}") for i in range(1, 5)]]
+            self._cmd[:] = hold
             self._override.active = 1
+        else:  # thrust_rates: the rate controller's command state, in the generated step's
+            self._cmd, active = self._controller_commands()
+            self._cmd[:] = hold
+            active[0] = 1.0
+        self.cmd_address = self._cmd.ctypes.data  # where the batch writes the action
+
+    def _controller_commands(self):
+        """Views on the RatePid's command states and its `cmd_active` in the C step's state."""
+        from drone.envs.rates import COMMANDS
+        from firmware_gen.f64 import F64Library
+
+        lib, state = (self.entry.keep + (None, None))[:2]
+        if not isinstance(lib, F64Library):
+            raise ConfigError("action", f"{self.action.name} needs the flight software as "
+                              "generated C double", "use controller_impl='float'")
+        view = np.ctypeslib.as_array(state)
+        idx = [lib.state_names.index(f"controller.{f}") for f in COMMANDS]
+        if idx != list(range(idx[0], idx[0] + len(idx))):
+            raise ConfigError("action", "the rate commands are not adjacent in the C state",
+                              "keep COMMANDS together in RatePid.STATE_FIELDS")
+        a = lib.state_names.index("controller.cmd_active")
+        return view[idx[0]:idx[0] + len(idx)], view[a:a + 1]
 
     def hold_action(self) -> np.ndarray:
         """The action that holds the state at handover (hover where the drone is)."""
@@ -299,17 +341,19 @@ class DroneSim:
         est = dict(zip(self.estimate_fields, e))
         vals = {"x_m": est.get("x_m", 0.0), "y_m": est.get("y_m", 0.0),
                 "alt_m": self._row[0], "yaw_rad": self._row[3]}
-        if a.modes is None:
+        if a.name == "motors":
             return self._out[[self.entry.outputs.index(f"m{i}") for i in range(1, 5)]].copy()
+        if a.name == "thrust_rates":
+            return np.array([self._out[self.entry.outputs.index("u_thrust_n")], 0.0, 0.0, 0.0])
         return np.array([vals.get(n, 0.0) for n in a.names])
 
     # --- stepping ---------------------------------------------------------------------------
     def set_action(self, action) -> None:
         a = np.asarray(action, dtype=np.float64)
-        if self._override is None:
+        if self.cmd_address is None:
             self._row[self._cols] = np.clip(a, self.action.lo, self.action.hi)
         else:
-            self._cmd[:] = np.clip(a, 0.0, 500.0)
+            self._cmd[:] = np.clip(a, self.action.lo, self.action.hi)
 
     def _cycle(self) -> None:
         """One control cycle in the kernel; sets `status` when the episode must end."""
