@@ -289,3 +289,12 @@ def test_batched_termination_and_autoreset():
     for _ in range(10):
         obs, r, term, trunc, info = env.step(np.tile([0.0, 0.0, 1.1, 0.0], (2, 1)))
     assert trunc.all() and not term.any() and info["termination"] == ["time_limit"] * 2
+
+
+def test_gymnasium_vector_env():
+    v = gymnasium.make_vec("drone/Goto-v0", num_envs=2, vectorization_mode="sync")
+    obs, _ = v.reset(seed=0)
+    assert obs.shape == (2, v.single_observation_space.shape[0])
+    obs, r, term, trunc, _ = v.step(v.action_space.sample())
+    assert r.shape == (2,) and not np.array_equal(obs[0], obs[1])
+    v.close()

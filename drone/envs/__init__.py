@@ -8,9 +8,13 @@ The plant is the one `drone fly` flies (`drone.flight_setup.build_flight`: thrus
 lag, battery, ground effect, drag, gusts, sensors as the firmware reports them, estimator,
 supervisor), stepped one 5 ms control cycle per step through the C kernel. Tasks, actions,
 observations and rewards: README ("Environments"). The modules:
-  * `drone.envs.sim`: one drone stepped by an agent (no dm_control / Gymnasium needed);
+  * `drone.envs.sim`: one drone stepped by an agent, the actions and observation fields (no
+    dm_control / Gymnasium needed); `override.c`: the motor-command action;
+  * `drone.envs.tasks`: the tasks' targets, time limits and the reward;
+  * `drone.envs.rates`: the flight software's controller for the thrust_rates action;
   * `drone.envs.dm`: the dm_control tasks and `load()`;
-  * `drone.envs.gym`: the Gymnasium environments (registered on import).
+  * `drone.envs.gym`: the Gymnasium environments (registered on import);
+  * `drone.envs.batch`: N drones per call in one C loop (`batch.c`).
 """
 
 from __future__ import annotations

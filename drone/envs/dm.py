@@ -61,6 +61,7 @@ class DroneTask(_control.Task):
         self.random = (random if isinstance(random, np.random.RandomState)
                        else np.random.RandomState(random))
         self.params = self.definition.draw(self.random)
+        self._target_t = None
 
     # episodes: the vehicle's seed, then the task's draws
     def initialize_episode(self, physics: DronePhysics) -> None:
@@ -71,7 +72,7 @@ class DroneTask(_control.Task):
     def target(self, t_s: float) -> np.ndarray:
         """Where the drone should be at episode time t_s: x, y from the takeoff point,
         altitude above the floor (m)."""
-        if t_s != self._target_t:
+        if t_s != self._target_t and (self.definition.moving or self._target_t is None):
             self._target = self.definition.target(t_s, self.params)
             self._target_t = t_s
         return self._target

@@ -222,6 +222,7 @@ class DroneSim:
         self._override = OverrideState() if action == "motors" else None
         self._lib_override = envs_library() if action == "motors" else None
         self._row = np.zeros(len(SP_COLUMNS))
+        self._lo, self._hi = self.action.lo, self.action.hi
         from firmware_gen.fsw_spec import ESTIMATE
 
         # the estimate's numeric fields the flight software outputs (fsw_spec), in its order
@@ -349,11 +350,11 @@ class DroneSim:
 
     # --- stepping ---------------------------------------------------------------------------
     def set_action(self, action) -> None:
-        a = np.asarray(action, dtype=np.float64)
+        a = np.minimum(np.maximum(np.asarray(action, dtype=np.float64), self._lo), self._hi)
         if self.cmd_address is None:
-            self._row[self._cols] = np.clip(a, self.action.lo, self.action.hi)
+            self._row[self._cols] = a
         else:
-            self._cmd[:] = np.clip(a, self.action.lo, self.action.hi)
+            self._cmd[:] = a
 
     def _cycle(self) -> None:
         """One control cycle in the kernel; sets `status` when the episode must end."""

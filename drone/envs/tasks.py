@@ -32,6 +32,7 @@ def reward(d2):
 class TaskDef:
     name: str
     time_limit_s: float
+    moving = False  # the target moves with time (else it is computed once per episode)
 
     def draw(self, rng, n: int | None = None) -> np.ndarray:
         """The episode's parameters (one row per drone when n is given)."""
@@ -58,6 +59,7 @@ class Goto(TaskDef):
 
 
 class Track(TaskDef):
+    moving = True
     AX_M, AY_M, PERIOD_S = 0.8, 0.4, 8.0
 
     def draw(self, rng, n=None):
