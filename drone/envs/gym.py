@@ -24,7 +24,7 @@ IDS = {"hover": "drone/Hover-v0", "goto": "drone/Goto-v0", "track": "drone/Track
 
 
 class DroneEnv(gymnasium.Env):
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 200}  # a frame per 5 ms step
 
     def __init__(self, task: str = "hover", action: str = "position",
                  render_mode: str | None = None, record=None, privileged: bool = False,

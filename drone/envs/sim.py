@@ -296,8 +296,10 @@ class DroneSim:
             self._row[:] = block[j]
             self._cycle()
             if self.status is not None:
-                raise RuntimeError(f"the episode's takeoff failed: {self.status.reason} "
-                                   f"(seed {seed})")
+                self.close_episode()
+                raise ConfigError("flight settings", f"the episode's vehicle (seed {seed}) did "
+                                  f"not take off: {self.status.reason}",
+                                  "fly milder settings (wind_sigma_m_s, mass, gains)")
         self.k0 = self.k
         self._row[:] = block[-1]  # hover at the takeoff altitude, as the mission set it
         a = self.action
