@@ -249,7 +249,7 @@ def test_batched_drones_equal_single_drones():
                                                           [-0.4, 0.0, 1.1, -0.2]])),
                          ("motors", lambda k: np.full((3, 4), 200.0 + (k % 7))),
                          ("thrust_rates", lambda k: np.array([[0.7, 0.5, 0.0, 0.1]] * 3))):
-        env = BatchedEnv("goto", n=3, action=action, wind_sigma_m_s=0.3)
+        env = BatchedEnv("goto", n=3, action=action, wind_sigma_m_s=0.3, privileged=True)
         obs0 = env.reset(seed=4)
         steps = [env.step(make(k))[0] for k in range(30)]
         for i in range(3):
@@ -262,7 +262,7 @@ def test_batched_drones_equal_single_drones():
                 got = steps[k][i]
                 assert np.array_equal(got[:13], sim.sensors()), (action, i, k)
                 assert np.array_equal(got[13:13 + len(sim.estimate_fields)], sim.estimate())
-                assert np.array_equal(got[env.privileged_columns], sim.truth())
+                assert np.array_equal(got[env.truth_columns], sim.truth())
         env.close()
 
 
@@ -298,3 +298,28 @@ def test_gymnasium_vector_env():
     obs, r, term, trunc, _ = v.step(v.action_space.sample())
     assert r.shape == (2,) and not np.array_equal(obs[0], obs[1])
     v.close()
+
+
+def test_make_vec_is_the_batched_env():
+    """gymnasium.make_vec's default for these ids is the batched env (vector entry point):
+    same seed, same episodes; the observation layout is the single env's."""
+    from drone.envs.gym import BatchedVectorEnv
+
+    def run(seed):
+        v = gymnasium.make_vec("drone/Track-v0", num_envs=3, privileged=True, time_limit_s=0.1)
+        assert isinstance(v, BatchedVectorEnv)
+        v.action_space.seed(1)
+        out = [v.reset(seed=seed)[0]]
+        for _ in range(25):  # past the time limit: autoreset
+            obs, r, term, trunc, info = v.step(v.action_space.sample())
+            out.append(obs)
+        names = v.observation_names
+        v.close()
+        return np.stack(out), names, trunc, info
+
+    a, names, _, _ = run(5)
+    b, _, _, _ = run(5)
+    assert np.array_equal(a, b) and a.shape[1:] == (3, len(names))
+    single = gymnasium.make("drone/Track-v0", privileged=True)
+    single.reset(seed=0)
+    assert names == single.unwrapped.observation_names

@@ -6,7 +6,7 @@ through its C kernel and gathers the observations: no Python per drone per step 
 episode, and per 4096 steps to draw the next block of sensor noise). Arrays in, arrays out:
 
     env = BatchedEnv("goto", n=64, action="position")
-    obs = env.reset(seed=0)                       # (n, obs_dim), names in env.observation_names
+    obs = env.reset(seed=0)               # (n, obs_dim): names in env.observation_names
     obs, reward, terminated, truncated, info = env.step(actions)   # actions (n, 4)
 
 Rewards, targets and time limits are the tasks' (`drone.envs.tasks`). A drone whose episode
@@ -30,7 +30,8 @@ from drone.errors import ConfigError
 
 class BatchedEnv:
     def __init__(self, task: str = "hover", n: int = 64, action: str = "position",
-                 time_limit_s: float | None = None, **flight) -> None:
+                 time_limit_s: float | None = None, privileged: bool = False,
+                 **flight) -> None:
         if task not in TASKS:
             raise ConfigError("task", f"unknown task {task!r}", f"choose one of {', '.join(TASKS)}")
         if not (isinstance(n, int) and n >= 1):
@@ -46,15 +47,19 @@ class BatchedEnv:
         self._run = ctypes.cast(library().kernel_run, ctypes.c_void_p).value
         s0 = self.sims[0]
         est = s0.estimate_fields
+        # as the single env's: sensors, estimate, target, then truth when privileged
+        n_se = len(SENSOR_FIELDS) + len(est)
         self.observation_names = (tuple(f"sensors.{f}" for f, _ in SENSOR_FIELDS)
                                   + tuple(f"estimate.{f}" for f in est)
-                                  + tuple(f"truth.{f}" for f, _ in TRUTH_FIELDS)
-                                  + ("target.x_m", "target.y_m", "target.alt_m"))
+                                  + ("target.x_m", "target.y_m", "target.alt_m")
+                                  + (tuple(f"truth.{f}" for f, _ in TRUTH_FIELDS)
+                                     if privileged else ()))
         self.observation_units = (tuple(u for _, u in SENSOR_FIELDS)
-                                  + tuple(ESTIMATE_UNITS[f] for f in est)
-                                  + tuple(u for _, u in TRUTH_FIELDS) + ("m", "m", "m"))
-        self.privileged_columns = slice(len(SENSOR_FIELDS) + len(est),
-                                        len(SENSOR_FIELDS) + len(est) + len(TRUTH_FIELDS))
+                                  + tuple(ESTIMATE_UNITS[f] for f in est) + ("m", "m", "m")
+                                  + (tuple(u for _, u in TRUTH_FIELDS) if privileged else ()))
+        self.privileged = bool(privileged)
+        self._n_se = n_se
+        self.truth_columns = slice(n_se + 3, n_se + 3 + len(TRUTH_FIELDS)) if privileged else None
         self.action_low, self.action_high = self.action.lo, self.action.hi
         self._drones = (BatchDrone * n)()
         self._sp = np.zeros((n, len(SP_COLUMNS)))
@@ -88,7 +93,7 @@ class BatchedEnv:
         for i in range(self.n):
             self._start(i)
         self._pending[:] = False
-        return self._observation()
+        return self._observation()[0]
 
     def _start(self, i: int) -> None:
         sim = self.sims[i]
@@ -155,8 +160,8 @@ class BatchedEnv:
         stepped = ~keep
         self._left[stepped] -= 1
         self._steps[stepped] += 1
-        obs = self._observation()
-        d = obs[:, self.privileged_columns][:, :3] - obs[:, -3:]
+        obs, truth, target = self._observation()
+        d = truth[:, :3] - target
         r = reward(np.einsum("ij,ij->i", d, d))
         ended = (self._stop != 0) | (self._code != 0)
         ended &= stepped
@@ -183,12 +188,14 @@ class BatchedEnv:
         sim._after_event(int(self._stop[i]) or 1)
         return sim.status is not None
 
-    def _observation(self) -> np.ndarray:
+    def _observation(self):
+        """(observations, truth from the takeoff point, targets), one row per drone."""
         t = self._steps * self.sims[0].dt_s
         target = self.task.target(t, self._params)
-        obs = np.concatenate([self._raw, target], axis=1)
-        obs[:, self.privileged_columns.start:self.privileged_columns.start + 2] -= self._origins
-        return obs
+        truth = self._raw[:, self._n_se:].copy()
+        truth[:, :2] -= self._origins
+        parts = [self._raw[:, :self._n_se], target] + ([truth] if self.privileged else [])
+        return np.concatenate(parts, axis=1), truth, target
 
     def close(self) -> None:
         for s in self.sims:

@@ -102,6 +102,50 @@ class DroneEnv(gymnasium.Env):
             self._renderer = None
 
 
+class BatchedVectorEnv(gymnasium.vector.VectorEnv):
+    """`drone.envs.batch.BatchedEnv` as a Gymnasium vector env (next-step autoreset):
+    `gymnasium.make_vec("drone/Hover-v0", num_envs=64)` steps all of them in one C loop.
+    Observations and actions as the single env's, one float32 row per drone."""
+
+    metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, task: str = "hover", action: str = "position",
+                 privileged: bool = False, time_limit_s: float | None = None,
+                 render_mode: str | None = None, **flight) -> None:
+        from gymnasium.vector.utils import batch_space
+
+        from drone.envs.batch import BatchedEnv
+        from drone.errors import ConfigError
+
+        if render_mode is not None:
+            raise ConfigError("render_mode", "the batched env does not render",
+                              "render a single env (gymnasium.make)")
+        self.batch = BatchedEnv(task, n=num_envs, action=action, privileged=privileged,
+                                time_limit_s=time_limit_s, **flight)
+        self.num_envs = num_envs
+        b = self.batch
+        self.single_action_space = spaces.Box(b.action_low.astype(np.float32),
+                                              b.action_high.astype(np.float32), dtype=np.float32)
+        self.single_observation_space = spaces.Box(-np.inf, np.inf,
+                                                   (len(b.observation_names),), np.float32)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.observation_names, self.observation_units = b.observation_names, b.observation_units
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        # seed None: the batch's generator goes on (fresh entropy before any seed)
+        return self.batch.reset(seed=seed).astype(np.float32), {}
+
+    def step(self, actions):
+        obs, r, term, trunc, info = self.batch.step(np.asarray(actions, dtype=np.float64))
+        why = np.array(info["termination"], dtype=object)
+        info = {"termination": why, "_termination": why != None}  # noqa: E711 (elementwise)
+        return obs.astype(np.float32), r, term, trunc, info
+
+    def close_extras(self, **kwargs) -> None:
+        self.batch.close()
+
+
 def register_envs() -> None:
     """Register drone/Hover-v0, drone/Goto-v0, drone/Track-v0 (the `gymnasium.envs` entry
     point in pyproject.toml names this function)."""
@@ -110,6 +154,7 @@ def register_envs() -> None:
     for task, env_id in IDS.items():
         if env_id not in registry:
             register(id=env_id, entry_point="drone.envs.gym:DroneEnv", kwargs={"task": task},
+                     vector_entry_point="drone.envs.gym:BatchedVectorEnv",
                      max_episode_steps=None)
 
 
