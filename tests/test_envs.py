@@ -323,3 +323,18 @@ def test_make_vec_is_the_batched_env():
     single = gymnasium.make("drone/Track-v0", privileged=True)
     single.reset(seed=0)
     assert names == single.unwrapped.observation_names
+
+
+@pytest.mark.parametrize("hidden, module", [("dm_control", "drone.envs.dm"),
+                                            ("gymnasium", "drone.envs.gym")])
+def test_without_the_envs_extra_one_error_names_it(monkeypatch, hidden, module):
+    import importlib
+
+    for mod in [m for m in sys.modules if m == hidden or m.startswith(hidden + ".")]:
+        monkeypatch.delitem(sys.modules, mod)
+    monkeypatch.setitem(sys.modules, hidden, None)
+    for mod in ("drone.envs.dm", "drone.envs.gym"):
+        monkeypatch.delitem(sys.modules, mod, raising=False)
+    with pytest.raises(ConfigError) as e:
+        importlib.import_module(module)
+    assert "drone[envs]" in str(e.value) and "\n" not in str(e.value)
