@@ -12,8 +12,9 @@ to the hover point) over the same scenarios for every candidate: Dryden gusts of
 the airframe's mass scaled by 0.9 or 1.1 (common random numbers: the scenarios' seeds are
 fixed, so candidates differ only by their gains). The action holds the hover point; the
 flight software's position, velocity, attitude and altitude loops do the flying, with the
-candidate's gains. The designed gains are generation 0's mean, so "before" is the designed
-PID and "after" the best candidate found.
+candidate's gains (the takeoff before the handover too). The designed gains are generation 0's
+mean, so "before" is the designed PID and "after" the best candidate found; both are then
+flown on as many held-out scenarios (other seeds), which the search never saw.
 """
 
 from __future__ import annotations
@@ -80,13 +81,15 @@ def episode_return(gains: dict, seed: int, mass_scale: float, cfg: CemConfig,
     return total
 
 
-def scenarios(cfg: CemConfig) -> list[tuple[int, float]]:
-    rng = np.random.default_rng(cfg.seed + 1000)
+def scenarios(cfg: CemConfig, held_out: bool = False) -> list[tuple[int, float]]:
+    """(seed, mass scale) pairs; `held_out`: as many others, never seen by the search."""
+    rng = np.random.default_rng(cfg.seed + (2000 if held_out else 1000))
     return [(int(rng.integers(2**31)), (0.9, 1.1)[i % 2]) for i in range(cfg.scenarios)]
 
 
-def objective(gains: dict, cfg: CemConfig) -> float:
-    return float(np.mean([episode_return(gains, s, m, cfg) for s, m in scenarios(cfg)]))
+def objective(gains: dict, cfg: CemConfig, held_out: bool = False) -> float:
+    return float(np.mean([episode_return(gains, s, m, cfg)
+                          for s, m in scenarios(cfg, held_out)]))
 
 
 def clip_gains(log_g: np.ndarray) -> dict:
@@ -128,8 +131,10 @@ def cem(cfg: CemConfig, log=print) -> dict:
         std = np.maximum(cands[order].std(axis=0), 0.05)
         history.append({"generation": gen, "best": best[0], "mean_objective": float(np.mean(scores))})
         log(f"generation {gen}: best so far {best[0]:.1f}, population mean {np.mean(scores):.1f}")
+    held = {"before": objective(g0, cfg, True), "after": objective(best[1], cfg, True)}
+    log(f"held-out scenarios: designed {held['before']:.1f}, tuned {held['after']:.1f}")
     return {"before": before, "after": best[0], "designed_gains": g0, "best_gains": best[1],
-            "history": history, "config": cfg.__dict__}
+            "held_out": held, "history": history, "config": cfg.__dict__}
 
 
 def figures(result: dict, cfg: CemConfig, out: Path) -> list[Path]:

@@ -35,6 +35,8 @@ def test_cem_example_quick():
     # the reported objective is what the reported gains fly (common random numbers)
     assert ex.objective(res["best_gains"], ex.QUICK) == res["after"]
     assert ex.objective(res["designed_gains"], ex.QUICK) == res["before"]
+    assert res["held_out"]["after"] == ex.objective(res["best_gains"], ex.QUICK, held_out=True)
+    assert ex.scenarios(ex.QUICK, True) != ex.scenarios(ex.QUICK)
     from drone.fieldspec import spec_of
     from drone.fsw.controllers.pid import PidConfig
 
