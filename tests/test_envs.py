@@ -338,3 +338,23 @@ def test_without_the_envs_extra_one_error_names_it(monkeypatch, hidden, module):
     with pytest.raises(ConfigError) as e:
         importlib.import_module(module)
     assert "drone[envs]" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_the_env_flies_drone_fly_s_flight():
+    """Up to the handover an episode is `drone fly`'s hover flight of the same seed, bit for
+    bit (the same rig, kernel, noise and gust streams): the plant is drone fly's, not a copy."""
+    from dataclasses import replace
+
+    from drone.flight import fly
+    from drone.kernel import layout
+
+    env = drone.envs.load("hover", seed=9, wind_sigma_m_s=0.5, privileged=True)
+    env.reset()
+    sim = env.physics.sim
+    n = sim.k  # cycles flown before the handover
+    res = fly(replace(sim.cfg, duration_s=2.0, log_path=None))
+    tw = res.arrays["/truth/twist"]
+    for name in ("x_m", "y_m", "alt_m", "vx_m_s", "roll_rad", "p_rad_s"):
+        assert sim._truth[layout.TRUTH.index(name)] == tw[name][n], name
+    imu = res.arrays["/sensors/imu"]
+    assert sim._rows[0, 1] == imu["acc_x"][n - 1]  # the last frame's reading, as logged
