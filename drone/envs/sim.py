@@ -23,17 +23,21 @@ from pathlib import Path
 import numpy as np
 
 from drone.errors import ConfigError, DroneError
+from drone.kernel import layout
+from drone.missions import CALIBRATE_S, TAKEOFF_S
 from drone.signals import (MODE_ATTITUDE, MODE_POSITION, MODE_VELOCITY, SETPOINT_EXTRAS,
                            YAW_ANGLE, YAW_RATE, ExitStatus)
 
 HERE = Path(__file__).resolve().parent
-CALIBRATE_AND_TAKEOFF_S = 5.0  # the hover mission's calibrate + takeoff phases (drone.missions)
+CALIBRATE_AND_TAKEOFF_S = CALIBRATE_S + TAKEOFF_S  # the hover mission's first two phases
 SETTLE_S = 1.0  # s of hover at the takeoff altitude before the agent takes over
 NOISE_BLOCK = 4096  # cycles of sensor noise / gust normals drawn at a time
 
-# The kernel's setpoint row (drone.kernel.layout.SETPOINT_COLS): alt, roll, pitch, yaw, armed,
-# near ground, then drone.signals.SETPOINT_EXTRAS.
-SP_COLUMNS = ("alt_m", "roll_rad", "pitch_rad", "yaw_rad", "armed", "near_ground") + SETPOINT_EXTRAS
+# The kernel's setpoint row, named as the Setpoint's fields (drone.kernel.layout.SOURCES after
+# the readings: alt_sp_m -> alt_m, cmd_x_m -> x_m, ...; "takeoff" is the near-ground flag)
+SP_COLUMNS = tuple(n.replace("_sp_", "_") if "_sp_" in n else n.removeprefix("cmd_")
+                   for n in layout.SOURCES[layout.N_READ:])
+assert len(SP_COLUMNS) == layout.SETPOINT_COLS
 
 
 @dataclass(frozen=True)
@@ -148,7 +152,7 @@ def envs_library() -> ctypes.CDLL:
     global _ENVS_LIB
     if _ENVS_LIB is not None:
         return _ENVS_LIB
-    from drone.kernel import FLAGS, KernelError, layout
+    from drone.kernel import FLAGS, KernelError
     from firmware_gen import build, cache
 
     srcs = {n: (HERE / n).read_text() for n in C_SOURCES}
@@ -238,7 +242,7 @@ class DroneSim:
     def start(self, seed: int) -> None:
         """A new episode: a new rig from `seed`, calibration, takeoff, settle; then t = 0."""
         from drone.flight_setup import build_flight
-        from drone.kernel import Kernel, layout
+        from drone.kernel import Kernel
         from drone.kernel.entries import fsw_entry
 
         self.close_episode()
@@ -380,7 +384,6 @@ class DroneSim:
 
     def _after_event(self, stop: int) -> None:
         from drone.fsw.supervisor import TRIP_STATUSES
-        from drone.kernel import layout
 
         ks = self.kern.k
         t = (self.k - 1) * self.dt_s

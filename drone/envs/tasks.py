@@ -19,8 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drone.missions import HOVER_ALT_M  # m, where the takeoff leaves the drone
+
 DISTANCE_SCALE_M = 0.25  # the reward halves at this distance from the target
-HOVER_ALT_M = 1.1  # m, the hover mission's altitude (drone.missions.HOVER_ALT_M)
 
 
 def reward(d2):
