@@ -358,3 +358,23 @@ def test_the_env_flies_drone_fly_s_flight():
         assert sim._truth[layout.TRUTH.index(name)] == tw[name][n], name
     imu = res.arrays["/sensors/imu"]
     assert sim._rows[0, 1] == imu["acc_x"][n - 1]  # the last frame's reading, as logged
+
+
+def test_batched_drones_cross_noise_blocks_as_single_drones():
+    """Past the first block of sensor noise and gust normals (NOISE_BLOCK cycles, the takeoff
+    included) a batched drone still equals the drone alone."""
+    from drone.envs.batch import BatchedEnv
+    from drone.envs.sim import NOISE_BLOCK, DroneSim
+
+    env = BatchedEnv("hover", n=2, wind_sigma_m_s=0.3, privileged=True, time_limit_s=100.0)
+    env.reset(seed=2)
+    hold = np.tile([0.0, 0.0, 1.1, 0.0], (2, 1))
+    for _ in range(NOISE_BLOCK):
+        obs = env.step(hold)[0]
+    for i in range(2):
+        sim = DroneSim("position", {"wind_sigma_m_s": 0.3})
+        sim.start(env.seeds[i])
+        sim.set_action(hold[i])
+        sim.advance(NOISE_BLOCK)
+        assert np.array_equal(obs[i, env.truth_columns], sim.truth())
+        assert np.array_equal(obs[i, :13], sim.sensors())

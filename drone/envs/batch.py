@@ -168,9 +168,10 @@ class BatchedEnv:
         terminated = np.zeros(n, dtype=bool)
         termination = [None] * n
         if ended.any():
-            for i in np.flatnonzero(ended):
+            for i in np.flatnonzero(ended):  # an event (armed, landing...) or the end
                 terminated[i] = self._end(int(i))
-                termination[i] = self.sims[i].status.value
+                if terminated[i]:
+                    termination[i] = self.sims[i].status.value
             r[terminated] = 0.0
         truncated = stepped & ~terminated & (self._steps * self.sims[0].dt_s
                                              >= self.time_limit_s - 1e-9)

@@ -2,8 +2,8 @@
 
 A `dm_control.rl.control.Task` per task over a `control.Physics` that is the `drone fly` rig
 stepped through the C kernel (`drone.envs.sim.DroneSim`), in a `control.Environment` whose
-time steps carry `info` (why the episode ended). See drone/envs/__init__.py for the
-observations, actions and rewards.
+time steps carry `info` (why the episode ended). Tasks, actions, observations, rewards: the
+README's "Environments for learning and tuning", drone.envs.tasks and drone.envs.sim.
 """
 
 from __future__ import annotations
@@ -18,7 +18,9 @@ _control = require("dm_control.rl.control", "drone.envs", "the dm_control enviro
 dm_env = require("dm_env", "drone.envs", "the dm_control environment")
 from dm_env import specs  # noqa: E402
 
-from drone.envs.tasks import TASKS as TASK_DEFS, reward as distance_reward  # noqa: E402
+from drone.envs.tasks import TASKS as TASK_DEFS  # noqa: E402
+from drone.envs.tasks import reward as distance_reward  # noqa: E402
+
 
 class TimeStep(dm_env.TimeStep):
     """dm_env's TimeStep with `info`: {"termination": ExitStatus value or "time_limit",

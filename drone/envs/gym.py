@@ -47,8 +47,9 @@ class DroneEnv(gymnasium.Env):
         self.observation_space = spaces.Box(-np.inf, np.inf, (n,), dtype=np.float32)
         self._size = (width, height)
         self._renderer = None
-        self.observation_names: tuple[str, ...] = ()
-        self.observation_units: tuple[str, ...] = ()
+        f = self.dm.task.observation_fields(self.dm.physics)
+        self.observation_names = tuple(f"{k}.{n}" for k in self._keys for n, _ in f[k])
+        self.observation_units = tuple(u for k in self._keys for _, u in f[k])
 
     def _flat(self, obs: dict) -> np.ndarray:
         return np.concatenate([obs[k] for k in self._keys]).astype(np.float32)
@@ -57,9 +58,6 @@ class DroneEnv(gymnasium.Env):
         super().reset(seed=seed)
         self.dm.task.random = np.random.RandomState(int(self.np_random.integers(0, 2**32)))
         ts = self.dm.reset()
-        f = self.dm.task.observation_fields(self.dm.physics)
-        self.observation_names = tuple(f"{k}.{n}" for k in self._keys for n, _ in f[k])
-        self.observation_units = tuple(u for k in self._keys for _, u in f[k])
         return self._flat(ts.observation), {}
 
     def step(self, action):
@@ -67,7 +65,8 @@ class DroneEnv(gymnasium.Env):
         info = dict(ts.info)
         terminated = ts.last() and info.get("termination") != "time_limit"
         truncated = ts.last() and not terminated
-        return self._flat(ts.observation), float(ts.reward), terminated, truncated, info
+        reward = 0.0 if ts.reward is None else float(ts.reward)  # (a step after the end resets)
+        return self._flat(ts.observation), reward, terminated, truncated, info
 
     def render(self):
         if self.render_mode != "rgb_array":
