@@ -319,7 +319,7 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
                   r.pressure_pa, r.battery_v, r.battery_pct,
                   r.flow_vx_m_s, r.flow_vy_m_s, r.flow_valid,
                   e.roll_rad, e.pitch_rad, e.yaw_rad, e.p_rad_s, e.q_rad_s, e.r_rad_s,
-                  e.alt_m, e.vz_up_m_s, e.vx_m_s, e.vy_m_s,
+                  e.alt_m, e.vz_up_m_s, e.vx_m_s, e.vy_m_s, e.x_m, e.y_m,
                   sp_eff.alt_m, sp_eff.roll_rad, sp_eff.pitch_rad, sp_eff.yaw_rad,
                   1.0 if sp_eff.armed else 0.0,
                   u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm,
@@ -433,6 +433,30 @@ def phase_windows(phases: list[tuple[float, str]], end_s: float, name: str):
     return out
 
 
+def _xy_figures(arrays, phases, sim_time) -> dict:
+    """Horizontal figures (m), the truth taken from the takeoff point as the estimate is:
+    xy_estimate_error_max_m, the largest |estimate - truth| while armed; over the mission's
+    own rows (phase hover, not the takeoff or landing) flown in position mode on both x and y,
+    xy_tracking_rms_m, the RMS of |truth - reference|, and xy_final_drift_m, that distance at
+    the last such sample (NaN without any)."""
+    tw, e, m = arrays["/truth/twist"], arrays["/estimate"], arrays["/setpoint/modes"]
+    t = tw["t_s"]
+    if not len(t):
+        return {"xy_estimate_error_max_m": math.nan, "xy_tracking_rms_m": math.nan,
+                "xy_final_drift_m": math.nan}
+    x, y = tw["x_m"] - tw["x_m"][0], tw["y_m"] - tw["y_m"][0]
+    armed = arrays["/setpoint"]["armed"] > 0.5
+    err = np.hypot(e["x_m"] - x, e["y_m"] - y)[armed]
+    rows = np.zeros(len(t), dtype=bool)
+    for t0, t1 in phase_windows(phases, sim_time, "hover"):
+        rows |= (t >= t0) & (t < t1)
+    rows &= (m["mode_x"] < 0.5) & (m["mode_y"] < 0.5)
+    track = np.hypot(x - m["x_m"], y - m["y_m"])[rows]
+    return {"xy_estimate_error_max_m": float(err.max()) if len(err) else math.nan,
+            "xy_tracking_rms_m": rms(track), "xy_final_drift_m":
+            float(track[-1]) if len(track) else math.nan}
+
+
 def _summary(cfg, rig, status, sim_time, wall, arrays, phases, log_path) -> dict:
     tw = arrays["/truth/twist"]
     t = tw["t_s"]
@@ -470,6 +494,7 @@ def _summary(cfg, rig, status, sim_time, wall, arrays, phases, log_path) -> dict
         "max_drift_m": float(np.max(np.hypot(tw["x_m"] - tw["x_m"][0], tw["y_m"] - tw["y_m"][0])))
         if len(t) else nan,  # horizontal distance from the takeoff point
         "hover_window_s": float(np.count_nonzero(sel) * cfg.control_dt_s),
+        **_xy_figures(arrays, phases, sim_time),
         "log_path": str(log_path) if log_path else None,
     }
     if cfg.controller_impl != "float":  # the traced firmware's IR: `drone firmware` prints it

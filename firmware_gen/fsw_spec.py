@@ -49,7 +49,7 @@ DEFAULT_EXTRA_INPUTS = {f"cmd_{f}": float(getattr(Setpoint(), f)) for f in SETPO
 INPUT_RANGES = {**SENSOR_RANGES, **COMMAND_RANGES}
 MOTORS = ("m1", "m2", "m3", "m4")
 ESTIMATE = ("roll_rad", "pitch_rad", "yaw_rad", "p_rad_s", "q_rad_s", "r_rad_s", "alt_m",
-            "vz_up_m_s", "calibrated", "vx_m_s", "vy_m_s", "vel_valid")
+            "vz_up_m_s", "calibrated", "vx_m_s", "vy_m_s", "vel_valid", "x_m", "y_m")
 SETPOINT = ("alt_m", "roll_rad", "pitch_rad", "yaw_rad", "armed") + SETPOINT_EXTRAS
 CONTROL = ("thrust_n", "tau_x_nm", "tau_y_nm", "tau_z_nm")
 WIDE = (-1e9, 1e9)  # saturation bounds of logged outputs: their own range decides the format
@@ -78,6 +78,8 @@ def state_ranges(fsw: FlightSoftware) -> dict[str, tuple[float, float]]:
         "estimator.vx": (-20.0, 20.0), "estimator.vy": (-20.0, 20.0),  # m/s
         "estimator.flow_age": (0.0, float(est.flow_timeout_cycles)),
         "estimator.px": (-100.0, 100.0), "estimator.py": (-100.0, 100.0),  # m from takeoff
+        "estimator.flow_x": SENSOR_RANGES["flow_vx_m_s"],  # the latest optical-flow frame
+        "estimator.flow_y": SENSOR_RANGES["flow_vy_m_s"],
         "supervisor.n": (0.0, n_sup),
         "supervisor.sum_az": (-(acc + 10.0) * n_sup, (acc + 10.0) * n_sup),
         "supervisor.pressure_seen": (0.0, 1.0), "supervisor.flown": (0.0, 1.0),

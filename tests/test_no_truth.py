@@ -17,9 +17,15 @@ from firmware_gen import fsw_spec
 G = 9.80665
 
 
-def hovering(flow_vx=0.0, flow_vy=0.0):
-    """Readings of a level drone at 1 m with fresh optical flow (no biases)."""
-    return SensorReadings(acc_z=-G, sonar_m=1.0, pressure_pa=101325.0, battery_v=4.0,
+P0_PA = 101325.0
+
+
+def hovering(flow_vx=0.0, flow_vy=0.0, alt_m=1.0, k=0):
+    """Readings of a level drone at `alt_m` with fresh optical flow (no biases; the sonar
+    jitters by 0.1 mm from cycle `k` to the next, as a live one does)."""
+    return SensorReadings(acc_z=-G, sonar_m=alt_m + 1e-4 * (k % 2),
+                          pressure_pa=P0_PA - EstimatorConfig().pressure_gradient_pa_m * alt_m,
+                          battery_v=4.0,
                           battery_pct=90.0, flow_vx_m_s=flow_vx, flow_vy_m_s=flow_vy,
                           flow_valid=1.0)
 
@@ -27,10 +33,10 @@ def hovering(flow_vx=0.0, flow_vy=0.0):
 def flown(yaw_rad: float, seconds: float, **flow) -> Estimator:
     e = Estimator(EstimatorConfig())
     for _ in range(e.cfg.cal_cycles):
-        e.step(hovering())
-    e.yaw = yaw_rad  # as if it had turned
-    for _ in range(int(seconds / e.cfg.dt_s)):
-        e.step(hovering(**flow))
+        e.step(hovering(alt_m=0.0))
+    e.yaw, e.alt = yaw_rad, 1.0  # as if it had turned and climbed
+    for k in range(int(seconds / e.cfg.dt_s)):
+        e.step(hovering(k=k, **flow))
     return e
 
 
@@ -48,7 +54,7 @@ def test_position_is_the_flow_velocity_turned_by_the_yaw_and_integrated(yaw):
 def test_the_position_starts_at_the_takeoff_point():
     e = Estimator(EstimatorConfig())
     for _ in range(e.cfg.cal_cycles):
-        e.step(hovering(flow_vx=1.0))  # whatever flows during calibration is not travel
+        e.step(hovering(flow_vx=1.0, alt_m=0.0))  # whatever flows during calibration is not travel
     assert e.estimate.x_m == 0.0 and e.estimate.y_m == 0.0
 
 

@@ -20,18 +20,32 @@
    relative to the floor, so over the pad the sonar reads that much (5 mm) short (real physics:
    the sonar sees whatever is below it).
 4. Horizontal velocity in the body's x and y axes (the level heading frame at small tilt):
-   predicted with the horizontal body acceleration (gravity along the tilted axes plus the
-   accelerometer's x/y, i.e. drag), corrected with each fresh optical-flow frame (60 Hz, only
-   above ~0.2 m); `vel_valid` is False when no frame came for `flow_timeout_cycles`.
+   RSE's velocity Kalman filter (RollingSpiderEdu, MIT_MatlabToolbox/trunk/matlab/Simulation/
+   parameters_estimationcontrol.m lines 64-69: G = I, Q = 0.09 I, R = 5 I; line 52: the
+   acceleration enters with gain 0.2), per axis: predicted at 200 Hz with `acc_input_gain` x the
+   horizontal body acceleration (gravity along the tilted axes plus the accelerometer's x/y),
+   corrected every cycle by the latest optical-flow velocity (60 Hz frames, held in between, as
+   RSE's 200 Hz model holds the flow block's output) with the steady-state gain of those
+   Q and R (0.12547; RSE's generated code carries the same number: embcode/rsedu_control.c
+   line 373, KalmanGainM of '<S74>'). Flow is used only while the estimated altitude is at least
+   `flow_min_alt_m` (0.4 m: parameters_estimationcontrol.m line 51), |roll|, |pitch| below
+   `flow_max_tilt_rad` (0.6, line 57), |p|, |q| below `flow_max_rate_rad_s` (7, line 58) and the
+   innovation below `flow_gate_m_s` (5 m/s, line 62); without flow the velocity is predicted
+   alone. `vel_valid` is False when no frame was used for `flow_timeout_cycles`.
 5. Horizontal position from the takeoff point (`x_m`, `y_m`, in the heading frame the drone had
-   when calibration ended: x forward, y right): that velocity turned by the estimated yaw and
-   integrated. It drifts as the velocity does; it is what the supervisor's range limit reads
-   (the flight software is given no ground truth).
+   when calibration ended: x forward, y right): RSE's position filter (lines 71-76: G = 0.1 I,
+   Q = 0.001 I, R = 0.3 I, steady-state gain 0.005757 = rsedu_control.c line 282) predicts with
+   the velocity turned by the estimated yaw. Its measurement in RSE is the marker camera's
+   position, off by default (rsedu_control.c line 24, FEAT_POSVIS_USE = 0): without it the
+   filter's correction has nothing to correct and the position is the integrated velocity, which
+   is what runs here (the drone has no marker fix). It drifts as the velocity does; it is what
+   the supervisor's range limit reads (the flight software is given no ground truth).
 """
 
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,11 +83,20 @@ class EstimatorConfig:
     # repeats for 8 cycles on average and 91 (0.45 s) at most; 200 cycles = 1 s.
     sonar_stuck_cycles: int = 200
     sonar_stuck_eps_m: float = 1e-6  # readings closer than this count as the same, m
-    # Horizontal velocity (body x/y, level heading frame): predicted from the attitude (gravity's
-    # component along the tilted body axes) plus the accelerometer's x/y (drag), corrected by
-    # each fresh optical-flow frame with this gain (per frame; 0.3 at 60 Hz ~ a 0.05 s blend).
-    flow_gain: float = 0.3
-    flow_timeout_cycles: int = 40  # without a flow frame this long the velocity is not trusted
+    # Horizontal velocity (body x/y, level heading frame): RSE's velocity Kalman filter (see the
+    # module docstring for the sources of each number)
+    vel_q_m2_s2: float = 0.09  # process noise per 200 Hz step, (m/s)^2 (RSE kfvelo.Q)
+    vel_r_m2_s2: float = 5.0  # flow measurement noise, (m/s)^2 (RSE kfvelo.R)
+    acc_input_gain: float = 0.2  # fraction of the acceleration fed into the prediction (RSE)
+    flow_min_alt_m: float = 0.4  # flow not used below this estimated altitude, m (RSE)
+    flow_max_tilt_rad: float = 0.6  # ... nor beyond this |roll| or |pitch|, rad (RSE)
+    flow_max_rate_rad_s: float = 7.0  # ... nor beyond this |p| or |q|, rad/s (RSE)
+    flow_gate_m_s: float = 5.0  # ... nor with an innovation beyond this, m/s (RSE)
+    flow_timeout_cycles: int = 40  # without a used flow frame this long the velocity is not trusted
+    # Position filter (RSE kfpos): G, Q, R; its gain would weigh a position fix (none here)
+    pos_g: float = 0.1
+    pos_q_m2: float = 0.001
+    pos_r_m2: float = 0.3
     acc_sigma_m_s2: float = 0.5  # process noise: vertical-acceleration error std, m/s^2
     sonar_sigma_m: float = 0.01  # sonar altitude noise std used in the gains, m
     pressure_sigma_pa: float = 5.7  # pressure noise std used in the gains, Pa
@@ -112,11 +135,19 @@ def _solve_gains(dt: float, acc_sigma: float, sp: float, sonar_sigma: float):
     return out[0], out[1]
 
 
+def scalar_kalman_gain(q: float, r: float, g: float = 1.0) -> float:
+    """Steady-state gain of x+ = x + u + g w, y = x + v (var w = q, var v = r), measured every
+    step: the a-priori variance P solves P = P - P^2 / (P + r) + g^2 q."""
+    qq = g * g * q
+    p = 0.5 * (qq + math.sqrt(qq * qq + 4.0 * qq * r))
+    return p / (p + r)
+
+
 class Estimator:
     STATE_FIELDS: tuple[str, ...] = (
         "n", "sum_gx", "sum_gy", "sum_gz", "sum_ax", "sum_ay", "sum_az", "sum_p",
         "roll", "pitch", "yaw", "alt", "vz", "sonar_rejects", "sonar_last", "sonar_same",
-        "vx", "vy", "flow_age", "px", "py")
+        "vx", "vy", "flow_age", "px", "py", "flow_x", "flow_y")
 
     def __init__(self, config: EstimatorConfig = EstimatorConfig()) -> None:
         self.cfg = config
@@ -126,6 +157,8 @@ class Estimator:
         self.k_p = (float(kp[0, 0]), float(kp[1, 0]))
         self.inv_n = 1.0 / config.cal_cycles
         self.inv_grad = 1.0 / config.pressure_gradient_pa_m
+        self.k_vel = scalar_kalman_gain(config.vel_q_m2_s2, config.vel_r_m2_s2)
+        self.k_pos = scalar_kalman_gain(config.pos_q_m2, config.pos_r_m2, config.pos_g)
         self.alpha = config.att_tau_s / (config.att_tau_s + config.dt_s)
         self.estimate = Estimate()
         self.reset()
@@ -202,17 +235,34 @@ class Estimator:
         v_ponly = v_pred + self.k_p[1] * e_p
         self.alt = ops.select(cal, c.alt_on_ground_m, ops.select(use, h_both, h_ponly))
         self.vz = ops.select(cal, 0.0, ops.select(use, v_both, v_ponly))
-        # --- 4. horizontal velocity: attitude-predicted, optical-flow corrected --------------
+        # --- 4. horizontal velocity: RSE's velocity Kalman filter ---------------------------
+        ka = c.acc_input_gain * dt
         ax_b = ax - G * sp  # body-x acceleration: gravity along the pitched axis + drag
         ay_b = ay + G * sr * cp
-        vx_p = self.vx + dt * (ax_b + rr * self.vy)  # + rotation of the body axes under v
-        vy_p = self.vy + dt * (ay_b - rr * self.vx)
+        vx_f = self.vx + ka * ax_b + dt * rr * self.vy  # + rotation of the body axes under v
+        vy_f = self.vy + ka * ay_b - dt * rr * self.vx
+        vx_n = self.vx + dt * (ax_b + rr * self.vy)  # without flow: the whole acceleration
+        vy_n = self.vy + dt * (ay_b - rr * self.vx)
         fresh = r.flow_valid > 0.5
-        kf = c.flow_gain
-        self.vx = ops.select(cal, 0.0, ops.select(fresh, vx_p + kf * (r.flow_vx_m_s - vx_p), vx_p))
-        self.vy = ops.select(cal, 0.0, ops.select(fresh, vy_p + kf * (r.flow_vy_m_s - vy_p), vy_p))
-        self.flow_age = ops.select(fresh, 0.0, ops.minimum(self.flow_age + 1.0,
-                                                           float(c.flow_timeout_cycles)))
+        self.flow_x = ops.select(fresh, r.flow_vx_m_s, self.flow_x)  # the latest frame, held
+        self.flow_y = ops.select(fresh, r.flow_vy_m_s, self.flow_y)
+        ex_f, ey_f = self.flow_x - vx_f, self.flow_y - vy_f
+        tl, rl = c.flow_max_tilt_rad, c.flow_max_rate_rad_s
+        trusted = ops.logical_and(
+            ops.logical_and(self.alt >= c.flow_min_alt_m,
+                            ops.logical_and(ops.absolute(self.roll) < tl,
+                                            ops.absolute(self.pitch) < tl)),
+            ops.logical_and(ops.logical_and(ops.absolute(p) < rl, ops.absolute(q) < rl),
+                            ops.logical_and(ops.absolute(ex_f) < c.flow_gate_m_s,
+                                            ops.absolute(ey_f) < c.flow_gate_m_s)))
+        recent = self.flow_age < c.flow_timeout_cycles - 0.5  # the held frame is not stale
+        use_flow = ops.logical_and(trusted, ops.logical_or(fresh, recent))
+        kv = self.k_vel
+        self.vx = ops.select(cal, 0.0, ops.select(use_flow, vx_f + kv * ex_f, vx_n))
+        self.vy = ops.select(cal, 0.0, ops.select(use_flow, vy_f + kv * ey_f, vy_n))
+        used_frame = ops.logical_and(fresh, trusted)
+        self.flow_age = ops.select(used_frame, 0.0, ops.minimum(self.flow_age + 1.0,
+                                                                float(c.flow_timeout_cycles)))
         vel_ok = self.flow_age < c.flow_timeout_cycles - 0.5
         # --- 5. position from the takeoff point: the velocity turned by the yaw, integrated ----
         cy, sy = cos_sin_angle(self.yaw)

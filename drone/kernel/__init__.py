@@ -137,7 +137,8 @@ class FswEntry:
 
 
 ROW_OUTPUTS = (["est_" + f for f in ("roll_rad", "pitch_rad", "yaw_rad", "p_rad_s", "q_rad_s",
-                                     "r_rad_s", "alt_m", "vz_up_m_s", "vx_m_s", "vy_m_s")]
+                                     "r_rad_s", "alt_m", "vz_up_m_s", "vx_m_s", "vy_m_s",
+                                     "x_m", "y_m")]
                + ["sp_" + f for f in ("alt_m", "roll_rad", "pitch_rad", "yaw_rad", "armed")]
                + ["u_" + f for f in ("thrust_n", "tau_x_nm", "tau_y_nm", "tau_z_nm")])
 # after the truth, before the controller's internals: the setpoint's modes and references

@@ -73,7 +73,7 @@ def python_entry(fsw: FlightSoftware) -> FswEntry:
         vals = [math.floor(v + 0.5) for v in c] + [
             1.0 if e.calibrated else 0.0, float(sup.code), 1.0 if sup.land > 0.5 else 0.0,
             e.roll_rad, e.pitch_rad, e.yaw_rad, e.p_rad_s, e.q_rad_s, e.r_rad_s, e.alt_m,
-            e.vz_up_m_s, e.vx_m_s, e.vy_m_s, sp.alt_m, sp.roll_rad, sp.pitch_rad, sp.yaw_rad,
+            e.vz_up_m_s, e.vx_m_s, e.vy_m_s, e.x_m, e.y_m, sp.alt_m, sp.roll_rad, sp.pitch_rad, sp.yaw_rad,
             1.0 if sp.armed else 0.0, u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm,
             *extras(sp), *fsw.internals()]
         for i, v in enumerate(vals):

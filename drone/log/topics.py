@@ -75,9 +75,11 @@ _ALL = (
           "frame (60 Hz, above ~0.2 m), else 0"),
     Topic("/estimate", "Estimate", _f("roll_rad:rad pitch_rad:rad yaw_rad:rad p_rad_s:rad/s "
                                       "q_rad_s:rad/s r_rad_s:rad/s alt_m:m vz_up_m_s:m/s "
-                                      "vx_m_s:m/s vy_m_s:m/s"),
+                                      "vx_m_s:m/s vy_m_s:m/s x_m:m y_m:m"),
           "estimator output: ZYX Euler angles and rates of the FRD body, altitude and vertical "
-          "speed up positive, horizontal velocity along body x/y"),
+          "speed up positive, horizontal velocity along body x/y, horizontal position from the "
+          "takeoff point (x forward, y right in the heading at calibration; compare with "
+          "/truth/twist x_m, y_m minus their first values)"),
     Topic("/setpoint", "Setpoint", _f("alt_m:m roll_rad:rad pitch_rad:rad yaw_rad:rad armed:1"),
           "mission setpoint; armed is 0 or 1"),
     Topic("/control", "Control", _f("thrust_n:N tau_x_nm:N*m tau_y_nm:N*m tau_z_nm:N*m"),
