@@ -52,7 +52,7 @@ class FlightConfig:
     # a name (open_loop | p | pid | registered | installed), "file.py:Class",
     # "package.module:Class", a controller class or instance (drone.fsw.controllers)
     controller: object = spec("pid", kind=ANY, option="--controller")
-    # hover | step | a setpoint CSV path
+    # hover | step | square | figure8 | a setpoint or waypoint CSV path
     mission: str | os.PathLike = spec("hover", kind=PATH, option="--mission")
     duration_s: float | None = spec(None, lo=0.0, hi=MAX_DURATION_S, unit="s", optional=True,
                                     option="--duration")  # None: the mission's own duration

@@ -11,6 +11,19 @@ ends disarmed (`idle`). Altitudes are CoG heights above the floor (m); angles ra
     after each) and a 0.5 rad yaw step held 2 s (2 s back at zero), then land. `duration_s` stretches the final
     hover. `Mission.steps` lists (t_s, field, before, after) for `stepinfo`; field is the
     `Setpoint` attribute (alt_m, roll_rad, pitch_rad, yaw_rad).
+  * `square`: RSE students' classic: calibrate, take off to 1.1 m holding the takeoff point
+    (x and y in position mode), hover 3 s, then the corners (1, 0), (1, 1), (0, 1), (0, 0) m
+    (x forward, y right from the takeoff point), each edge flown in `SQUARE_EDGE_S` along a
+    cosine profile (the reference's velocity given as feed-forward) and each corner held
+    `SQUARE_HOLD_S`, then land.
+  * `figure8`: the same takeoff and hover, then one lap of the figure eight
+    x = A sin(w t), y = (A / 2) sin(2 w t) (A = 1 m, period `FIGURE8_PERIOD_S`), then land.
+    The moving references are sampled every `PATH_DT_S` (held in between).
+  * a waypoint CSV: header `time,x,y,z,yaw` (s, m, rad; x, y from the takeoff point): the
+    drone takes off at the takeoff point, holds the first row's x, y, z until its time (counted
+    from the end of the takeoff), then flies from each row to the next, arriving at the next
+    row's time (a cosine profile, velocity feed-forward), and lands 1 s after the last row (or at
+    row time `duration_s`).
   * a CSV path: header `time,z,roll,pitch,yaw` (s, m, rad), times strictly increasing from >= 0;
     the setpoint holds each row until the next (zero-order hold). The rows are flown after the
     2 s calibration and a 3 s takeoff to the first row's z (row times count from the end of
@@ -45,13 +58,22 @@ IDLE_S = 0.5  # s
 HOVER_ALT_M = 1.1  # m
 STEP_ALT_M = 1.6  # m
 GROUND_ALT_M = 0.0  # m: the takeoff ramp starts and the landing ramp ends at the floor
-NAMES = ("hover", "step")
+NAMES = ("hover", "step", "square", "figure8")
+WAYPOINT_COLUMNS = ("time", "x", "y", "z", "yaw")
+PATH_DT_S = 0.05  # s: moving x/y references are sampled at 20 Hz
+SQUARE_SIDE_M = 1.0  # m
+SQUARE_EDGE_S = 5.0  # s per edge (peak speed pi/2 x 1 m / 5 s = 0.31 m/s)
+SQUARE_HOLD_S = 2.0  # s at each corner
+FIGURE8_SIZE_M = 1.0  # m, half the length of the eight
+FIGURE8_PERIOD_S = 20.0  # s per lap
+POSITION = 0.0  # drone.signals.MODE_POSITION
 CSV_COLUMNS = ("time", "z", "roll", "pitch", "yaw")
 # The flight envelope of a setpoint, per CSV column: (lo, hi, unit). The firmware's setpoint
 # inputs are declared over the same ranges (firmware_gen.fsw_spec), so every mission inside it
 # flies the same in every implementation.
 ENVELOPE = {"z": (GROUND_ALT_M, 10.0, "m"), "roll": (-1.0, 1.0, "rad"),
             "pitch": (-1.0, 1.0, "rad"), "yaw": (-math.pi, math.pi, "rad")}
+XY_ENVELOPE = (-20.0, 20.0, "m")  # waypoint x, y (the firmware's cmd_x_m, cmd_y_m range)
 
 
 def _smooth(a: float, b: float, s: float) -> float:
@@ -176,6 +198,110 @@ def _step(duration_s: float | None) -> Mission:
     return b.finish()
 
 
+def _position_extras(x: float, y: float, vx: float = 0.0, vy: float = 0.0) -> tuple:
+    """SETPOINT_EXTRAS with x and y in position mode at (x, y) m, feed-forward (vx, vy) m/s."""
+    ext = dict(zip(SETPOINT_EXTRAS, DEFAULT_EXTRAS))
+    ext.update(mode_x=POSITION, mode_y=POSITION, x_m=x, y_m=y, vx_m_s=vx, vy_m_s=vy)
+    return tuple(ext[f] for f in SETPOINT_EXTRAS)
+
+
+def _path(b: "_Builder", dur: float, alt, yaw: float, at) -> None:
+    """Hover segments of `dur` s sampled every PATH_DT_S from `at(s) -> (x, y, vx, vy)`,
+    s in [0, dur] (the sample's own time); `alt` m, or a function of s."""
+    n = max(1, int(round(dur / PATH_DT_S)))
+    for k in range(n):
+        s = k * dur / n
+        b.add("hover", dur / n, alt(s) if callable(alt) else alt, yaw=yaw,
+              extras=_position_extras(*at(s)))
+
+
+def _leg(x0: float, y0: float, x1: float, y1: float, dur: float):
+    """Cosine profile from (x0, y0) to (x1, y1) in `dur` s: position and velocity at s."""
+    def at(t):
+        u = min(max(t / dur, 0.0), 1.0)
+        f = 0.5 * (1.0 - math.cos(math.pi * u))
+        df = 0.5 * math.pi / dur * math.sin(math.pi * u)
+        return x0 + (x1 - x0) * f, y0 + (y1 - y0) * f, (x1 - x0) * df, (y1 - y0) * df
+    return at
+
+
+def _takeoff_at_origin(name: str) -> "_Builder":
+    b = _Builder(name)
+    b.add("takeoff", TAKEOFF_S, HOVER_ALT_M, extras=_position_extras(0.0, 0.0))
+    return b.add("hover", 3.0, HOVER_ALT_M, extras=_position_extras(0.0, 0.0))
+
+
+def _square(duration_s: float | None) -> Mission:
+    b = _takeoff_at_origin("square")
+    a = SQUARE_SIDE_M
+    corners = [(0.0, 0.0), (a, 0.0), (a, a), (0.0, a), (0.0, 0.0)]
+    for (x0, y0), (x1, y1) in zip(corners, corners[1:]):
+        _path(b, SQUARE_EDGE_S, HOVER_ALT_M, 0.0, _leg(x0, y0, x1, y1, SQUARE_EDGE_S))
+        b.add("hover", SQUARE_HOLD_S, HOVER_ALT_M, extras=_position_extras(x1, y1))
+    if duration_s:
+        b.add("hover", duration_s, HOVER_ALT_M, extras=_position_extras(0.0, 0.0))
+    return b.finish()
+
+
+def _figure8(duration_s: float | None) -> Mission:
+    b = _takeoff_at_origin("figure8")
+    a, w = FIGURE8_SIZE_M, 2.0 * math.pi / FIGURE8_PERIOD_S
+
+    def at(t):
+        return (a * math.sin(w * t), 0.5 * a * math.sin(2 * w * t),
+                a * w * math.cos(w * t), a * w * math.cos(2 * w * t))
+    _path(b, FIGURE8_PERIOD_S, HOVER_ALT_M, 0.0, at)
+    b.add("hover", 2.0 + (duration_s or 0.0), HOVER_ALT_M, extras=_position_extras(0.0, 0.0))
+    return b.finish()
+
+
+def _waypoints(path: Path, header: list, rows, duration_s: float | None) -> Mission:
+    """A `time,x,y,z,yaw` CSV (see the module docstring); `rows` as (line, cells)."""
+    idx = [header.index(c) for c in WAYPOINT_COLUMNS]
+    env = {"z": ENVELOPE["z"], "yaw": ENVELOPE["yaw"], "x": XY_ENVELOPE, "y": XY_ENVELOPE}
+    data = []
+    for line, row in rows:
+        if not any(cell.strip() for cell in row):
+            continue
+        if len(row) != len(header):
+            raise ConfigError(f"{path}:{line}", f"{len(row)} values, the header has "
+                              f"{len(header)}", "give one value per column: "
+                              + ",".join(WAYPOINT_COLUMNS))
+        vals = []
+        for c, j in zip(WAYPOINT_COLUMNS, idx):
+            try:
+                v = float(row[j])
+            except ValueError:
+                raise ConfigError(f"{path}:{line}", f"column {c!r} is not a number: "
+                                  f"{row[j]!r}", "fix that row") from None
+            lo, hi, unit = env.get(c, (0.0, math.inf, "s"))
+            if not (math.isfinite(v) and lo <= v <= hi):
+                raise ConfigError(f"{path}:{line}", f"column {c!r} is {row[j].strip()} {unit}, "
+                                  f"outside [{lo:g}, {hi:g}] {unit}", "give a value within it")
+            vals.append(v)
+        if data and not vals[0] > data[-1][0]:
+            raise ConfigError(f"{path}:{line}", f"time {vals[0]} s is not after {data[-1][0]} s",
+                              "times must be strictly increasing")
+        data.append(vals)
+    if not data:
+        raise ConfigError(path, "no waypoint rows", "add rows after the header")
+    end = data[-1][0] + 1.0 if duration_s is None else duration_s
+    b = _Builder(path.stem)
+    b.add("takeoff", TAKEOFF_S, data[0][3], yaw=data[0][4], extras=_position_extras(0.0, 0.0))
+    _, x, y, z, yaw = data[0]
+    if data[0][0] > 0.0:
+        b.add("hover", min(data[0][0], end), z, yaw=yaw, extras=_position_extras(x, y))
+    for (ta, xa, ya, za, yawa), (tb, xb, yb, zb, yawb) in zip(data, data[1:]):
+        if ta >= end:
+            break
+        dur, span = min(tb, end) - ta, tb - ta
+        _path(b, dur, lambda t: za + (zb - za) * t / span, yawa, _leg(xa, ya, xb, yb, span))
+    if data[-1][0] < end:  # hold the last row until the end
+        _, x, y, z, yaw = data[-1]
+        b.add("hover", end - data[-1][0], z, yaw=yaw, extras=_position_extras(x, y))
+    return b.finish()
+
+
 def _csv(path: Path, duration_s: float | None) -> Mission:
     if not path.is_file():
         raise ConfigError(path, "setpoint file not found",
@@ -191,6 +317,8 @@ def _csv(path: Path, duration_s: float | None) -> Mission:
     if header is None:
         raise ConfigError(path, "empty file", f"the header must be {columns}")
     header = [h.strip() for h in header]
+    if sorted(header) == sorted(WAYPOINT_COLUMNS):
+        return _waypoints(path, header, rows, duration_s)
     missing = [c for c in CSV_COLUMNS if c not in header]
     if missing:
         raise ConfigError(f"{path}:1", f"missing column(s) {', '.join(missing)}",
@@ -281,6 +409,10 @@ def make_mission(spec, duration_s: float | None = None, *, where: str = "mission
         return _hover(duration_s)
     if spec == "step":
         return _step(duration_s)
+    if spec == "square":
+        return _square(duration_s)
+    if spec == "figure8":
+        return _figure8(duration_s)
     if spec.lower().endswith(".csv") or Path(spec).suffix:
         return _csv(Path(spec), duration_s)
     raise ConfigError(where, f"unknown mission {spec!r}",

@@ -106,7 +106,9 @@ class Setpoint:
     mode_yaw: float = YAW_ANGLE  # YAW_ANGLE | YAW_RATE
     x_m: float = 0.0  # position from the takeoff point (as Estimate.x_m), m
     y_m: float = 0.0
-    vx_m_s: float = 0.0  # velocity in the heading frame (as Estimate.vx_m_s), m/s
+    # velocity mode: the velocity in the heading frame (as Estimate.vx_m_s), m/s; position
+    # mode: the path's velocity in the takeoff frame (as x_m, y_m), a feed-forward (0: hold)
+    vx_m_s: float = 0.0
     vy_m_s: float = 0.0
     vz_up_m_s: float = 0.0  # climb rate, m/s
     yaw_rate_rad_s: float = 0.0  # rad/s (FRD z: positive turns right)

@@ -87,7 +87,9 @@ class PidConfig:
     vel_tilt_limit_rad: float = spec(0.15, lo=0.0, hi=1.0, unit="rad")  # |tilt| it may add
     # Setpoint modes (drone.signals): in velocity mode the hold's reference is the setpoint's
     # velocity; in position mode it is kp_pos x the position error (turned into the heading
-    # frame), limited to vel_ref_limit; pole at kp_pos = 0.5 rad/s, a third of the velocity loop's
+    # frame), limited to vel_ref_limit, plus the setpoint's velocity as feed-forward (in position
+    # mode vx_m_s, vy_m_s are the path's velocity in the takeoff frame, as x_m, y_m; 0 holds a
+    # point); pole at kp_pos = 0.5 rad/s, a third of the velocity loop's
     kp_pos_1_s: float = spec(0.5, lo=0.0, hi=5.0, unit="1/s")  # m/s of velocity ref per m of error
     vel_ref_limit_m_s: float = spec(0.5, lo=0.0, hi=3.0, unit="m/s")  # |velocity ref| (position)
 
@@ -145,8 +147,9 @@ class PidController(Controller):
         cy, sy = cos_sin_angle(est.yaw_rad)
         ex, ey = sp.x_m - est.x_m, sp.y_m - est.y_m
         rl = c.vel_ref_limit_m_s
-        v_fwd = ops.clamp(c.kp_pos_1_s * (cy * ex + sy * ey), -rl, rl)
-        v_right = ops.clamp(c.kp_pos_1_s * (cy * ey - sy * ex), -rl, rl)
+        fvx, fvy = sp.vx_m_s, sp.vy_m_s  # position mode: the path's velocity, feed-forward
+        v_fwd = ops.clamp(c.kp_pos_1_s * (cy * ex + sy * ey), -rl, rl) + (cy * fvx + sy * fvy)
+        v_right = ops.clamp(c.kp_pos_1_s * (cy * ey - sy * ex), -rl, rl) + (cy * fvy - sy * fvx)
         ref_x = ops.select(sp.mode_x < 0.5, v_fwd, ops.select(sp.mode_x < 1.5, sp.vx_m_s, 0.0))
         ref_y = ops.select(sp.mode_y < 0.5, v_right, ops.select(sp.mode_y < 1.5, sp.vy_m_s, 0.0))
         att_x, att_y = sp.mode_x > 1.5, sp.mode_y > 1.5
