@@ -49,7 +49,7 @@ class FlightConfig:
     """One flight. Every field is declared with its type, physical range and unit (and the
     `drone fly` option that sets it); `validate` checks them all before anything is built."""
 
-    # a name (open_loop | p | pid | registered | installed), "file.py:Class",
+    # a name (open_loop | p | pid | rse | registered | installed), "file.py:Class",
     # "package.module:Class", a controller class or instance (drone.fsw.controllers)
     controller: object = spec("pid", kind=ANY, option="--controller")
     # hover | step | square | figure8 | a setpoint or waypoint CSV path

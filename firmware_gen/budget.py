@@ -1,4 +1,4 @@
-"""The firmware's resource figures against their budgets (reported, never asserted).
+"""The firmware's resource figures against their budgets (reported by `drone firmware`).
 
 `measure(graph, arm)` runs the ARM926 image on the emulator over the back-to-back stimulus
 (random cases across every declared range, hover cases, a visited-state start) and reports the
@@ -12,8 +12,12 @@ import random
 from firmware_gen.build import ArmBuild
 from firmware_gen.ir import Graph
 
-BUDGETS = {"instructions_per_step": 3000, "text_bytes": 6 * 1024, "state_bytes": 512,
-           "stack_bytes": 256}
+# The one declaration of the firmware's budgets (the flashable-firmware limits: everything
+# linked into the library's step within 4000 ARM926 instructions, 8 KiB of .text, 512 B of
+# stack; the state struct within 512 B); `drone firmware` and `drone bench` report against it
+# and tests/test_firmware_budget.py holds the built-in controllers to it.
+BUDGETS = {"instructions_per_step": 4000, "text_bytes": 8 * 1024, "state_bytes": 512,
+           "stack_bytes": 512}
 
 
 def measure(graph: Graph, arm: ArmBuild, steps: int = 1000, seed: int = 0) -> dict:

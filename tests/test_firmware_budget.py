@@ -6,6 +6,8 @@ from __future__ import annotations
 import multiprocessing
 import random
 
+import pytest
+
 from drone.fsw import ops
 from firmware_gen import build, fixed
 from firmware_gen.cache import cached_build
@@ -141,3 +143,18 @@ def test_the_stack_budget_counts_the_deepest_chain_of_helpers_below_the_step():
            "    out->y = fx_a(in->x) + fx_c(in->x);\n}\n")
     frames = {"n_step": 100, "fx_a": 8, "fx_b": 16, "fx_c": 20}
     assert build.chain_stack(src, frames, "n_step") == 124  # step -> fx_a -> fx_b
+
+
+@pytest.mark.parametrize("controller", ["pid", "rse"])
+def test_the_built_in_controllers_firmware_fits_its_budgets(controller, tmp_path, capsys):
+    """With the position estimate and the XY position loops, on the ARM926 image."""
+    import json
+
+    from drone.cli import main
+    from firmware_gen.budget import BUDGETS
+
+    assert main(["firmware", "--controller", controller, "--out", str(tmp_path / "fw"),
+                 "--pil-steps", "300", "--json"]) == 0
+    b = json.loads(capsys.readouterr().out)["budgets"]
+    assert b["budget"] == BUDGETS
+    assert all(b["within"].values()), b["measured"]

@@ -17,7 +17,7 @@ HELP = "fly one mission headless in the simulator and write its MCAP log"
 
 def add_arguments(p) -> None:
     p.add_argument("--controller", default="pid",
-                   help="open_loop | p | pid (default pid), a registered or installed name, "
+                   help="open_loop | p | pid | rse (default pid), a registered or installed name, "
                    "path/file.py:Class or package.module:Class (docs/controllers.md)")
     p.add_argument("--mission", default="hover", help="hover | step | square | figure8 | FILE.csv (default hover)")
     p.add_argument("--duration", type=float, default=None, metavar="S",

@@ -7,7 +7,7 @@ state named in `STATE_FIELDS` (ranges in `STATE_RANGES`, for the firmware only),
 per-step terms in `INTERNAL_FIELDS`. `spec` (what `--controller` and `drone.fly(controller=)`
 take) is one of:
 
-  * a name: a built-in (`open_loop`, `p`, `pid`), one added with `register_controller` (or
+  * a name: a built-in (`open_loop`, `p`, `pid`, `rse`), one added with `register_controller` (or
     `CONTROLLERS[name] = cls`), or an installed package's entry point in the group
     `drone.controllers`;
   * `path/to/file.py:Class` or `package.module:Class`;
@@ -35,14 +35,17 @@ from drone.fsw.controllers.base import Controller, Vehicle
 from drone.fsw.controllers.open_loop import OpenLoop, OpenLoopConfig
 from drone.fsw.controllers.p import PConfig, PController
 from drone.fsw.controllers.pid import PidConfig, PidController
+from drone.fsw.controllers.rse import RseConfig, RseController
 from drone.model.thrust_table import ThrustTable
 
-CONTROLLERS: dict[str, type] = {"open_loop": OpenLoop, "p": PController, "pid": PidController}
+CONTROLLERS: dict[str, type] = {"open_loop": OpenLoop, "p": PController, "pid": PidController,
+                                "rse": RseController}
 ENTRY_POINT_GROUP = "drone.controllers"
 USER_MODULE_PREFIX = "drone_user_controllers"  # sys.modules name space of controllers from files
 
 __all__ = ["CONTROLLERS", "ENTRY_POINT_GROUP", "Controller", "OpenLoop", "OpenLoopConfig",
-           "PConfig", "PController", "PidConfig", "PidController", "Vehicle",
+           "PConfig", "PController", "PidConfig", "PidController", "RseConfig", "RseController",
+           "Vehicle",
            "available_controllers", "check_gains", "controller_label", "make_controller",
            "register_controller", "resolve_controller"]
 
