@@ -1,5 +1,5 @@
-"""`drone plot`: a matplotlib figure of acceleration, gyro, height and motor commands over time
-(the thesis's scopes), from a flight log. Uses the Agg backend: no display needed."""
+"""`drone plot`: a matplotlib figure of acceleration, gyro, height, the horizontal position
+(estimate, reference, truth) and motor commands over time (the thesis's scopes), from a flight log. Uses the Agg backend: no display needed."""
 
 from __future__ import annotations
 
@@ -13,6 +13,12 @@ PANELS = (  # (title, unit, [(label, topic, field)])
     ("gyro", "rad/s", [(f"gyro_{a}", "/sensors/imu", f"gyro_{a}") for a in "xyz"]),
     ("height", "m", [("estimate", "/estimate", "alt_m"), ("setpoint", "/setpoint", "alt_m"),
                      ("sonar", "/sensors/sonar", "sonar_m")]),
+    # the horizontal path from the takeoff point: estimate, reference, and the truth (a
+    # simulated flight's), taken from its first sample as the estimate is
+    ("horizontal position (x forward, y right, from takeoff)", "m",
+     [(f"{a} estimate", "/estimate", f"{a}_m") for a in "xy"]
+     + [(f"{a} reference", "/setpoint/modes", f"{a}_m") for a in "xy"]
+     + [(f"{a} truth", "/truth/twist", f"{a}_m", "from_start") for a in "xy"]),
     ("motor commands", "0..500", [(f"cmd{i}", "/motors", f"cmd{i}") for i in range(1, 5)]),
 )
 
@@ -26,14 +32,15 @@ def figure(log: FlightLog):
     from matplotlib.figure import Figure
 
     log.require(NEEDED, "drone plot")
-    fig = Figure(figsize=(10, 9), layout="constrained")
+    fig = Figure(figsize=(10, 11), layout="constrained")
     axes = fig.subplots(len(PANELS), 1, sharex=True)
     for ax, (title, unit, series) in zip(axes, PANELS):
-        for label, topic, field in series:
+        for label, topic, field, *how in series:
             cols = log.topics.get(topic)
-            if cols is None or not len(cols["t_s"]):
+            if cols is None or not len(cols["t_s"]) or field not in cols:
                 continue
-            ax.plot(cols["t_s"], cols[field], label=label, linewidth=0.8)
+            y = cols[field] - (cols[field][0] if how else 0.0)
+            ax.plot(cols["t_s"], y, label=label, linewidth=0.8)
         ax.set_title(title, loc="left", fontsize=10)
         ax.set_ylabel(unit)
         ax.grid(True, alpha=0.3)

@@ -105,7 +105,7 @@ def test_doubles_wire_format_is_what_protobuf_itself_encodes():
 
     topic = TOPICS["/estimate"]
     cls = schemas.message_class(topic.schema_name, schemas.schema_data(topic))
-    values = np.array([[0.5, -1.0, 2.0, 1e-3, 7.0, -8.5, 1.25, 3.0, -0.25, 0.125]])
+    values = np.array([[0.5, -1.0, 2.0, 1e-3, 7.0, -8.5, 1.25, 3.0, -0.25, 0.125, 4.5, -0.75]])
     assert values.shape[1] == len(topic.fields)
     rec = wire.encode_records(wire.layout_for(topic), 3, 0, np.array([5], dtype=np.uint64), values)
     payload = rec[wire.RECORD_HEADER:]

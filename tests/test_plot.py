@@ -1,4 +1,5 @@
-"""`drone plot`: the figure shows acceleration, gyro, height and motor commands from the log."""
+"""`drone plot`: the figure shows acceleration, gyro, height, the horizontal path and motor
+commands from the log."""
 
 from __future__ import annotations
 
@@ -26,8 +27,11 @@ def test_figure_has_the_four_scopes_with_the_logged_data(flight_log):
     assert [ax.get_title(loc="left") for ax in axes] == [p[0] for p in PANELS]
     acc_z = next(ln for ln in axes[0].get_lines() if ln.get_label() == "acc_z")
     np.testing.assert_array_equal(acc_z.get_ydata(), log.topics["/sensors/imu"]["acc_z"])
-    cmds = [ln.get_label() for ln in axes[3].get_lines()]
+    cmds = [ln.get_label() for ln in axes[4].get_lines()]
     assert cmds == ["cmd1", "cmd2", "cmd3", "cmd4"]
+    xy = {ln.get_label(): ln for ln in axes[3].get_lines()}
+    assert {"x estimate", "y estimate"} <= set(xy)  # (the synthetic log has no references)
+    np.testing.assert_array_equal(xy["y estimate"].get_ydata(), log.topics["/estimate"]["y_m"])
     assert {ln.get_label() for ln in axes[2].get_lines()} == {"estimate", "setpoint", "sonar"}
 
 

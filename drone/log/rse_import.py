@@ -210,7 +210,7 @@ def topic_rows(flight: RseFlight) -> dict[str, np.ndarray]:
         "/sensors/flow": np.column_stack([FLOW_TO_VELOCITY * flow, _fresh(flow)]),
         "/estimate": np.column_stack([col["roll"], col["pitch"], col["yaw"], col["pb"],
                                       col["qb"], col["rb"], -col["Z"], -col["dz"], col["dx"],
-                                      col["dy"]]),
+                                      col["dy"], col["X"], col["Y"]]),
         "/setpoint": np.column_stack([-ref[:, 2], ref[:, 5], ref[:, 4], ref[:, 3], np.ones(n)]),
         "/motors": np.column_stack([np.abs(s["motors_refout"]), np.full((n, 4), np.nan)]),
         "/rse/position": np.column_stack([col["X"], col["Y"], ref[:, 0], ref[:, 1]]),

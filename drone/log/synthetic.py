@@ -87,7 +87,7 @@ def write_flight(rec: FlightRecorder, duration_s: float, t0_s: float = 0.0) -> i
         write("/sensors/battery", t, (4.1 - 0.001 * t, 95.0 - 0.05 * t))
         write("/sensors/flow", t, (0.02 * math.cos(t), 0.02 * math.sin(t), float(k % 3 == 0)))
         write("/estimate", t, (roll, pitch, yaw, p, q, r, alt, vz, 0.02 * math.cos(t),
-                               0.02 * math.sin(t)))
+                               0.02 * math.sin(t), 0.02 * math.sin(t), 0.02 - 0.02 * math.cos(t)))
         write("/setpoint", t, (1.0, 0.0, 0.0, 0.0, 1.0))
         write("/control", t, (0.67, 1e-4 * math.sin(t), 1e-4 * math.cos(t), 2e-5))
         if internals:

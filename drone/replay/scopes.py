@@ -18,6 +18,9 @@ SCOPES: dict[str, list[tuple[str, str, str]]] = {
                       ("sonar", "/sensors/sonar", "sonar_m"),
                       ("truth_above_start", "/truth/twist", "alt_m")],
     "scopes/motor_commands": [(f"cmd{i}", "/motors", f"cmd{i}") for i in range(1, 5)],
+    "scopes/xy": [(f"{w}_{a}", topic, f"{a}_m") for a in "xy"
+                  for w, topic in (("estimate", "/estimate"), ("reference", "/setpoint/modes"),
+                                   ("truth_from_start", "/truth/twist"))],
     "scopes/rotor_speed": [(f"omega{i}", "/motors", f"omega{i}") for i in range(1, 5)],
     "scopes/attitude": [(f"{w}_{a}", topic, f"{a}_rad") for a in ("roll", "pitch", "yaw")
                         for w, topic in (("estimate", "/estimate"), ("truth", "/truth/twist"))],
@@ -25,7 +28,8 @@ SCOPES: dict[str, list[tuple[str, str, str]]] = {
                      for w, topic in (("estimate", "/estimate"), ("truth", "/truth/twist"))],
 }
 TITLES = {"scopes/acceleration": "acceleration (m/s², FRD)", "scopes/gyro": "gyro (rad/s, FRD)",
-          "scopes/height": "height (m)", "scopes/motor_commands": "motor commands (0..500)",
+          "scopes/height": "height (m)",
+          "scopes/xy": "horizontal position from takeoff: estimate, reference, truth (m)", "scopes/motor_commands": "motor commands (0..500)",
           "scopes/rotor_speed": "rotor speed (rad/s)",
           "scopes/attitude": "attitude: estimate vs truth (rad)",
           "scopes/rates": "body rates: estimate vs truth (rad/s)"}
@@ -44,7 +48,7 @@ def log_scopes(rec: rr.RecordingStream, log: FlightLog) -> int:
             y = cols[fieldname]
             if not np.any(np.isfinite(y)):  # not measured (a real flight's rotor speeds)
                 continue
-            if scope == "scopes/height" and name == "truth_above_start":
+            if name in ("truth_above_start", "truth_from_start_x", "truth_from_start_y"):
                 y = y - y[0]
             rec.send_columns(f"{scope}/{name}",
                              indexes=[rr.TimeColumn(TIMELINE, duration=cols["t_s"])],
