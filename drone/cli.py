@@ -32,6 +32,7 @@ COMMANDS = {
     "firmware": "drone.commands.firmware",
     "bench": "drone.commands.bench",
     "sweep": "drone.commands.sweep",
+    "reference-server": "drone.commands.reference_server",
 }
 
 

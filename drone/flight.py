@@ -86,6 +86,9 @@ class FlightConfig:
     engine: str = spec("auto", kind=STR, choices=ENGINES, option="--engine")
     # fly at this multiple of real time (1: real time); None: flat out
     pace: float | None = spec(None, lo=0.0, hi=1e6, lo_open=True, optional=True, option="--pace")
+    # HOST:PORT of an RSE reference-value server whose live references the hover phases fly
+    # (drone.reference; `drone reference-server`); None: the mission alone
+    reference: str | None = spec(None, kind=STR, optional=True, option="--reference")
 
     def __post_init__(self) -> None:  # a pathlib.Path is as good as a str
         for name in ("mission", "log_path", "model_dir"):
@@ -118,6 +121,10 @@ class FlightConfig:
             raise ValueError(f"control period {self.control_dt_s} s must be a whole multiple of "
                              f"the physics step {self.physics_dt_s} s")
         make_mission(self.mission, self.duration_s, where=where("mission"))
+        if self.reference is not None:
+            from drone.reference import split_address
+
+            split_address(self.reference, where("reference"))
         if self.log_path is not None:
             output_file(self.log_path, where("log_path"))
 
@@ -153,12 +160,13 @@ def git_revision() -> str:
 
 
 def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float], None] | None = None,
-        **kwargs) -> FlightResult:
+        watch: Callable | None = None, **kwargs) -> FlightResult:
     """Fly one flight: `fly(controller="p", duration_s=10)` or `fly(FlightConfig(...))`.
 
     The keywords are FlightConfig's fields (see `help(drone.flight.FlightConfig)`); keywords
     given with a config replace its fields. `progress(sim_s, total_s)` is called once per
-    simulated second. Bad values raise a ConfigError naming the keyword before anything is
+    simulated second; `watch(plant)` after each paced chunk (a viewer). Bad values raise a
+    ConfigError naming the keyword before anything is
     built or written."""
     unknown = [k for k in kwargs if k not in _FIELDS]
     if unknown:
@@ -172,7 +180,7 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
     from drone.flight_setup import build_flight  # imports mujoco; kept out of `import drone`
 
     rig = build_flight(cfg)
-    st = _LoopState()
+    st = _LoopState(watch=watch)
     try:
         kern = _prepare_kernel(cfg, rig) if cfg.use_kernel else None  # setup, before the clock
     except BaseException:
@@ -191,6 +199,10 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
     finally:
         dt = cfg.control_dt_s
         sim_time = st.k * dt if st.status is ExitStatus.COMPLETED else st.t + dt
+        if hasattr(rig.mission, "close"):  # a live reference: its changes are events too
+            rig.mission.close()
+            st.events.extend(rig.mission.events)
+            st.events.sort(key=lambda ev: ev[0])
         st.log_events(rig.recorder)  # the last ones (the loop logs the others as they happen)
         events = st.events + st.fsw_events
         events.sort(key=lambda ev: ev[0])
@@ -211,7 +223,8 @@ def _signature() -> inspect.Signature:
     P = inspect.Parameter
     params = [P("config", P.POSITIONAL_OR_KEYWORD, default=None, annotation="FlightConfig | None"),
               P("progress", P.KEYWORD_ONLY, default=None,
-                annotation="Callable[[float, float], None] | None")]
+                annotation="Callable[[float, float], None] | None"),
+              P("watch", P.KEYWORD_ONLY, default=None, annotation="Callable | None")]
     for f in fields(FlightConfig):
         default = f.default if f.default_factory is dataclasses.MISSING else f.default_factory()
         params.append(P(f.name, P.KEYWORD_ONLY, default=default, annotation=f.type))
@@ -261,6 +274,7 @@ class _LoopState:
     fsw_events: list = field(default_factory=list)  # (t_s, text) of the flight software
     phases: list = field(default_factory=list)  # (start time, mission phase)
     logged: list = field(default_factory=lambda: [0, 0])  # events of each list already logged
+    watch: Callable | None = None  # called with the plant after each paced chunk (a viewer)
 
     def log_events(self, rec) -> None:
         """Hand the events not yet logged to the recorder, so its next flush writes them with
@@ -295,6 +309,8 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
     for k in range(n_steps):
         if pace is not None and k % PACED_CHUNK == 0:
             pace(k * dt)
+            if st.watch is not None:
+                st.watch(plant)
         st.k = k
         st.t = t = k * dt
         readings = sensors.step(truth)
@@ -380,6 +396,8 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
     while k < n_steps:
         n = min(CHUNK, n_steps - k)
         pace(k * dt)
+        if st.watch is not None:
+            st.watch(rig.plant)
         sp, chunk_phases = mission.setpoint_block(k, n, dt)
         kern.k.flags_changed = 0
         done, stop = kern.run(k, sp, rows[:n])

@@ -70,6 +70,10 @@ def _build_flight(cfg) -> FlightRig:
     seeds = np.random.SeedSequence(cfg.seed).spawn(2)
     sensor_rng = np.random.default_rng(seeds[0])
     mission = make_mission(cfg.mission, cfg.duration_s)
+    if cfg.reference is not None:  # connect before anything is built or written
+        from drone.reference import LiveMission, ReferenceClient, split_address
+
+        mission = LiveMission(mission, ReferenceClient(*split_address(cfg.reference)))
     model, plant, motor_scale = _model_and_plant(cfg)
     fsw = _make_fsw(cfg, fsw_config(cfg, model, plant))
     sensors = Sensors(sensor_rng, noise=cfg.sensor_noise, **cfg.sensor_options)

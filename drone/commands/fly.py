@@ -37,6 +37,12 @@ def add_arguments(p) -> None:
     p.add_argument("--pace", type=float, default=None, metavar="X",
                    help="fly at X times real time (1: real time, e.g. to watch it live); "
                    "default: as fast as the machine allows")
+    p.add_argument("--reference", default=None, metavar="HOST:PORT",
+                   help="fly the hover phases on live references from an RSE reference-value "
+                   "server (drone reference-server); implies --pace 1 unless given")
+    p.add_argument("--view", action="store_true",
+                   help="watch the flight in MuJoCo's viewer (needs a display; implies --pace 1 "
+                   "unless given)")
     p.add_argument("--no-noise", action="store_true", help="ideal sensors (no noise or bias)")
     p.add_argument("--battery", type=float, default=100.0, metavar="PCT",
                    help="battery charge at start, percent (default 100)")
@@ -113,7 +119,9 @@ def run(args) -> int:
                        duration_s=args.duration, power_gain=args.power_gain, seed=args.seed,
                        log_path=log_path, sensor_noise=not args.no_noise,
                        battery_soc=args.battery / 100.0, controller_impl=args.controller_impl,
-                       gains=gains, engine=args.engine, pace=args.pace)
+                       gains=gains, engine=args.engine, reference=args.reference,
+                       pace=args.pace if args.pace or not (args.reference or args.view) else 1.0)
+    watch = _viewer_check() if args.view else None
     cfg.validate(CLI)  # every option checked (and named as an option) before the flight
     rrd = output_file(Path(log_path).with_suffix(".rrd"), "--replay") if args.replay else None
     if args.heartbeat:
@@ -128,7 +136,7 @@ def run(args) -> int:
         if rrd is not None:  # beside the log's final name (a clash adds -2, -3, ...)
             rrd = output_file(reserved.with_suffix(".rrd"), "--replay")
     try:
-        result = fly(cfg, progress=progress)
+        result = fly(cfg, progress=progress, watch=watch)
     except BaseException:
         if reserved is not None and reserved.is_file() and reserved.stat().st_size == 0:
             reserved.unlink()  # reserved, never written: a refused flight leaves nothing
@@ -151,6 +159,28 @@ def run(args) -> int:
     # (bad input exits 2), with the reason on stderr
     print(f"drone: flight ended {s['exit_status']}: {s['exit_reason']}", file=sys.stderr)
     return 1
+
+
+def _viewer_check():
+    """The viewer hook for `fly(watch=...)` (MuJoCo's passive viewer), after checking there is a
+    display to open it on: one clear error where there is none."""
+    from drone.errors import ConfigError
+
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                 or os.environ.get("WAYLAND_DISPLAY")):
+        raise ConfigError("--view", "no display to open MuJoCo's viewer on (DISPLAY and "
+                          "WAYLAND_DISPLAY are unset)", "fly without --view (then `drone replay` "
+                          "the log), or run where a display is")
+    state = {}
+
+    def watch(plant) -> None:
+        import mujoco.viewer
+
+        if "v" not in state:
+            state["v"] = mujoco.viewer.launch_passive(plant.mj_model, plant.mj_data)
+        if state["v"].is_running():
+            state["v"].sync()
+    return watch
 
 
 def _status_line(t_s: float, total_s: float) -> None:
