@@ -4,11 +4,13 @@ Every mission starts with `calibrate` (2 s disarmed at rest: the estimator's 400
 ends disarmed (`idle`). Altitudes are CoG heights above the floor (m); angles rad (FRD Euler).
   * `hover`: calibrate 2 s, `takeoff` 3 s (smooth cosine ramp of the altitude setpoint from the
     floor to 1.1 m), `hover` at 1.1 m for `duration_s` (default 30 s), `land` 3 s (ramp down to
-    the floor), then `idle` 0.5 s. Total 38.5 s by default.
+    the floor), then `idle` 0.5 s. Total 38.5 s by default. x and y hold the takeoff point
+    (position mode) throughout, as RSE's drone does when it is given no attitude reference.
   * `step`: calibrate, takeoff to 1.1 m, hover 5 s, `step` to 1.6 m at `ALT_STEP_T_S` held
     5 s, back to 1.1 m for 3 s, then attitude steps: roll and pitch doublets (+0.1 rad for 1 s,
-    -0.1 rad for 1 s, so the drone, which has no position loop, does not drift away; 2 s level
-    after each) and a 0.5 rad yaw step held 2 s (2 s back at zero), then land. `duration_s` stretches the final
+    -0.1 rad for 1 s, so that the drone does not drift far while they last; 2 s level
+    after each; these alone fly x and y in attitude mode, the rest holds the takeoff point)
+    and a 0.5 rad yaw step held 2 s (2 s back at zero), then land. `duration_s` stretches the final
     hover. `Mission.steps` lists (t_s, field, before, after) for `stepinfo`; field is the
     `Setpoint` attribute (alt_m, roll_rad, pitch_rad, yaw_rad).
   * `square`: RSE students' classic: calibrate, take off to 1.1 m holding the takeoff point
@@ -169,8 +171,8 @@ class _Builder:
         self.t += dur
         return self
 
-    def finish(self) -> Mission:
-        self.add("land", LAND_S, GROUND_ALT_M)
+    def finish(self, extras=DEFAULT_EXTRAS) -> Mission:
+        self.add("land", LAND_S, GROUND_ALT_M, extras=extras)
         self.add("idle", IDLE_S, GROUND_ALT_M)
         return Mission(self.name, self.times, self.phases, self.values, self.t, self.steps)
 
@@ -181,21 +183,25 @@ ALT_STEP_T_S = CALIBRATE_S + TAKEOFF_S + 5.0  # when the step mission's altitude
 
 
 def _hover(duration_s: float | None) -> Mission:
-    b = _Builder("hover").add("takeoff", TAKEOFF_S, HOVER_ALT_M)
-    b.add("hover", 30.0 if duration_s is None else duration_s, HOVER_ALT_M)
-    return b.finish()
+    hold = _position_extras(0.0, 0.0)
+    b = _Builder("hover").add("takeoff", TAKEOFF_S, HOVER_ALT_M, extras=hold)
+    b.add("hover", 30.0 if duration_s is None else duration_s, HOVER_ALT_M, extras=hold)
+    return b.finish(hold)
 
 
 def _step(duration_s: float | None) -> Mission:
-    b = _Builder("step").add("takeoff", TAKEOFF_S, HOVER_ALT_M).add("hover", 5.0, HOVER_ALT_M)
-    b.add("step", 5.0, STEP_ALT_M).add("hover", 3.0, HOVER_ALT_M)
+    hold = _position_extras(0.0, 0.0)  # the attitude doublets alone fly attitude references
+    b = _Builder("step").add("takeoff", TAKEOFF_S, HOVER_ALT_M, extras=hold)
+    b.add("hover", 5.0, HOVER_ALT_M, extras=hold)
+    b.add("step", 5.0, STEP_ALT_M, extras=hold).add("hover", 3.0, HOVER_ALT_M, extras=hold)
     for roll, pitch in ((ATT_STEP_RAD, 0.0), (0.0, ATT_STEP_RAD)):  # doublets: no net drift
         b.add("step", 1.0, HOVER_ALT_M, roll, pitch).add("step", 1.0, HOVER_ALT_M, -roll, -pitch)
-        b.add("hover", 2.0, HOVER_ALT_M)
-    b.add("step", 2.0, HOVER_ALT_M, yaw=YAW_STEP_RAD).add("hover", 2.0, HOVER_ALT_M)
+        b.add("hover", 2.0, HOVER_ALT_M, extras=hold)
+    b.add("step", 2.0, HOVER_ALT_M, yaw=YAW_STEP_RAD, extras=hold)
+    b.add("hover", 2.0, HOVER_ALT_M, extras=hold)
     if duration_s is not None:
-        b.add("hover", duration_s, HOVER_ALT_M)
-    return b.finish()
+        b.add("hover", duration_s, HOVER_ALT_M, extras=hold)
+    return b.finish(hold)
 
 
 def _position_extras(x: float, y: float, vx: float = 0.0, vy: float = 0.0) -> tuple:
@@ -240,7 +246,7 @@ def _square(duration_s: float | None) -> Mission:
         b.add("hover", SQUARE_HOLD_S, HOVER_ALT_M, extras=_position_extras(x1, y1))
     if duration_s:
         b.add("hover", duration_s, HOVER_ALT_M, extras=_position_extras(0.0, 0.0))
-    return b.finish()
+    return b.finish(_position_extras(0.0, 0.0))
 
 
 def _figure8(duration_s: float | None) -> Mission:
@@ -252,7 +258,7 @@ def _figure8(duration_s: float | None) -> Mission:
                 a * w * math.cos(w * t), a * w * math.cos(2 * w * t))
     _path(b, FIGURE8_PERIOD_S, HOVER_ALT_M, 0.0, at)
     b.add("hover", 2.0 + (duration_s or 0.0), HOVER_ALT_M, extras=_position_extras(0.0, 0.0))
-    return b.finish()
+    return b.finish(_position_extras(0.0, 0.0))
 
 
 def _waypoints(path: Path, header: list, rows, duration_s: float | None) -> Mission:
