@@ -453,25 +453,28 @@ def phase_windows(phases: list[tuple[float, str]], end_s: float, name: str):
 
 def _xy_figures(arrays, phases, sim_time) -> dict:
     """Horizontal figures (m), the truth taken from the takeoff point as the estimate is:
-    xy_estimate_error_max_m, the largest |estimate - truth| while armed; over the mission's
-    own rows (phase hover, not the takeoff or landing) flown in position mode on both x and y,
-    xy_tracking_rms_m, the RMS of |truth - reference|, and xy_final_drift_m, that distance at
-    the last such sample (NaN without any)."""
+    xy_estimate_error_max_m, the largest |estimate - truth| while armed; over the hover phases
+    (from HOVER_SETTLE_S after each begins, as the other hover figures: not the takeoff or
+    landing) flown in position mode on both x and y, xy_tracking_rms_m and xy_tracking_max_m,
+    the RMS and the largest |truth - reference|, and xy_final_drift_m, that distance at the
+    last such sample (NaN without any)."""
     tw, e, m = arrays["/truth/twist"], arrays["/estimate"], arrays["/setpoint/modes"]
     t = tw["t_s"]
     if not len(t):
         return {"xy_estimate_error_max_m": math.nan, "xy_tracking_rms_m": math.nan,
-                "xy_final_drift_m": math.nan}
+                "xy_tracking_max_m": math.nan, "xy_final_drift_m": math.nan}
     x, y = tw["x_m"] - tw["x_m"][0], tw["y_m"] - tw["y_m"][0]
     armed = arrays["/setpoint"]["armed"] > 0.5
     err = np.hypot(e["x_m"] - x, e["y_m"] - y)[armed]
     rows = np.zeros(len(t), dtype=bool)
     for t0, t1 in phase_windows(phases, sim_time, "hover"):
-        rows |= (t >= t0) & (t < t1)
+        rows |= (t >= t0 + HOVER_SETTLE_S) & (t < t1)
     rows &= (m["mode_x"] < 0.5) & (m["mode_y"] < 0.5)
     track = np.hypot(x - m["x_m"], y - m["y_m"])[rows]
     return {"xy_estimate_error_max_m": float(err.max()) if len(err) else math.nan,
-            "xy_tracking_rms_m": rms(track), "xy_final_drift_m":
+            "xy_tracking_rms_m": rms(track),
+            "xy_tracking_max_m": float(track.max()) if len(track) else math.nan,
+            "xy_final_drift_m":
             float(track[-1]) if len(track) else math.nan}
 
 

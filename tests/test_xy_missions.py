@@ -70,15 +70,15 @@ def test_the_square_is_flown_within_15_cm_rms_on_the_estimate_only(controller):
     assert s["max_drift_m"] > SQUARE_SIDE_M  # it went round
 
 
-def test_a_30_s_position_hold_stays_within_20_cm(tmp_path):
-    p = tmp_path / "hold.csv"
-    p.write_text("time,x,y,z,yaw\n0,0,0,1.1,0\n30,0,0,1.1,0\n")
-    r = fly(mission=str(p), seed=0)
-    tw, e = r.arrays["/truth/twist"], r.arrays["/estimate"]
+@pytest.mark.parametrize("controller", ["pid", "rse"])
+def test_the_30_s_hover_holds_the_takeoff_point_within_20_cm(controller):
+    r = fly(mission="hover", controller=controller, seed=0)  # 30 s hover in position mode
+    tw = r.arrays["/truth/twist"]
     t = tw["t_s"]
     hold = (t >= 2.0 + 3.0 + 3.0) & (t < 2.0 + 3.0 + 30.0)  # after 3 s to settle the takeoff
     drift = np.hypot(tw["x_m"] - tw["x_m"][0], tw["y_m"] - tw["y_m"][0])[hold]
     assert drift.max() <= 0.2
+    assert r.summary["xy_tracking_max_m"] == pytest.approx(drift.max())
     assert r.summary["xy_estimate_error_max_m"] < 0.15  # logged on /estimate, compared
 
 
