@@ -25,7 +25,8 @@ ends disarmed (`idle`). Altitudes are CoG heights above the floor (m); angles ra
     drone takes off at the takeoff point, holds the first row's x, y, z until its time (counted
     from the end of the takeoff), then flies from each row to the next, arriving at the next
     row's time (a cosine profile, velocity feed-forward), and lands 1 s after the last row (or at
-    row time `duration_s`).
+    row time `duration_s`). Or the header `x,y,z,yaw,speed` (speed in m/s, (0, 2]): the legs
+    start at the takeoff point and each row is reached at its leg's mean speed.
   * a CSV path: header `time,z,roll,pitch,yaw` (s, m, rad), times strictly increasing from >= 0;
     the setpoint holds each row until the next (zero-order hold). The rows are flown after the
     2 s calibration and a 3 s takeoff to the first row's z (row times count from the end of
@@ -62,6 +63,8 @@ STEP_ALT_M = 1.6  # m
 GROUND_ALT_M = 0.0  # m: the takeoff ramp starts and the landing ramp ends at the floor
 NAMES = ("hover", "step", "square", "figure8")
 WAYPOINT_COLUMNS = ("time", "x", "y", "z", "yaw")
+SPEED_COLUMNS = ("x", "y", "z", "yaw", "speed")  # waypoints with a speed instead of a time
+SPEED_RANGE_M_S = (0.0, 2.0)  # mean speed of a leg, m/s (its peak is pi/2 of it)
 PATH_DT_S = 0.05  # s: moving x/y references are sampled at 20 Hz
 SQUARE_SIDE_M = 1.0  # m
 SQUARE_EDGE_S = 5.0  # s per edge (peak speed pi/2 x 1 m / 5 s = 0.31 m/s)
@@ -261,6 +264,38 @@ def _figure8(duration_s: float | None) -> Mission:
     return b.finish(_position_extras(0.0, 0.0))
 
 
+def _timed(path: Path, header: list, rows) -> list:
+    """`x,y,z,yaw,speed` rows as `time,x,y,z,yaw` rows, starting with the takeoff point at
+    time 0: each row is reached after its distance from the one before at its mean `speed`."""
+    k = {c: header.index(c) for c in SPEED_COLUMNS}
+    out, t, prev = [(1, ["0", "0", "0", None, None])], 0.0, (0.0, 0.0, None)
+    for line, row in rows:
+        if not any(cell.strip() for cell in row):
+            continue
+        if len(row) != len(header):
+            raise ConfigError(f"{path}:{line}", f"{len(row)} values, the header has "
+                              f"{len(header)}", "give one value per column: "
+                              + ",".join(SPEED_COLUMNS))
+        try:
+            x, y, z, v = (float(row[k[c]]) for c in ("x", "y", "z", "speed"))
+        except ValueError:
+            raise ConfigError(f"{path}:{line}", "x, y, z and speed must be numbers",
+                              "fix that row") from None
+        lo, hi = SPEED_RANGE_M_S
+        if not lo < v <= hi:
+            raise ConfigError(f"{path}:{line}", f"speed {row[k['speed']].strip()} m/s is outside "
+                              f"({lo:g}, {hi:g}] m/s", "give a speed within it")
+        if out[0][1][3] is None:  # the takeoff point at the first row's height and heading
+            out[0][1][3], out[0][1][4] = row[k["z"]], row[k["yaw"]]
+        d = math.hypot(x - prev[0], y - prev[1], z - (prev[2] if prev[2] is not None else z))
+        t += max(d / v, PATH_DT_S)
+        out.append((line, [repr(t), row[k["x"]], row[k["y"]], row[k["z"]], row[k["yaw"]]]))
+        prev = (x, y, z)
+    if len(out) == 1:
+        raise ConfigError(path, "no waypoint rows", "add rows after the header")
+    return out
+
+
 def _waypoints(path: Path, header: list, rows, duration_s: float | None) -> Mission:
     """A `time,x,y,z,yaw` CSV (see the module docstring); `rows` as (line, cells)."""
     idx = [header.index(c) for c in WAYPOINT_COLUMNS]
@@ -325,6 +360,8 @@ def _csv(path: Path, duration_s: float | None) -> Mission:
     header = [h.strip() for h in header]
     if sorted(header) == sorted(WAYPOINT_COLUMNS):
         return _waypoints(path, header, rows, duration_s)
+    if sorted(header) == sorted(SPEED_COLUMNS):
+        return _waypoints(path, list(WAYPOINT_COLUMNS), _timed(path, header, rows), duration_s)
     missing = [c for c in CSV_COLUMNS if c not in header]
     if missing:
         raise ConfigError(f"{path}:1", f"missing column(s) {', '.join(missing)}",

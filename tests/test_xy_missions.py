@@ -108,3 +108,16 @@ def test_the_range_limit_trips_on_the_estimated_position():
     assert t_cut == pytest.approx(10.0 / 2.0, abs=0.2) and fsw.estimate.x_m > 10.0
     still, _ = run(0.0)
     assert still.status is None
+
+
+def test_waypoints_with_a_speed_take_their_distance_over_that_speed(tmp_path):
+    p = tmp_path / "sp.csv"
+    p.write_text("x,y,z,yaw,speed\n1,0,1.1,0,0.5\n1,1,1.1,0,0.25\n")
+    m = make_mission(str(p))
+    t0 = 2.0 + 3.0
+    assert m.setpoint(t0 + 1.0).x_m == pytest.approx(0.5, abs=0.02)  # 1 m at 0.5 m/s: 2 s
+    sp = m.setpoint(t0 + 2.0 + 4.0 + 1e-6)  # then 1 m at 0.25 m/s: 4 s
+    assert (sp.x_m, sp.y_m) == pytest.approx((1.0, 1.0), abs=1e-9)
+    p.write_text("x,y,z,yaw,speed\n1,0,1.1,0,0\n")
+    with pytest.raises(ConfigError, match="sp.csv:2.*speed 0 m/s"):
+        make_mission(str(p))
