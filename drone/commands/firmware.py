@@ -33,7 +33,8 @@ def add_arguments(p) -> None:
     p.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
                    help="override one of the controller's gains (as drone fly --gain)")
     p.add_argument("--mission", default="hover",
-                   help="the mission librsedu.so flies on the drone: hover | step | square | figure8 | FILE.csv "
+                   help="the mission librsedu.so flies on the drone: hover | step | square | "
+                   "figure8 | FILE.csv "
                    "(default hover, as drone fly)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="that mission's duration option (as drone fly --duration)")

@@ -19,7 +19,8 @@ def add_arguments(p) -> None:
     p.add_argument("--controller", default="pid",
                    help="open_loop | p | pid | rse (default pid), a registered or installed name, "
                    "path/file.py:Class or package.module:Class (docs/controllers.md)")
-    p.add_argument("--mission", default="hover", help="hover | step | square | figure8 | FILE.csv (default hover)")
+    p.add_argument("--mission", default="hover",
+                   help="hover | step | square | figure8 | FILE.csv (default hover)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="hover time in s (hover: default 30; step: an extra final hover; CSV: "
                    "the flown time); calibration, takeoff and landing come on top")

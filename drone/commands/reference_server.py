@@ -52,7 +52,8 @@ def run(args) -> int:
     from drone.reference import ReferenceServer
 
     if not 0 <= args.port < 65536:
-        raise ConfigError("--port", f"{args.port} is not a TCP port", "give 1..65535 (0: any free)")
+        raise ConfigError("--port", f"{args.port} is not a TCP port",
+                          "give 1..65535 (0: any free)")
     if not args.wait > 0:
         raise ConfigError("--wait", f"{args.wait} s is not a positive time", "e.g. --wait 60")
     server = ReferenceServer(args.host, args.port)

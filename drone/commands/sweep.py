@@ -27,7 +27,8 @@ def add_arguments(p) -> None:
     p.add_argument("--amplitude", type=float, default=1.0, metavar="A",
                    help="fraction of every variation's range, 0..1 (default 1: full envelope)")
     p.add_argument("--controller", default="pid", help="open_loop | p | pid (default pid)")
-    p.add_argument("--mission", default="hover", help="hover | step | square | figure8 | FILE.csv (default hover)")
+    p.add_argument("--mission", default="hover",
+                   help="hover | step | square | figure8 | FILE.csv (default hover)")
     p.add_argument("--duration", type=float, default=10.0, metavar="S",
                    help="hover phase of each flight, s (default 10)")
     p.add_argument("--alt-rms-limit", type=float, default=0.05, metavar="M",

@@ -119,7 +119,8 @@ class RseController(Controller):
         self.i_pitch_out, self.i_roll_out = (c.ki_att_nm_rad_s * self.i_pitch,
                                              c.ki_att_nm_rad_s * self.i_roll)
         self.p_pitch, self.p_roll = c.kp_pitch_nm_rad * e_pitch, c.kp_roll_nm_rad * e_roll
-        self.d_pitch, self.d_roll = -c.kd_pitch_nm_s_rad * est.q_rad_s, -c.kd_roll_nm_s_rad * est.p_rad_s
+        self.d_pitch = -c.kd_pitch_nm_s_rad * est.q_rad_s
+        self.d_roll = -c.kd_roll_nm_s_rad * est.p_rad_s
         tau_y = self.p_pitch + self.i_pitch_out + self.d_pitch
         tau_x = self.p_roll + self.i_roll_out + self.d_roll
         i_pitch, i_roll = self.i_pitch, self.i_roll
