@@ -30,8 +30,10 @@
    line 373, KalmanGainM of '<S74>'). Flow is used only while the estimated altitude is at least
    `flow_min_alt_m` (0.4 m: parameters_estimationcontrol.m line 51), |roll|, |pitch| below
    `flow_max_tilt_rad` (0.6, line 57), |p|, |q| below `flow_max_rate_rad_s` (7, line 58) and the
-   innovation below `flow_gate_m_s` (5 m/s, line 62); without flow the velocity is predicted
-   alone. `vel_valid` is False when no frame was used for `flow_timeout_cycles`.
+   innovation below `flow_gate_m_s` (5 m/s, line 62). Without usable flow the velocity is
+   predicted with the whole acceleration (RSE also switches its 0.2 x acceleration off then,
+   freezing the velocity: here that lost the takeoff's drift below 0.4 m, up to 0.3 m, from the
+   position). `vel_valid` is False when no frame was used for `flow_timeout_cycles`.
 5. Horizontal position from the takeoff point (`x_m`, `y_m`, in the heading frame the drone had
    when calibration ended: x forward, y right): RSE's position filter (lines 71-76: G = 0.1 I,
    Q = 0.001 I, R = 0.3 I, steady-state gain 0.005757 = rsedu_control.c line 282) predicts with
