@@ -111,11 +111,31 @@ def log_scene(rec: rr.RecordingStream, log: FlightLog, geometry: DroneGeometry |
                      columns=rr.Points3D.columns(positions=xyz))
     rec.log(f"{WORLD}/trail", rr.Points3D.from_fields(radii=[0.002], colors=[[80, 160, 255]]),
             static=True)
+    est = log.topics.get("/estimate")
+    if source != "/estimate" and est is not None and "x_m" in est and len(est["t_s"]) and len(t):
+        # the estimated path beside the true one, both from the takeoff point
+        e = np.array([vec_from_frd(a, b, 0.0) for a, b in zip(est["x_m"], est["y_m"])])
+        e = e.reshape(-1, 3) + np.array([xyz[0, 0], xyz[0, 1], 0.0])
+        e[:, 2] = xyz[0, 2] + est["alt_m"] - est["alt_m"][0]
+        rec.send_columns(f"{WORLD}/estimate_trail",
+                         indexes=[rr.TimeColumn(TIMELINE, duration=est["t_s"])],
+                         columns=rr.Points3D.columns(positions=e))
+        rec.log(f"{WORLD}/estimate_trail", rr.Points3D.from_fields(radii=[0.002],
+                                                                   colors=[[255, 200, 40]]),
+                static=True)
     sp = log.topics.get("/setpoint")
     if sp is not None and len(sp["t_s"]) and len(t):
-        # The mission asks for an altitude above the takeoff point; drawn above it.
-        target = np.column_stack([np.full(len(sp["t_s"]), xyz[0, 0]),
-                                  np.full(len(sp["t_s"]), xyz[0, 1]), xyz[0, 2] + sp["alt_m"]])
+        # The mission asks for an altitude above the takeoff point and, in position mode, an x,
+        # y from it (firmware axes: x forward, y right); drawn there.
+        n = len(sp["t_s"])
+        dx, dy = np.zeros(n), np.zeros(n)
+        modes = log.topics.get("/setpoint/modes")
+        if modes is not None and len(modes["t_s"]) == n and "x_m" in modes:
+            dx = np.where(modes["mode_x"] < 0.5, modes["x_m"], 0.0)
+            dy = np.where(modes["mode_y"] < 0.5, modes["y_m"], 0.0)
+        off = np.array([vec_from_frd(a, b, 0.0) for a, b in zip(dx, dy)]).reshape(-1, 3)
+        target = np.column_stack([xyz[0, 0] + off[:, 0], xyz[0, 1] + off[:, 1],
+                                  xyz[0, 2] + sp["alt_m"]])
         # A marker moved by a transform: transforms are latest-at, so only the current setpoint
         # shows even though the view keeps the trail's past points visible.
         rec.send_columns(f"{WORLD}/setpoint", indexes=[rr.TimeColumn(TIMELINE,
