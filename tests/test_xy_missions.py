@@ -121,3 +121,11 @@ def test_waypoints_with_a_speed_take_their_distance_over_that_speed(tmp_path):
     p.write_text("x,y,z,yaw,speed\n1,0,1.1,0,0\n")
     with pytest.raises(ConfigError, match="sp.csv:2.*speed 0 m/s"):
         make_mission(str(p))
+
+
+def test_the_example_waypoint_file_flies_within_15_cm_rms():
+    from pathlib import Path
+
+    p = Path(__file__).resolve().parent.parent / "examples" / "waypoints.csv"
+    s = fly(mission=str(p), seed=0).summary
+    assert s["exit_status"] == "completed" and s["xy_tracking_rms_m"] <= 0.15
