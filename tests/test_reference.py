@@ -88,20 +88,24 @@ def test_no_server_is_a_config_error_naming_the_option():
 
 def test_a_scripted_server_steps_the_altitude_and_yaw_of_a_live_flight():
     s, port = listener()
-    sent = {}
+    sent, hovering = {}, threading.Event()
 
     def script():
         conn, _ = s.accept()
         with conn:
             conn.sendall(Reference(1, 0.0, 0.0, 0.0, 1.1).encode())
-            time.sleep(1.6)  # the flight is paced at 4x: that is ~6.4 s simulated
-            conn.sendall(Reference(1, 0.0, 0.0, 0.4, 1.4).encode())
-            sent["step"] = True
+            if hovering.wait(30.0):  # the flight says when it is 1 s into its hover
+                conn.sendall(Reference(1, 0.0, 0.0, 0.4, 1.4).encode())
+                sent["step"] = True
             time.sleep(3.0)
+
+    def progress(t_s, total_s):  # once per simulated second
+        if t_s >= 6.0:
+            hovering.set()
 
     th = threading.Thread(target=script, daemon=True)
     th.start()
-    r = fly(mission="hover", duration_s=5.0, pace=4.0, seed=0,
+    r = fly(mission="hover", duration_s=5.0, pace=4.0, seed=0, progress=progress,
             reference=f"{LOOPBACK}:{port}")
     th.join(10.0)
     s.close()
@@ -111,7 +115,7 @@ def test_a_scripted_server_steps_the_altitude_and_yaw_of_a_live_flight():
     alts, yaws = set(np.round(sp["alt_m"][hover], 6)), set(np.round(sp["yaw_rad"][hover], 6))
     assert alts == {1.1, 1.4} and yaws == {0.0, 0.4}
     t_step = sp["t_s"][hover][np.argmax(sp["alt_m"][hover] > 1.2)]
-    assert 5.0 < t_step < 9.0  # while hovering
+    assert 6.0 <= t_step < 10.0  # while hovering, after the flight told the server
     assert tw["alt_m"][-1] < 0.1  # landed at the mission's end
     after = (tw["t_s"] > t_step + 1.5) & (tw["t_s"] < 10.0)
     if after.any():
