@@ -181,6 +181,8 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
 
     rig = build_flight(cfg)
     st = _LoopState(watch=watch)
+    if hasattr(rig.mission, "events"):  # a live reference notes its changes with the loop's
+        rig.mission.events = st.events
     try:
         kern = _prepare_kernel(cfg, rig) if cfg.use_kernel else None  # setup, before the clock
     except BaseException:
@@ -199,10 +201,8 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
     finally:
         dt = cfg.control_dt_s
         sim_time = st.k * dt if st.status is ExitStatus.COMPLETED else st.t + dt
-        if hasattr(rig.mission, "close"):  # a live reference: its changes are events too
+        if hasattr(rig.mission, "close"):  # a live reference: disconnect
             rig.mission.close()
-            st.events.extend(rig.mission.events)
-            st.events.sort(key=lambda ev: ev[0])
         st.log_events(rig.recorder)  # the last ones (the loop logs the others as they happen)
         events = st.events + st.fsw_events
         events.sort(key=lambda ev: ev[0])
@@ -329,7 +329,7 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
         r, e, sp_eff, u, w = readings, fsw.estimate, fsw.setpoint, fsw.control, truth
         px, py, pz = vec_from_frd(w.x_m, w.y_m, -w.alt_m)  # MuJoCo world, for Foxglove/Rerun
         om = w.rotor_speed_rad_s
-        if len(fsw.events) > st.logged[1]:
+        if len(fsw.events) > st.logged[1] or len(st.events) > st.logged[0]:
             st.log_events(rec)  # before the frame, whose write may flush
         frame(t, (r.acc_x, r.acc_y, r.acc_z, r.gyro_x, r.gyro_y, r.gyro_z, r.sonar_m,
                   r.pressure_pa, r.battery_v, r.battery_pct,

@@ -168,7 +168,8 @@ class LiveMission:
     """A mission whose hover phases fly the latest live reference: altitude and yaw from it,
     x and y holding the mission's position (position mode) while it gives no attitude
     (pitch = roll = 0, RSE's rule) else flying its pitch and roll (attitude mode). Polled once
-    per `setpoint` / `setpoint_block` call; `events` lists the changes (t_s, text)."""
+    per `setpoint` / `setpoint_block` call; `events` lists the changes (t_s, text) (the flight
+    loop hands it its own list, so they are logged as they happen)."""
 
     def __init__(self, base, client: ReferenceClient) -> None:
         self.base, self.client = base, client

@@ -125,7 +125,7 @@ def test_a_scripted_server_steps_the_altitude_and_yaw_of_a_live_flight():
     assert set(np.unique(modes["mode_x"][hover])) == {0.0}  # no attitude given: hold position
 
 
-def test_run_0_lands():
+def test_run_0_lands(tmp_path):
     s, port = listener()
 
     def script():
@@ -136,13 +136,18 @@ def test_run_0_lands():
 
     th = threading.Thread(target=script, daemon=True)
     th.start()
-    r = fly(mission="hover", duration_s=3.0, pace=8.0, reference=f"{LOOPBACK}:{port}")
+    log = tmp_path / "live.mcap"
+    r = fly(mission="hover", duration_s=3.0, pace=8.0, reference=f"{LOOPBACK}:{port}",
+            log_path=log)
     th.join(10.0)
     s.close()
     sp = r.arrays["/setpoint"]
     hover = (sp["t_s"] >= 5.0) & (sp["t_s"] < 8.0)
     assert sp["alt_m"][hover].min() == 0.0
     assert any("run 0" in text for _, text in r.events)
+    from drone.log import read_log
+
+    assert any("run 0" in text for text in read_log(log).topics["/events"]["text"])
 
 
 def test_the_reference_server_sends_rses_keyboard_steps():
