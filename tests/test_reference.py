@@ -217,3 +217,27 @@ def test_fly_view_without_a_display_says_so_in_one_line(monkeypatch, tmp_path, c
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("drone: error: --view: no display")
     assert not log.exists()
+
+
+def test_fly_view_opens_the_passive_viewer_on_the_plant_and_syncs_it_while_paced(monkeypatch):
+    """Where a display exists (here faked, with a stand-in for MuJoCo's viewer)."""
+    import mujoco.viewer
+
+    calls = {"open": [], "sync": 0}
+
+    class FakeViewer:
+        def is_running(self):
+            return True
+
+        def sync(self):
+            calls["sync"] += 1
+
+    def launch_passive(model, data):
+        calls["open"].append((type(model).__name__, type(data).__name__))
+        return FakeViewer()
+
+    monkeypatch.setenv("DISPLAY", ":0")
+    monkeypatch.setattr(mujoco.viewer, "launch_passive", launch_passive)
+    assert main(["fly", "--view", "--duration", "0", "--pace", "100", "--no-log"]) == 0
+    assert calls["open"] == [("MjModel", "MjData")]  # once, on the flight's own model
+    assert calls["sync"] > 100  # every paced chunk (50 ms of flight)
