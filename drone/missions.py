@@ -78,7 +78,14 @@ CSV_COLUMNS = ("time", "z", "roll", "pitch", "yaw")
 # flies the same in every implementation.
 ENVELOPE = {"z": (GROUND_ALT_M, 10.0, "m"), "roll": (-1.0, 1.0, "rad"),
             "pitch": (-1.0, 1.0, "rad"), "yaw": (-math.pi, math.pi, "rad")}
-XY_ENVELOPE = (-20.0, 20.0, "m")  # waypoint x, y (the firmware's cmd_x_m, cmd_y_m range)
+# ... and of the setpoint's modes and references (drone.signals.SETPOINT_EXTRAS: CSV columns
+# of those names, waypoints' x, y and path velocities; the firmware's cmd_<field> inputs)
+EXTRA_ENVELOPE = {"mode_x": (0.0, 2.0, ""), "mode_y": (0.0, 2.0, ""),
+                  "mode_z": (0.0, 1.0, ""), "mode_yaw": (0.0, 1.0, ""),
+                  "x_m": (-20.0, 20.0, "m"), "y_m": (-20.0, 20.0, "m"),
+                  "vx_m_s": (-5.0, 5.0, "m/s"), "vy_m_s": (-5.0, 5.0, "m/s"),
+                  "vz_up_m_s": (-3.0, 3.0, "m/s"), "yaw_rate_rad_s": (-3.0, 3.0, "rad/s")}
+assert tuple(EXTRA_ENVELOPE) == SETPOINT_EXTRAS
 
 
 def _smooth(a: float, b: float, s: float) -> float:
@@ -299,8 +306,9 @@ def _timed(path: Path, header: list, rows) -> list:
 def _waypoints(path: Path, header: list, rows, duration_s: float | None) -> Mission:
     """A `time,x,y,z,yaw` CSV (see the module docstring); `rows` as (line, cells)."""
     idx = [header.index(c) for c in WAYPOINT_COLUMNS]
-    env = {"z": ENVELOPE["z"], "yaw": ENVELOPE["yaw"], "x": XY_ENVELOPE, "y": XY_ENVELOPE}
-    data = []
+    env = {"z": ENVELOPE["z"], "yaw": ENVELOPE["yaw"], "x": EXTRA_ENVELOPE["x_m"],
+           "y": EXTRA_ENVELOPE["y_m"]}
+    data, lines = [], []
     for line, row in rows:
         if not any(cell.strip() for cell in row):
             continue
@@ -323,6 +331,14 @@ def _waypoints(path: Path, header: list, rows, duration_s: float | None) -> Miss
         if data and not vals[0] > data[-1][0]:
             raise ConfigError(f"{path}:{line}", f"time {vals[0]} s is not after {data[-1][0]} s",
                               "times must be strictly increasing")
+        if data:  # the leg's peak speed (pi/2 of its mean, a cosine profile) within the envelope
+            t0, x0, y0 = data[-1][:3]
+            peak = 0.5 * math.pi * math.hypot(vals[1] - x0, vals[2] - y0) / (vals[0] - t0)
+            vmax = min(EXTRA_ENVELOPE["vx_m_s"][1], EXTRA_ENVELOPE["vy_m_s"][1])
+            if peak > vmax:
+                raise ConfigError(f"{path}:{line}", f"the leg to this row peaks at {peak:.3g} "
+                                  f"m/s, over the envelope's {vmax:g} m/s",
+                                  "give it more time")
         data.append(vals)
     if not data:
         raise ConfigError(path, "no waypoint rows", "add rows after the header")
@@ -418,6 +434,12 @@ def _csv(path: Path, duration_s: float | None) -> Mission:
             if not math.isfinite(v):
                 raise ConfigError(f"{path}:{line}", f"column {header[j]!r} is {cell!r}",
                                   "give a finite number")
+            lo, hi, unit = EXTRA_ENVELOPE[header[j]]
+            if not lo <= v <= hi:
+                u = f" {unit}" if unit else ""
+                raise ConfigError(f"{path}:{line}", f"column {header[j]!r} is {v:g}{u}, outside "
+                                  f"the flight envelope [{lo:g}, {hi:g}]{u}",
+                                  "give a setpoint within it")
             ext[k] = v
         extras.append(tuple(ext))
     if not data:

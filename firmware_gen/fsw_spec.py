@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 
 from drone.fsw.flight_software import NEAR_GROUND_PHASES, FlightSoftware, FswConfig
-from drone.missions import ENVELOPE
+from drone.missions import ENVELOPE, EXTRA_ENVELOPE
 from drone.signals import SETPOINT_EXTRAS, SensorReadings, Setpoint
 from firmware_gen.capture import OutputDecl, trace_controller
 from firmware_gen.ir import Graph
@@ -38,10 +38,7 @@ COMMAND_RANGES = {  # the setpoints over the missions' flight envelope (drone.mi
         ("pitch", "rad", ENVELOPE["pitch"]), ("yaw", "rad", ENVELOPE["yaw"]))},
     "armed": (0.0, 1.0), "takeoff": (0.0, 1.0),
     # the setpoint's modes and references (drone.signals.SETPOINT_EXTRAS), as "cmd_<field>"
-    "cmd_mode_x": (0.0, 2.0), "cmd_mode_y": (0.0, 2.0), "cmd_mode_z": (0.0, 1.0),
-    "cmd_mode_yaw": (0.0, 1.0), "cmd_x_m": (-20.0, 20.0), "cmd_y_m": (-20.0, 20.0),  # m
-    "cmd_vx_m_s": (-5.0, 5.0), "cmd_vy_m_s": (-5.0, 5.0), "cmd_vz_up_m_s": (-3.0, 3.0),  # m/s
-    "cmd_yaw_rate_rad_s": (-3.0, 3.0),  # rad/s
+    **{f"cmd_{f}": (lo, hi) for f, (lo, hi, _) in EXTRA_ENVELOPE.items()},
 }
 assert [k[4:] for k in COMMAND_RANGES if k.startswith("cmd_")] == list(SETPOINT_EXTRAS)
 # the default modes and references (altitude hold, attitude x/y, yaw angle) as graph inputs

@@ -129,3 +129,23 @@ def test_the_example_waypoint_file_flies_within_15_cm_rms():
     p = Path(__file__).resolve().parent.parent / "examples" / "waypoints.csv"
     s = fly(mission=str(p), seed=0).summary
     assert s["exit_status"] == "completed" and s["xy_tracking_rms_m"] <= 0.15
+
+
+@pytest.mark.parametrize("text, what", [
+    ("time,x,y,z,yaw\n0,0,0,1.1,0\n1,5,0,1.1,0\n", "peaks at 7.85 m/s, over the envelope's 5"),
+    ("time,z,roll,pitch,yaw,mode_x,x_m\n0,1.1,0,0,0,0,25\n", "'x_m' is 25 m, outside"),
+    ("time,z,roll,pitch,yaw,mode_x\n0,1.1,0,0,0,3\n", "'mode_x' is 3, outside the flight "
+     "envelope [0, 2]"),
+])
+def test_references_outside_the_envelope_the_firmware_is_declared_for_are_refused(tmp_path,
+                                                                                  text, what):
+    from firmware_gen.fsw_spec import COMMAND_RANGES
+    from drone.missions import EXTRA_ENVELOPE
+
+    assert all(COMMAND_RANGES[f"cmd_{f}"] == (lo, hi) for f, (lo, hi, _) in EXTRA_ENVELOPE.items())
+    p = tmp_path / "m.csv"
+    p.write_text(text)
+    with pytest.raises(ConfigError) as e:
+        make_mission(str(p))
+    assert "m.csv:2" in str(e.value) or "m.csv:3" in str(e.value)
+    assert what in str(e.value)
