@@ -103,8 +103,8 @@ class ReferenceClient:
             self.sock = socket.create_connection((host, port), timeout=timeout_s)
         except OSError as exc:
             raise ConfigError(where, f"cannot connect to the reference server at {host}:{port} "
-                              f"({exc.strerror or exc})", "start `drone reference-server` (or "
-                              "RSE's ReferenceValueServer) first") from None
+                              f"({exc.strerror or exc})", "start `drone reference-server`, or "
+                              "RSE's ReferenceValueServer, first") from None
         self.sock.setblocking(False)
         self.buf = b""
         self.closed = False

@@ -170,8 +170,8 @@ def _viewer_check():
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
                                                  or os.environ.get("WAYLAND_DISPLAY")):
         raise ConfigError("--view", "no display to open MuJoCo's viewer on (DISPLAY and "
-                          "WAYLAND_DISPLAY are unset)", "fly without --view (then `drone replay` "
-                          "the log), or run where a display is")
+                          "WAYLAND_DISPLAY are unset)", "fly without --view and `drone replay` "
+                          "the log, or run where a display is")
     state = {}
 
     def watch(plant) -> None:
