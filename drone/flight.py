@@ -49,10 +49,10 @@ class FlightConfig:
     """One flight. Every field is declared with its type, physical range and unit (and the
     `drone fly` option that sets it); `validate` checks them all before anything is built."""
 
-    # a name (open_loop | p | pid | registered | installed), "file.py:Class",
+    # a name (open_loop | p | pid | rse | registered | installed), "file.py:Class",
     # "package.module:Class", a controller class or instance (drone.fsw.controllers)
     controller: object = spec("pid", kind=ANY, option="--controller")
-    # hover | step | a setpoint CSV path
+    # hover | step | square | figure8 | a setpoint or waypoint CSV path
     mission: str | os.PathLike = spec("hover", kind=PATH, option="--mission")
     duration_s: float | None = spec(None, lo=0.0, hi=MAX_DURATION_S, unit="s", optional=True,
                                     option="--duration")  # None: the mission's own duration
@@ -86,6 +86,9 @@ class FlightConfig:
     engine: str = spec("auto", kind=STR, choices=ENGINES, option="--engine")
     # fly at this multiple of real time (1: real time); None: flat out
     pace: float | None = spec(None, lo=0.0, hi=1e6, lo_open=True, optional=True, option="--pace")
+    # HOST:PORT of an RSE reference-value server whose live references the hover phases fly
+    # (drone.reference; `drone reference-server`); None: the mission alone
+    reference: str | None = spec(None, kind=STR, optional=True, option="--reference")
 
     def __post_init__(self) -> None:  # a pathlib.Path is as good as a str
         for name in ("mission", "log_path", "model_dir"):
@@ -118,6 +121,10 @@ class FlightConfig:
             raise ValueError(f"control period {self.control_dt_s} s must be a whole multiple of "
                              f"the physics step {self.physics_dt_s} s")
         make_mission(self.mission, self.duration_s, where=where("mission"))
+        if self.reference is not None:
+            from drone.reference import split_address
+
+            split_address(self.reference, where("reference"))
         if self.log_path is not None:
             output_file(self.log_path, where("log_path"))
 
@@ -153,12 +160,13 @@ def git_revision() -> str:
 
 
 def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float], None] | None = None,
-        **kwargs) -> FlightResult:
+        watch: Callable | None = None, **kwargs) -> FlightResult:
     """Fly one flight: `fly(controller="p", duration_s=10)` or `fly(FlightConfig(...))`.
 
     The keywords are FlightConfig's fields (see `help(drone.flight.FlightConfig)`); keywords
     given with a config replace its fields. `progress(sim_s, total_s)` is called once per
-    simulated second. Bad values raise a ConfigError naming the keyword before anything is
+    simulated second; `watch(plant)` after each paced chunk (a viewer). Bad values raise a
+    ConfigError naming the keyword before anything is
     built or written."""
     unknown = [k for k in kwargs if k not in _FIELDS]
     if unknown:
@@ -172,7 +180,9 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
     from drone.flight_setup import build_flight  # imports mujoco; kept out of `import drone`
 
     rig = build_flight(cfg)
-    st = _LoopState()
+    st = _LoopState(watch=watch)
+    if hasattr(rig.mission, "events"):  # a live reference notes its changes with the loop's
+        rig.mission.events = st.events
     try:
         kern = _prepare_kernel(cfg, rig) if cfg.use_kernel else None  # setup, before the clock
     except BaseException:
@@ -191,6 +201,8 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
     finally:
         dt = cfg.control_dt_s
         sim_time = st.k * dt if st.status is ExitStatus.COMPLETED else st.t + dt
+        if hasattr(rig.mission, "close"):  # a live reference: disconnect
+            rig.mission.close()
         st.log_events(rig.recorder)  # the last ones (the loop logs the others as they happen)
         events = st.events + st.fsw_events
         events.sort(key=lambda ev: ev[0])
@@ -211,7 +223,8 @@ def _signature() -> inspect.Signature:
     P = inspect.Parameter
     params = [P("config", P.POSITIONAL_OR_KEYWORD, default=None, annotation="FlightConfig | None"),
               P("progress", P.KEYWORD_ONLY, default=None,
-                annotation="Callable[[float, float], None] | None")]
+                annotation="Callable[[float, float], None] | None"),
+              P("watch", P.KEYWORD_ONLY, default=None, annotation="Callable | None")]
     for f in fields(FlightConfig):
         default = f.default if f.default_factory is dataclasses.MISSING else f.default_factory()
         params.append(P(f.name, P.KEYWORD_ONLY, default=default, annotation=f.type))
@@ -261,6 +274,7 @@ class _LoopState:
     fsw_events: list = field(default_factory=list)  # (t_s, text) of the flight software
     phases: list = field(default_factory=list)  # (start time, mission phase)
     logged: list = field(default_factory=lambda: [0, 0])  # events of each list already logged
+    watch: Callable | None = None  # called with the plant after each paced chunk (a viewer)
 
     def log_events(self, rec) -> None:
         """Hand the events not yet logged to the recorder, so its next flush writes them with
@@ -295,6 +309,8 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
     for k in range(n_steps):
         if pace is not None and k % PACED_CHUNK == 0:
             pace(k * dt)
+            if st.watch is not None:
+                st.watch(plant)
         st.k = k
         st.t = t = k * dt
         readings = sensors.step(truth)
@@ -313,13 +329,13 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
         r, e, sp_eff, u, w = readings, fsw.estimate, fsw.setpoint, fsw.control, truth
         px, py, pz = vec_from_frd(w.x_m, w.y_m, -w.alt_m)  # MuJoCo world, for Foxglove/Rerun
         om = w.rotor_speed_rad_s
-        if len(fsw.events) > st.logged[1]:
+        if len(fsw.events) > st.logged[1] or len(st.events) > st.logged[0]:
             st.log_events(rec)  # before the frame, whose write may flush
         frame(t, (r.acc_x, r.acc_y, r.acc_z, r.gyro_x, r.gyro_y, r.gyro_z, r.sonar_m,
                   r.pressure_pa, r.battery_v, r.battery_pct,
                   r.flow_vx_m_s, r.flow_vy_m_s, r.flow_valid,
                   e.roll_rad, e.pitch_rad, e.yaw_rad, e.p_rad_s, e.q_rad_s, e.r_rad_s,
-                  e.alt_m, e.vz_up_m_s, e.vx_m_s, e.vy_m_s,
+                  e.alt_m, e.vz_up_m_s, e.vx_m_s, e.vy_m_s, e.x_m, e.y_m,
                   sp_eff.alt_m, sp_eff.roll_rad, sp_eff.pitch_rad, sp_eff.yaw_rad,
                   1.0 if sp_eff.armed else 0.0,
                   u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm,
@@ -380,6 +396,8 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
     while k < n_steps:
         n = min(CHUNK, n_steps - k)
         pace(k * dt)
+        if st.watch is not None:
+            st.watch(rig.plant)
         sp, chunk_phases = mission.setpoint_block(k, n, dt)
         kern.k.flags_changed = 0
         done, stop = kern.run(k, sp, rows[:n])
@@ -433,6 +451,33 @@ def phase_windows(phases: list[tuple[float, str]], end_s: float, name: str):
     return out
 
 
+def _xy_figures(arrays, phases, sim_time) -> dict:
+    """Horizontal figures (m), the truth taken from the takeoff point as the estimate is:
+    xy_estimate_error_max_m, the largest |estimate - truth| while armed; over the hover phases
+    (from HOVER_SETTLE_S after each begins, as the other hover figures: not the takeoff or
+    landing) flown in position mode on both x and y, xy_tracking_rms_m and xy_tracking_max_m,
+    the RMS and the largest |truth - reference|, and xy_final_drift_m, that distance at the
+    last such sample (NaN without any)."""
+    tw, e, m = arrays["/truth/twist"], arrays["/estimate"], arrays["/setpoint/modes"]
+    t = tw["t_s"]
+    if not len(t):
+        return {"xy_estimate_error_max_m": math.nan, "xy_tracking_rms_m": math.nan,
+                "xy_tracking_max_m": math.nan, "xy_final_drift_m": math.nan}
+    x, y = tw["x_m"] - tw["x_m"][0], tw["y_m"] - tw["y_m"][0]
+    armed = arrays["/setpoint"]["armed"] > 0.5
+    err = np.hypot(e["x_m"] - x, e["y_m"] - y)[armed]
+    rows = np.zeros(len(t), dtype=bool)
+    for t0, t1 in phase_windows(phases, sim_time, "hover"):
+        rows |= (t >= t0 + HOVER_SETTLE_S) & (t < t1)
+    rows &= (m["mode_x"] < 0.5) & (m["mode_y"] < 0.5)
+    track = np.hypot(x - m["x_m"], y - m["y_m"])[rows]
+    return {"xy_estimate_error_max_m": float(err.max()) if len(err) else math.nan,
+            "xy_tracking_rms_m": rms(track),
+            "xy_tracking_max_m": float(track.max()) if len(track) else math.nan,
+            "xy_final_drift_m":
+            float(track[-1]) if len(track) else math.nan}
+
+
 def _summary(cfg, rig, status, sim_time, wall, arrays, phases, log_path) -> dict:
     tw = arrays["/truth/twist"]
     t = tw["t_s"]
@@ -470,6 +515,7 @@ def _summary(cfg, rig, status, sim_time, wall, arrays, phases, log_path) -> dict
         "max_drift_m": float(np.max(np.hypot(tw["x_m"] - tw["x_m"][0], tw["y_m"] - tw["y_m"][0])))
         if len(t) else nan,  # horizontal distance from the takeoff point
         "hover_window_s": float(np.count_nonzero(sel) * cfg.control_dt_s),
+        **_xy_figures(arrays, phases, sim_time),
         "log_path": str(log_path) if log_path else None,
     }
     if cfg.controller_impl != "float":  # the traced firmware's IR: `drone firmware` prints it

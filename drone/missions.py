@@ -4,13 +4,29 @@ Every mission starts with `calibrate` (2 s disarmed at rest: the estimator's 400
 ends disarmed (`idle`). Altitudes are CoG heights above the floor (m); angles rad (FRD Euler).
   * `hover`: calibrate 2 s, `takeoff` 3 s (smooth cosine ramp of the altitude setpoint from the
     floor to 1.1 m), `hover` at 1.1 m for `duration_s` (default 30 s), `land` 3 s (ramp down to
-    the floor), then `idle` 0.5 s. Total 38.5 s by default.
+    the floor), then `idle` 0.5 s. Total 38.5 s by default. x and y hold the takeoff point
+    (position mode) throughout, as RSE's drone does when it is given no attitude reference.
   * `step`: calibrate, takeoff to 1.1 m, hover 5 s, `step` to 1.6 m at `ALT_STEP_T_S` held
     5 s, back to 1.1 m for 3 s, then attitude steps: roll and pitch doublets (+0.1 rad for 1 s,
-    -0.1 rad for 1 s, so the drone, which has no position loop, does not drift away; 2 s level
-    after each) and a 0.5 rad yaw step held 2 s (2 s back at zero), then land. `duration_s` stretches the final
+    -0.1 rad for 1 s, so that the drone does not drift far while they last; 2 s level
+    after each; these alone fly x and y in attitude mode, the rest holds the takeoff point)
+    and a 0.5 rad yaw step held 2 s (2 s back at zero), then land. `duration_s` stretches the final
     hover. `Mission.steps` lists (t_s, field, before, after) for `stepinfo`; field is the
     `Setpoint` attribute (alt_m, roll_rad, pitch_rad, yaw_rad).
+  * `square`: RSE students' classic: calibrate, take off to 1.1 m holding the takeoff point
+    (x and y in position mode), hover 3 s, then the corners (1, 0), (1, 1), (0, 1), (0, 0) m
+    (x forward, y right from the takeoff point), each edge flown in `SQUARE_EDGE_S` along a
+    cosine profile (the reference's velocity given as feed-forward) and each corner held
+    `SQUARE_HOLD_S`, then land.
+  * `figure8`: the same takeoff and hover, then one lap of the figure eight
+    x = A sin(w t), y = (A / 2) sin(2 w t) (A = 1 m, period `FIGURE8_PERIOD_S`), then land.
+    The moving references are sampled every `PATH_DT_S` (held in between).
+  * a waypoint CSV: header `time,x,y,z,yaw` (s, m, rad; x, y from the takeoff point): the
+    drone takes off at the takeoff point, holds the first row's x, y, z until its time (counted
+    from the end of the takeoff), then flies from each row to the next, arriving at the next
+    row's time (a cosine profile, velocity feed-forward), and lands 1 s after the last row (or at
+    row time `duration_s`). Or the header `x,y,z,yaw,speed` (speed in m/s, (0, 2]): the legs
+    start at the takeoff point and each row is reached at its leg's mean speed.
   * a CSV path: header `time,z,roll,pitch,yaw` (s, m, rad), times strictly increasing from >= 0;
     the setpoint holds each row until the next (zero-order hold). The rows are flown after the
     2 s calibration and a 3 s takeoff to the first row's z (row times count from the end of
@@ -45,13 +61,31 @@ IDLE_S = 0.5  # s
 HOVER_ALT_M = 1.1  # m
 STEP_ALT_M = 1.6  # m
 GROUND_ALT_M = 0.0  # m: the takeoff ramp starts and the landing ramp ends at the floor
-NAMES = ("hover", "step")
+NAMES = ("hover", "step", "square", "figure8")
+WAYPOINT_COLUMNS = ("time", "x", "y", "z", "yaw")
+SPEED_COLUMNS = ("x", "y", "z", "yaw", "speed")  # waypoints with a speed instead of a time
+SPEED_RANGE_M_S = (0.0, 2.0)  # mean speed of a leg, m/s (its peak is pi/2 of it)
+PATH_DT_S = 0.05  # s: moving x/y references are sampled at 20 Hz
+SQUARE_SIDE_M = 1.0  # m
+SQUARE_EDGE_S = 5.0  # s per edge (peak speed pi/2 x 1 m / 5 s = 0.31 m/s)
+SQUARE_HOLD_S = 2.0  # s at each corner
+FIGURE8_SIZE_M = 1.0  # m, half the length of the eight
+FIGURE8_PERIOD_S = 20.0  # s per lap
+POSITION = 0.0  # drone.signals.MODE_POSITION
 CSV_COLUMNS = ("time", "z", "roll", "pitch", "yaw")
 # The flight envelope of a setpoint, per CSV column: (lo, hi, unit). The firmware's setpoint
 # inputs are declared over the same ranges (firmware_gen.fsw_spec), so every mission inside it
 # flies the same in every implementation.
 ENVELOPE = {"z": (GROUND_ALT_M, 10.0, "m"), "roll": (-1.0, 1.0, "rad"),
             "pitch": (-1.0, 1.0, "rad"), "yaw": (-math.pi, math.pi, "rad")}
+# ... and of the setpoint's modes and references (drone.signals.SETPOINT_EXTRAS: CSV columns
+# of those names, waypoints' x, y and path velocities; the firmware's cmd_<field> inputs)
+EXTRA_ENVELOPE = {"mode_x": (0.0, 2.0, ""), "mode_y": (0.0, 2.0, ""),
+                  "mode_z": (0.0, 1.0, ""), "mode_yaw": (0.0, 1.0, ""),
+                  "x_m": (-20.0, 20.0, "m"), "y_m": (-20.0, 20.0, "m"),
+                  "vx_m_s": (-5.0, 5.0, "m/s"), "vy_m_s": (-5.0, 5.0, "m/s"),
+                  "vz_up_m_s": (-3.0, 3.0, "m/s"), "yaw_rate_rad_s": (-3.0, 3.0, "rad/s")}
+assert tuple(EXTRA_ENVELOPE) == SETPOINT_EXTRAS
 
 
 def _smooth(a: float, b: float, s: float) -> float:
@@ -147,8 +181,8 @@ class _Builder:
         self.t += dur
         return self
 
-    def finish(self) -> Mission:
-        self.add("land", LAND_S, GROUND_ALT_M)
+    def finish(self, extras=DEFAULT_EXTRAS) -> Mission:
+        self.add("land", LAND_S, GROUND_ALT_M, extras=extras)
         self.add("idle", IDLE_S, GROUND_ALT_M)
         return Mission(self.name, self.times, self.phases, self.values, self.t, self.steps)
 
@@ -159,20 +193,169 @@ ALT_STEP_T_S = CALIBRATE_S + TAKEOFF_S + 5.0  # when the step mission's altitude
 
 
 def _hover(duration_s: float | None) -> Mission:
-    b = _Builder("hover").add("takeoff", TAKEOFF_S, HOVER_ALT_M)
-    b.add("hover", 30.0 if duration_s is None else duration_s, HOVER_ALT_M)
-    return b.finish()
+    hold = _position_extras(0.0, 0.0)
+    b = _Builder("hover").add("takeoff", TAKEOFF_S, HOVER_ALT_M, extras=hold)
+    b.add("hover", 30.0 if duration_s is None else duration_s, HOVER_ALT_M, extras=hold)
+    return b.finish(hold)
 
 
 def _step(duration_s: float | None) -> Mission:
-    b = _Builder("step").add("takeoff", TAKEOFF_S, HOVER_ALT_M).add("hover", 5.0, HOVER_ALT_M)
-    b.add("step", 5.0, STEP_ALT_M).add("hover", 3.0, HOVER_ALT_M)
+    hold = _position_extras(0.0, 0.0)  # the attitude doublets alone fly attitude references
+    b = _Builder("step").add("takeoff", TAKEOFF_S, HOVER_ALT_M, extras=hold)
+    b.add("hover", 5.0, HOVER_ALT_M, extras=hold)
+    b.add("step", 5.0, STEP_ALT_M, extras=hold).add("hover", 3.0, HOVER_ALT_M, extras=hold)
     for roll, pitch in ((ATT_STEP_RAD, 0.0), (0.0, ATT_STEP_RAD)):  # doublets: no net drift
         b.add("step", 1.0, HOVER_ALT_M, roll, pitch).add("step", 1.0, HOVER_ALT_M, -roll, -pitch)
-        b.add("hover", 2.0, HOVER_ALT_M)
-    b.add("step", 2.0, HOVER_ALT_M, yaw=YAW_STEP_RAD).add("hover", 2.0, HOVER_ALT_M)
+        b.add("hover", 2.0, HOVER_ALT_M, extras=hold)
+    b.add("step", 2.0, HOVER_ALT_M, yaw=YAW_STEP_RAD, extras=hold)
+    b.add("hover", 2.0, HOVER_ALT_M, extras=hold)
     if duration_s is not None:
-        b.add("hover", duration_s, HOVER_ALT_M)
+        b.add("hover", duration_s, HOVER_ALT_M, extras=hold)
+    return b.finish(hold)
+
+
+def _position_extras(x: float, y: float, vx: float = 0.0, vy: float = 0.0) -> tuple:
+    """SETPOINT_EXTRAS with x and y in position mode at (x, y) m, feed-forward (vx, vy) m/s."""
+    ext = dict(zip(SETPOINT_EXTRAS, DEFAULT_EXTRAS))
+    ext.update(mode_x=POSITION, mode_y=POSITION, x_m=x, y_m=y, vx_m_s=vx, vy_m_s=vy)
+    return tuple(ext[f] for f in SETPOINT_EXTRAS)
+
+
+def _path(b: "_Builder", dur: float, alt, yaw: float, at) -> None:
+    """Hover segments of `dur` s sampled every PATH_DT_S from `at(s) -> (x, y, vx, vy)`,
+    s in [0, dur] (the sample's own time); `alt` m, or a function of s."""
+    n = max(1, int(round(dur / PATH_DT_S)))
+    for k in range(n):
+        s = k * dur / n
+        b.add("hover", dur / n, alt(s) if callable(alt) else alt, yaw=yaw,
+              extras=_position_extras(*at(s)))
+
+
+def _leg(x0: float, y0: float, x1: float, y1: float, dur: float):
+    """Cosine profile from (x0, y0) to (x1, y1) in `dur` s: position and velocity at s."""
+    def at(t):
+        u = min(max(t / dur, 0.0), 1.0)
+        f = 0.5 * (1.0 - math.cos(math.pi * u))
+        df = 0.5 * math.pi / dur * math.sin(math.pi * u)
+        return x0 + (x1 - x0) * f, y0 + (y1 - y0) * f, (x1 - x0) * df, (y1 - y0) * df
+    return at
+
+
+def _takeoff_at_origin(name: str) -> "_Builder":
+    b = _Builder(name)
+    b.add("takeoff", TAKEOFF_S, HOVER_ALT_M, extras=_position_extras(0.0, 0.0))
+    return b.add("hover", 3.0, HOVER_ALT_M, extras=_position_extras(0.0, 0.0))
+
+
+def _square(duration_s: float | None) -> Mission:
+    b = _takeoff_at_origin("square")
+    a = SQUARE_SIDE_M
+    corners = [(0.0, 0.0), (a, 0.0), (a, a), (0.0, a), (0.0, 0.0)]
+    for (x0, y0), (x1, y1) in zip(corners, corners[1:]):
+        _path(b, SQUARE_EDGE_S, HOVER_ALT_M, 0.0, _leg(x0, y0, x1, y1, SQUARE_EDGE_S))
+        b.add("hover", SQUARE_HOLD_S, HOVER_ALT_M, extras=_position_extras(x1, y1))
+    if duration_s:
+        b.add("hover", duration_s, HOVER_ALT_M, extras=_position_extras(0.0, 0.0))
+    return b.finish(_position_extras(0.0, 0.0))
+
+
+def _figure8(duration_s: float | None) -> Mission:
+    b = _takeoff_at_origin("figure8")
+    a, w = FIGURE8_SIZE_M, 2.0 * math.pi / FIGURE8_PERIOD_S
+
+    def at(t):
+        return (a * math.sin(w * t), 0.5 * a * math.sin(2 * w * t),
+                a * w * math.cos(w * t), a * w * math.cos(2 * w * t))
+    _path(b, FIGURE8_PERIOD_S, HOVER_ALT_M, 0.0, at)
+    b.add("hover", 2.0 + (duration_s or 0.0), HOVER_ALT_M, extras=_position_extras(0.0, 0.0))
+    return b.finish(_position_extras(0.0, 0.0))
+
+
+def _timed(path: Path, header: list, rows) -> list:
+    """`x,y,z,yaw,speed` rows as `time,x,y,z,yaw` rows, starting with the takeoff point at
+    time 0: each row is reached after its distance from the one before at its mean `speed`."""
+    k = {c: header.index(c) for c in SPEED_COLUMNS}
+    out, t, prev = [(1, ["0", "0", "0", None, None])], 0.0, (0.0, 0.0, None)
+    for line, row in rows:
+        if not any(cell.strip() for cell in row):
+            continue
+        if len(row) != len(header):
+            raise ConfigError(f"{path}:{line}", f"{len(row)} values, the header has "
+                              f"{len(header)}", "give one value per column: "
+                              + ",".join(SPEED_COLUMNS))
+        try:
+            x, y, z, v = (float(row[k[c]]) for c in ("x", "y", "z", "speed"))
+        except ValueError:
+            raise ConfigError(f"{path}:{line}", "x, y, z and speed must be numbers",
+                              "fix that row") from None
+        lo, hi = SPEED_RANGE_M_S
+        if not lo < v <= hi:
+            raise ConfigError(f"{path}:{line}", f"speed {row[k['speed']].strip()} m/s is outside "
+                              f"({lo:g}, {hi:g}] m/s", "give a speed within it")
+        if out[0][1][3] is None:  # the takeoff point at the first row's height and heading
+            out[0][1][3], out[0][1][4] = row[k["z"]], row[k["yaw"]]
+        d = math.hypot(x - prev[0], y - prev[1], z - (prev[2] if prev[2] is not None else z))
+        t += max(d / v, PATH_DT_S)
+        out.append((line, [repr(t), row[k["x"]], row[k["y"]], row[k["z"]], row[k["yaw"]]]))
+        prev = (x, y, z)
+    if len(out) == 1:
+        raise ConfigError(path, "no waypoint rows", "add rows after the header")
+    return out
+
+
+def _waypoints(path: Path, header: list, rows, duration_s: float | None) -> Mission:
+    """A `time,x,y,z,yaw` CSV (see the module docstring); `rows` as (line, cells)."""
+    idx = [header.index(c) for c in WAYPOINT_COLUMNS]
+    env = {"z": ENVELOPE["z"], "yaw": ENVELOPE["yaw"], "x": EXTRA_ENVELOPE["x_m"],
+           "y": EXTRA_ENVELOPE["y_m"]}
+    data, lines = [], []
+    for line, row in rows:
+        if not any(cell.strip() for cell in row):
+            continue
+        if len(row) != len(header):
+            raise ConfigError(f"{path}:{line}", f"{len(row)} values, the header has "
+                              f"{len(header)}", "give one value per column: "
+                              + ",".join(WAYPOINT_COLUMNS))
+        vals = []
+        for c, j in zip(WAYPOINT_COLUMNS, idx):
+            try:
+                v = float(row[j])
+            except ValueError:
+                raise ConfigError(f"{path}:{line}", f"column {c!r} is not a number: "
+                                  f"{row[j]!r}", "fix that row") from None
+            lo, hi, unit = env.get(c, (0.0, math.inf, "s"))
+            if not (math.isfinite(v) and lo <= v <= hi):
+                raise ConfigError(f"{path}:{line}", f"column {c!r} is {row[j].strip()} {unit}, "
+                                  f"outside [{lo:g}, {hi:g}] {unit}", "give a value within it")
+            vals.append(v)
+        if data and not vals[0] > data[-1][0]:
+            raise ConfigError(f"{path}:{line}", f"time {vals[0]} s is not after {data[-1][0]} s",
+                              "times must be strictly increasing")
+        if data:  # the leg's peak speed (pi/2 of its mean, a cosine profile) within the envelope
+            t0, x0, y0 = data[-1][:3]
+            peak = 0.5 * math.pi * math.hypot(vals[1] - x0, vals[2] - y0) / (vals[0] - t0)
+            vmax = min(EXTRA_ENVELOPE["vx_m_s"][1], EXTRA_ENVELOPE["vy_m_s"][1])
+            if peak > vmax:
+                raise ConfigError(f"{path}:{line}", f"the leg to this row peaks at {peak:.3g} "
+                                  f"m/s, over the envelope's {vmax:g} m/s",
+                                  "give it more time")
+        data.append(vals)
+    if not data:
+        raise ConfigError(path, "no waypoint rows", "add rows after the header")
+    end = data[-1][0] + 1.0 if duration_s is None else duration_s
+    b = _Builder(path.stem)
+    b.add("takeoff", TAKEOFF_S, data[0][3], yaw=data[0][4], extras=_position_extras(0.0, 0.0))
+    _, x, y, z, yaw = data[0]
+    if data[0][0] > 0.0:
+        b.add("hover", min(data[0][0], end), z, yaw=yaw, extras=_position_extras(x, y))
+    for (ta, xa, ya, za, yawa), (tb, xb, yb, zb, yawb) in zip(data, data[1:]):
+        if ta >= end:
+            break
+        dur, span = min(tb, end) - ta, tb - ta
+        _path(b, dur, lambda t: za + (zb - za) * t / span, yawa, _leg(xa, ya, xb, yb, span))
+    if data[-1][0] < end:  # hold the last row until the end
+        _, x, y, z, yaw = data[-1]
+        b.add("hover", end - data[-1][0], z, yaw=yaw, extras=_position_extras(x, y))
     return b.finish()
 
 
@@ -191,6 +374,10 @@ def _csv(path: Path, duration_s: float | None) -> Mission:
     if header is None:
         raise ConfigError(path, "empty file", f"the header must be {columns}")
     header = [h.strip() for h in header]
+    if sorted(header) == sorted(WAYPOINT_COLUMNS):
+        return _waypoints(path, header, rows, duration_s)
+    if sorted(header) == sorted(SPEED_COLUMNS):
+        return _waypoints(path, list(WAYPOINT_COLUMNS), _timed(path, header, rows), duration_s)
     missing = [c for c in CSV_COLUMNS if c not in header]
     if missing:
         raise ConfigError(f"{path}:1", f"missing column(s) {', '.join(missing)}",
@@ -247,6 +434,12 @@ def _csv(path: Path, duration_s: float | None) -> Mission:
             if not math.isfinite(v):
                 raise ConfigError(f"{path}:{line}", f"column {header[j]!r} is {cell!r}",
                                   "give a finite number")
+            lo, hi, unit = EXTRA_ENVELOPE[header[j]]
+            if not lo <= v <= hi:
+                u = f" {unit}" if unit else ""
+                raise ConfigError(f"{path}:{line}", f"column {header[j]!r} is {v:g}{u}, outside "
+                                  f"the flight envelope [{lo:g}, {hi:g}]{u}",
+                                  "give a setpoint within it")
             ext[k] = v
         extras.append(tuple(ext))
     if not data:
@@ -281,6 +474,10 @@ def make_mission(spec, duration_s: float | None = None, *, where: str = "mission
         return _hover(duration_s)
     if spec == "step":
         return _step(duration_s)
+    if spec == "square":
+        return _square(duration_s)
+    if spec == "figure8":
+        return _figure8(duration_s)
     if spec.lower().endswith(".csv") or Path(spec).suffix:
         return _csv(Path(spec), duration_s)
     raise ConfigError(where, f"unknown mission {spec!r}",
