@@ -41,6 +41,7 @@ MODEL_DIR = Path(__file__).resolve().parent.parent / "models" / "rolling_spider"
 CONTROLLER_IMPLS = ("float", "fixed", "sil", "pil")
 ENGINES = ("auto", "kernel", "python")  # auto: the C kernel where the implementation has one
 KERNEL_IMPLS = ("float", "sil")
+CAMERA_MODES = ("auto", "off", "fast", "mujoco")
 MAX_DURATION_S = 1e6  # s, the longest --duration (11 days; the battery lasts minutes)
 
 
@@ -86,9 +87,17 @@ class FlightConfig:
     engine: str = spec("auto", kind=STR, choices=ENGINES, option="--engine")
     # fly at this multiple of real time (1: real time); None: flat out
     pace: float | None = spec(None, lo=0.0, hi=1e6, lo_open=True, optional=True, option="--pace")
+    # the downward camera (drone.camera): fast (the floor's plane projection, no GL) | mujoco
+    # (MuJoCo's renderer, EGL/OSMesa) | off | auto (fast when the mission or a hook needs it)
+    camera: str = spec("auto", kind=STR, choices=CAMERA_MODES, option="--camera")
+    # called with (t_s, rgb (120, 160, 3) uint8) at every 60 Hz frame; for `line`, replaces
+    # the follower's image processing (return drone.course.LineFeatures)
+    camera_hook: object = spec(None, kind=ANY, optional=True)
+    # the course file (TOML, drone.course) of `line` and of the camera's floor; None: default
+    course: str | os.PathLike | None = spec(None, kind=PATH, optional=True, option="--course")
 
     def __post_init__(self) -> None:  # a pathlib.Path is as good as a str
-        for name in ("mission", "log_path", "model_dir"):
+        for name in ("mission", "log_path", "model_dir", "course"):
             value = getattr(self, name)
             if isinstance(value, os.PathLike):
                 object.__setattr__(self, name, os.fspath(value))
@@ -117,7 +126,13 @@ class FlightConfig:
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError(f"control period {self.control_dt_s} s must be a whole multiple of "
                              f"the physics step {self.physics_dt_s} s")
-        make_mission(self.mission, self.duration_s, where=where("mission"))
+        make_mission(self.mission, self.duration_s, where=where("mission"), course=self.course)
+        if self.camera_hook is not None and not callable(self.camera_hook):
+            raise ConfigError(where("camera_hook"), f"{self.camera_hook!r} is not callable",
+                              "give a function of (t_s, rgb image)")
+        if self.mission == "line" and self.camera == "off":
+            raise ConfigError(where("camera"), "the line mission flies by its camera",
+                              "use --camera fast, mujoco or auto")
         if self.log_path is not None:
             output_file(self.log_path, where("log_path"))
 
@@ -202,6 +217,13 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
     summary = _summary(cfg, rig, st.status, sim_time, wall, arrays, st.phases, log_path)
     if rig.notice:
         summary["notice"] = rig.notice
+    if rig.camera is not None:
+        summary["camera"] = rig.camera_mode
+        summary["camera_frames"] = rig.camera.frames
+        summary["camera_ms_per_frame"] = (1e3 * rig.camera.render_s / rig.camera.frames
+                                          if rig.camera.frames else math.nan)
+    if hasattr(rig.mission, "summary"):
+        summary.update(rig.mission.summary(arrays))
     return FlightResult(summary=summary, arrays=arrays, events=events)
 
 
@@ -292,7 +314,11 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
     phase = None
     phases = st.phases
     pace = _Pacer(cfg.pace) if cfg.pace else None
+    cam = rig.camera
     for k in range(n_steps):
+        if k >= int(round(mission.duration_s / dt)):  # a closed-loop mission ended early
+            n_steps = k
+            break
         if pace is not None and k % PACED_CHUNK == 0:
             pace(k * dt)
         st.k = k
@@ -328,6 +354,8 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
                   w.x_m, w.y_m, w.alt_m, w.vx_m_s, w.vy_m_s, w.vz_m_s, w.roll_rad,
                   w.pitch_rad, w.yaw_rad, w.p_rad_s, w.q_rad_s, w.r_rad_s)
               + sp_extras(sp_eff) + fsw.internals())
+        if cam is not None and cam.due(k):  # the frame of this cycle's pose (60 Hz)
+            cam.shoot(t, (px, py, pz), (w.qw, w.qx, w.qy, w.qz))
         rig.after_step(t)
         # --- next state, health, supervisor ------------------------------------------------
         truth = plant.truth()
@@ -376,9 +404,18 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
     if frame.n + 1 != kern.row_len:
         raise AssertionError(f"kernel rows have {kern.row_len} values, the frame {frame.n + 1}")
     rows = np.empty((CHUNK, kern.row_len))
+    cam = rig.camera
+    if cam is not None:
+        cam.pose_col = 1 + sum(ch.n for ch in frame.channels[:frame_topics(rig.fsw).index(
+            "/truth/pose")])
     k = 0
     while k < n_steps:
+        n_steps = min(n_steps, int(round(mission.duration_s / dt)))  # a closed-loop mission
+        if k >= n_steps:  # ... may end early
+            break
         n = min(CHUNK, n_steps - k)
+        if cam is not None:  # end the chunk at the next frame: its setpoint from the next cycle
+            n = min(n, cam.next_due(k) - k + 1)
         pace(k * dt)
         sp, chunk_phases = mission.setpoint_block(k, n, dt)
         kern.k.flags_changed = 0
@@ -391,6 +428,8 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
             entry.note_events(st.t, tuple(last[1:1 + layout.N_READ]), kern.outputs)
         st.log_events(rec)  # before the block, whose write may flush
         frame.write_block(rows[:done])
+        if cam is not None:
+            cam.shoot_rows(k, rows[:done])
         if stop == layout.STOP_NONFINITE:
             st.status = ExitStatus.SIM_DIVERGED
             st.events.append((st.t + dt, "simulator diverged: non-finite MuJoCo state at "

@@ -36,6 +36,8 @@ class FlightRig:
     after_step: Callable[[float], None] = lambda t_s: None  # per-cycle hook (PIL logs its count)
     fsw_runs_in: str = "python"  # "c" | "python callback" (set by the kernel engine) | "python"
     notice: str | None = None  # one line for the user (e.g. why the controller is not in C)
+    camera: object = None  # drone.camera.FlightCamera, or None without a camera
+    camera_mode: str = "off"  # fast | mujoco | off
 
 
 def model_hash(folder: str | Path) -> str:
@@ -69,7 +71,7 @@ def _build_flight(cfg) -> FlightRig:
 
     seeds = np.random.SeedSequence(cfg.seed).spawn(2)
     sensor_rng = np.random.default_rng(seeds[0])
-    mission = make_mission(cfg.mission, cfg.duration_s)
+    mission = make_mission(cfg.mission, cfg.duration_s, course=cfg.course)
     model, plant, motor_scale = _model_and_plant(cfg)
     fsw = _make_fsw(cfg, fsw_config(cfg, model, plant))
     sensors = Sensors(sensor_rng, noise=cfg.sensor_noise, **cfg.sensor_options)
@@ -109,6 +111,9 @@ def _build_flight(cfg) -> FlightRig:
         wind = DrydenWind(DrydenConfig.low_altitude(cfg.wind_sigma_m_s, dt_s=cfg.control_dt_s),
                           wind_rng)
     rig = FlightRig(plant, sensors, fsw, mission, recorder, model, motor_scale, wind)
+    rig.camera_mode = camera_mode(cfg, mission)
+    if rig.camera_mode != "off":
+        rig.camera = _flight_camera(cfg, rig)
     if cfg.controller_impl == "pil":
         write = recorder.write
         rig.after_step = lambda t_s: write("/firmware/pil", t_s, (fsw.last_instructions,))
@@ -185,3 +190,28 @@ def _jsonable(obj):
     if isinstance(obj, (int, float, str, bool)) or obj is None:
         return obj
     return repr(obj)
+
+
+def camera_mode(cfg, mission) -> str:
+    """fast | mujoco | off: `auto` is fast when the mission flies by its camera or a hook
+    wants frames, else off."""
+    if cfg.camera != "auto":
+        return cfg.camera
+    return "fast" if (hasattr(mission, "on_frame") or cfg.camera_hook is not None) else "off"
+
+
+def _flight_camera(cfg, rig: FlightRig):
+    """The flight's camera over the course's floor (the default course unless `course`)."""
+    from drone import camera, course as course_mod
+
+    course = getattr(rig.mission, "course", None) or course_mod.load_course(cfg.course)
+    floor = course_mod.floor_of(course, rig.model.params.platform_half_m)
+    if rig.camera_mode == "mujoco":
+        renderer = camera.MujocoCamera(course_mod.render_spec(rig.model, course, floor).compile())
+    else:
+        renderer = camera.FloorCamera(floor, camera.camera_offset(rig.plant.mj_model))
+    hook, on_result = cfg.camera_hook, None
+    if hasattr(rig.mission, "on_frame"):
+        hook = hook or rig.mission.hook
+        on_result = rig.mission.on_frame
+    return camera.FlightCamera(renderer, cfg.control_dt_s, hook, on_result)

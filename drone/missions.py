@@ -45,7 +45,7 @@ IDLE_S = 0.5  # s
 HOVER_ALT_M = 1.1  # m
 STEP_ALT_M = 1.6  # m
 GROUND_ALT_M = 0.0  # m: the takeoff ramp starts and the landing ramp ends at the floor
-NAMES = ("hover", "step")
+NAMES = ("hover", "step", "line")
 CSV_COLUMNS = ("time", "z", "roll", "pitch", "yaw")
 # The flight envelope of a setpoint, per CSV column: (lo, hi, unit). The firmware's setpoint
 # inputs are declared over the same ranges (firmware_gen.fsw_spec), so every mission inside it
@@ -267,7 +267,8 @@ def _csv(path: Path, duration_s: float | None) -> Mission:
     return b.finish()
 
 
-def make_mission(spec, duration_s: float | None = None, *, where: str = "mission") -> Mission:
+def make_mission(spec, duration_s: float | None = None, *, where: str = "mission",
+                 course=None) -> Mission:
     """`hover`, `step` or a CSV path (str or os.PathLike; see the module docstring).
     `duration_s`: hover time (hover), extra final hover (step), flown time of the CSV rows
     (CSV); None: defaults. `Mission.duration_s` is the whole mission, calibration and landing
@@ -281,6 +282,10 @@ def make_mission(spec, duration_s: float | None = None, *, where: str = "mission
         return _hover(duration_s)
     if spec == "step":
         return _step(duration_s)
+    if spec == "line":  # closed loop on the camera (drone.course); `course`: its file
+        from drone.course import line_mission
+
+        return line_mission(course, duration_s)
     if spec.lower().endswith(".csv") or Path(spec).suffix:
         return _csv(Path(spec), duration_s)
     raise ConfigError(where, f"unknown mission {spec!r}",

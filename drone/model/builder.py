@@ -18,6 +18,7 @@ import math
 import mujoco
 import numpy as np
 
+from drone import camera
 from drone.model.drone_model import GRAVITY_M_S2, DroneModel, hover_speed_rad_s, rotor_positions_flu
 
 G = mujoco.mjtGeom
@@ -135,6 +136,9 @@ def build_spec(model: DroneModel, *, physics_dt_s: float = 0.001, ground: bool =
     body.add_site(name="imu", pos=[0.0, 0.0, p.imu_z_m], size=[0.002, 0, 0])
     sonar_z = centre[2] - half[2]  # under the hull, looking down
     body.add_site(name="sonar", pos=[0.0, 0.0, sonar_z], quat=list(DOWN_QUAT), size=[0.002, 0, 0])
+    # the downward camera (drone.camera: RSE's calibrated field of view), beside the sonar
+    body.add_camera(name=camera.CAMERA_NAME, pos=[0.0, 0.0, sonar_z], quat=list(camera.MOUNT_QUAT),
+                    fovy=camera.FOVY_DEG, resolution=[camera.WIDTH_PX, camera.HEIGHT_PX])
     for i, (x, y, z) in enumerate(rotors, start=1):
         body.add_site(name=f"rotor{i}", pos=[x, y, z], size=[0.003, 0, 0])
 
