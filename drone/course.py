@@ -200,6 +200,9 @@ _YY, _XX = np.mgrid[0:_H, 0:_W]
 _X = _XX + 0.5 - _W / 2  # right
 _Y = _H / 2 - (_YY + 0.5)  # forward
 _R = np.hypot(_X, _Y)
+_ANG = np.arctan2(_X, _Y)  # direction of each pixel from body forward, right positive
+_RING = (_R >= RING_PX[0]) & (_R <= RING_PX[1]) & (np.abs(_ANG) < math.radians(100))
+_NEAR = _R <= NEAR_PX
 
 
 def detect_line(rgb: np.ndarray, line_width_px: float = 8.0, previous_heading_rad: float = 0.0
@@ -221,10 +224,9 @@ def detect_line(rgb: np.ndarray, line_width_px: float = 8.0, previous_heading_ra
     cy = float(_Y[thick].mean()) if circle else 0.0
     # the line ahead: red pixels on a ring within 100 deg of the body's forward direction (the
     # leg flown in is behind), in clusters by direction; the one nearest the previous heading
-    ang = np.arctan2(_X, _Y)
-    ring = m & (_R >= RING_PX[0]) & (_R <= RING_PX[1]) & (np.abs(ang) < math.radians(100))
+    ring = m & _RING
     if ring.any():
-        a = ang[ring]
+        a = _ANG[ring]
         order = np.argsort(a)
         cuts = np.flatnonzero(np.diff(a[order]) > 0.25) + 1
         groups = np.split(order, cuts)
@@ -233,7 +235,7 @@ def detect_line(rgb: np.ndarray, line_width_px: float = 8.0, previous_heading_ra
         keep[best] = True
         ring[ring] = keep
     ahead = int(ring.sum()) >= 4
-    near_m = m & (_R <= NEAR_PX)
+    near_m = m & _NEAR
     near = int(near_m.sum()) >= 4
     heading, offset = previous_heading_rad, 0.0
     nx = float(_X[near_m].mean()) if near else 0.0
@@ -391,7 +393,8 @@ class LineMission:
             self._lost_since = self._lost_since if self._lost_since is not None else t_s
             if t_s - self._lost_since >= LOST_S:
                 self._land(t_s, LAND_S)
-        self._sp = Setpoint(vx_m_s=vx, vy_m_s=vy, yaw_rate_rad_s=yaw_rate)
+        if self.phase != "land":  # (landing: `_land` holds still)
+            self._sp = Setpoint(vx_m_s=vx, vy_m_s=vy, yaw_rate_rad_s=yaw_rate)
 
     def _land(self, t_s: float, land_s: float) -> None:
         from drone.missions import IDLE_S

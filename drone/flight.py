@@ -95,6 +95,8 @@ class FlightConfig:
     camera_hook: object = spec(None, kind=ANY, optional=True)
     # the course file (TOML, drone.course) of `line` and of the camera's floor; None: default
     course: str | os.PathLike | None = spec(None, kind=PATH, optional=True, option="--course")
+    # camera frames written to the log (/camera/image, PNG), per second; 0: none
+    image_log_hz: float = spec(10.0, lo=0.0, hi=60.0, unit="Hz", option="--image-rate")
 
     def __post_init__(self) -> None:  # a pathlib.Path is as good as a str
         for name in ("mission", "log_path", "model_dir", "course"):

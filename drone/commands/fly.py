@@ -19,7 +19,9 @@ def add_arguments(p) -> None:
     p.add_argument("--controller", default="pid",
                    help="open_loop | p | pid (default pid), a registered or installed name, "
                    "path/file.py:Class or package.module:Class (docs/controllers.md)")
-    p.add_argument("--mission", default="hover", help="hover | step | FILE.csv (default hover)")
+    p.add_argument("--mission", default="hover",
+                   help="hover | step | line (follow the course's red line by the camera and "
+                   "land on its circle) | FILE.csv (default hover)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="hover time in s (hover: default 30; step: an extra final hover; CSV: "
                    "the flown time); calibration, takeoff and landing come on top")
@@ -37,6 +39,14 @@ def add_arguments(p) -> None:
     p.add_argument("--pace", type=float, default=None, metavar="X",
                    help="fly at X times real time (1: real time, e.g. to watch it live); "
                    "default: as fast as the machine allows")
+    p.add_argument("--camera", default="auto", choices=("auto", "off", "fast", "mujoco"),
+                   help="the downward camera at 60 Hz: fast (numpy floor projection, no GL), "
+                   "mujoco (MuJoCo's renderer: EGL or OSMesa), off; auto (default): fast for "
+                   "--mission line, else off")
+    p.add_argument("--course", default=None, metavar="FILE.toml",
+                   help="the line course (default courses/default.toml; draw your own)")
+    p.add_argument("--image-rate", type=float, default=None, metavar="HZ",
+                   help="camera frames logged per second (default 10; 0: none; at most 60)")
     p.add_argument("--no-noise", action="store_true", help="ideal sensors (no noise or bias)")
     p.add_argument("--battery", type=float, default=100.0, metavar="PCT",
                    help="battery charge at start, percent (default 100)")
@@ -113,7 +123,9 @@ def run(args) -> int:
                        duration_s=args.duration, power_gain=args.power_gain, seed=args.seed,
                        log_path=log_path, sensor_noise=not args.no_noise,
                        battery_soc=args.battery / 100.0, controller_impl=args.controller_impl,
-                       gains=gains, engine=args.engine, pace=args.pace)
+                       gains=gains, engine=args.engine, pace=args.pace, camera=args.camera,
+                       course=args.course,
+                       **({} if args.image_rate is None else {"image_log_hz": args.image_rate}))
     cfg.validate(CLI)  # every option checked (and named as an option) before the flight
     rrd = output_file(Path(log_path).with_suffix(".rrd"), "--replay") if args.replay else None
     if args.heartbeat:

@@ -49,6 +49,7 @@
       <site name="rotor2" size="0.003" pos="0.04412 -0.04412 0.015876"/>
       <site name="rotor3" size="0.003" pos="-0.04412 -0.04412 0.015876"/>
       <site name="rotor4" size="0.003" pos="-0.04412 0.04412 0.015876"/>
+      <camera name="downcam" quat="0.707107 0 0 -0.707107" resolution="160 120" pos="0 0 -0.015" fovy="42.9049"/>
       <body name="prop1" pos="0.04412 0.04412 0.015876">
         <inertial pos="0 0 0" quat="0 0.707107 0 0.707107" mass="0.0005" diaginertia="1.58177e-07 1.55885e-07 2.605e-09"/>
         <joint name="prop1_spin" axis="0 0 -1"/>
