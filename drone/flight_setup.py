@@ -16,11 +16,14 @@ from drone.fsw.controllers import controller_label
 from drone.fsw.flight_software import FlightSoftware, FswConfig
 from drone.log import FlightRecorder
 from drone.log.meta import model_attachments
-from drone.log.topics import doubles_topic
+from drone.log.topics import doubles_topic, image_topic
 from drone.missions import make_mission
 from drone.model import DroneModel, Plant
 from drone.sensors import Sensors
 from drone.signals import SETPOINT_EXTRA_UNITS, SETPOINT_EXTRAS
+
+
+IMAGE_TOPIC = "/camera/image"
 
 
 @dataclass
@@ -102,6 +105,11 @@ def _build_flight(cfg) -> FlightRig:
     if cfg.controller_impl == "pil":
         topics.append(doubles_topic("/firmware/pil", [("instr_count", "1")],
                                     "instructions the emulated ARM926 executed in each step"))
+    cam_mode = camera_mode(cfg, mission)
+    if cam_mode != "off" and cfg.image_log_hz > 0:
+        topics.append(image_topic(IMAGE_TOPIC, "the downward camera's frames (PNG, 160 x 120 "
+                                  "RGB; row 0 the drone's front, column 0 its left), "
+                                  f"{cfg.image_log_hz:g} per second of the 60 Hz stream"))
     recorder = FlightRecorder(cfg.log_path, metadata, attachments, topics=topics)
     wind = None
     if cfg.wind_sigma_m_s:  # a third child seed: the first two streams stay as they were
@@ -111,8 +119,8 @@ def _build_flight(cfg) -> FlightRig:
         wind = DrydenWind(DrydenConfig.low_altitude(cfg.wind_sigma_m_s, dt_s=cfg.control_dt_s),
                           wind_rng)
     rig = FlightRig(plant, sensors, fsw, mission, recorder, model, motor_scale, wind)
-    rig.camera_mode = camera_mode(cfg, mission)
-    if rig.camera_mode != "off":
+    rig.camera_mode = cam_mode
+    if cam_mode != "off":
         rig.camera = _flight_camera(cfg, rig)
     if cfg.controller_impl == "pil":
         write = recorder.write
@@ -214,4 +222,20 @@ def _flight_camera(cfg, rig: FlightRig):
     if hasattr(rig.mission, "on_frame"):
         hook = hook or rig.mission.hook
         on_result = rig.mission.on_frame
-    return camera.FlightCamera(renderer, cfg.control_dt_s, hook, on_result)
+    record = _image_recorder(rig.recorder, cfg.image_log_hz) if cfg.image_log_hz > 0 else None
+    return camera.FlightCamera(renderer, cfg.control_dt_s, hook, on_result, record)
+
+
+def _image_recorder(recorder, rate_hz: float):
+    """A frame callback that logs every frame at or after each 1/rate tick (PNG)."""
+    from drone.log.images import encode_png
+
+    period = 1.0 / rate_hz
+    state = {"next": 0.0}
+
+    def record(t_s: float, rgb) -> None:
+        if t_s + 1e-9 >= state["next"]:
+            recorder.image(IMAGE_TOPIC, t_s, encode_png(rgb))
+            state["next"] += period * max(1, int((t_s + 1e-9 - state["next"]) // period) + 1)
+
+    return record

@@ -100,6 +100,20 @@ def _events(cls, pieces) -> dict[str, np.ndarray]:
             "text": np.array([r[2] for r in rows], dtype=object)}
 
 
+def _images(cls, pieces) -> dict[str, np.ndarray]:
+    """An image topic: "t_s", "format" ("png") and "data" (the compressed bytes;
+    drone.log.images.decode_png gives the (H, W, 3) pixels)."""
+    from drone.log.writer import image_columns
+
+    frames = []
+    for data, off, length in pieces:
+        for o, n in zip(off.tolist(), length.tolist()):
+            rec = data[o:o + n]
+            fmt, img = schemas.decode_image(cls, rec[wire.RECORD_HEADER:])
+            frames.append((int.from_bytes(rec[15:23], "little") / 1e9, fmt, img))
+    return image_columns(frames)
+
+
 def _state(contents: Contents) -> str:
     if contents.intact:
         return ""
@@ -137,6 +151,8 @@ def decode_contents(contents: Contents) -> FlightLog:
         decls[ch.topic] = topic
         if topic.kind == "events":
             topics[ch.topic] = _events(cls, pieces.get(cid, []))
+        elif topic.kind == "image":
+            topics[ch.topic] = _images(cls, pieces.get(cid, []))
         else:
             topics[ch.topic] = _columns(topic, *_decode_topic(topic, cls, pieces.get(cid, [])))
     extra = {m.name: dict(m.metadata) for m in contents.metadata if m.name != METADATA_NAME}

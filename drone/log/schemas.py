@@ -24,6 +24,8 @@ def _foxglove_class(name: str):
         from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform as cls
     elif name == "foxglove.Log":
         from foxglove_schemas_protobuf.Log_pb2 import Log as cls
+    elif name == "foxglove.CompressedImage":
+        from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage as cls
     else:
         raise KeyError(name)
     return cls
@@ -90,6 +92,18 @@ def encode_event(t_ns: int, level: str, text: str) -> bytes:
     msg = cls(level=LEVELS.index(level) + 1, message=text, name="supervisor")
     msg.timestamp.seconds, msg.timestamp.nanos = divmod(int(t_ns), 1_000_000_000)
     return msg.SerializeToString()
+
+
+def encode_image(t_ns: int, frame_id: str, fmt: str, data: bytes) -> bytes:
+    cls = _foxglove_class("foxglove.CompressedImage")
+    msg = cls(frame_id=frame_id, format=fmt, data=data)
+    msg.timestamp.seconds, msg.timestamp.nanos = divmod(int(t_ns), 1_000_000_000)
+    return msg.SerializeToString()
+
+
+def decode_image(cls, data: bytes) -> tuple[str, bytes]:
+    msg = cls.FromString(data)
+    return msg.format, msg.data
 
 
 def decode_event(cls, data: bytes) -> tuple[str, str]:

@@ -17,7 +17,7 @@ from drone.errors import LogError
 
 LOG_SCHEMA_VERSION = 1  # bump when a topic or field changes meaning; readers refuse newer logs
 
-KINDS = ("doubles", "pose", "tf", "events")
+KINDS = ("doubles", "pose", "tf", "events", "image")
 
 
 @dataclass(frozen=True)
@@ -125,6 +125,14 @@ def doubles_topic(name: str, fields, description: str = "", message: str | None 
     if message is None:
         message = "".join(p.capitalize() for p in re.split(r"[^A-Za-z0-9]+", name) if p)
     return Topic(name, message, tuple(items), description or f"{name} (declared at run time)")
+
+
+def image_topic(name: str, description: str) -> Topic:
+    """A topic of camera frames as foxglove.CompressedImage (format "png", the bytes), which
+    Foxglove's Image panel shows; `FlightRecorder.image` writes it."""
+    if not name.startswith("/"):
+        raise LogError(f"topic {name!r}", "topic names start with '/'", "e.g. /camera/image")
+    return Topic(name, "foxglove.CompressedImage", _f("format: data:"), description, kind="image")
 
 
 def internals_topic(fields, description: str = "controller internals (P/I/D terms per loop)"

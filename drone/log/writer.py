@@ -148,6 +148,9 @@ class FlightRecorder:
         self._events: list[tuple[float, str, str]] = []
         self._event_blocks: list[tuple[float, str, str]] = []
         self._events_chan: _Channel | None = None
+        self._image_chans: dict[str, _Channel] = {}  # camera topics (foxglove.CompressedImage)
+        self._images: dict[str, list[tuple[float, str, bytes]]] = {}  # pending, per topic
+        self._image_blocks: dict[str, list[tuple[float, str, bytes]]] = {}  # flushed
         self._countdown = CHECK_EVERY
         self._frames: list[Frame] = []
         self._last_flush = time.monotonic()
@@ -188,6 +191,9 @@ class FlightRecorder:
             self._tf = ch
         elif topic.kind == "events":
             self._events_chan = ch
+        elif topic.kind == "image":
+            self._image_chans[topic.name] = ch
+            self._images[topic.name], self._image_blocks[topic.name] = [], []
         else:
             self._live[topic.name] = ch
 
@@ -247,6 +253,16 @@ class FlightRecorder:
                            f"use one of {', '.join(schemas.LEVELS)}")
         self._events.append((float(t_s), lv, str(text)))
 
+    def image(self, topic: str, t_s: float, data: bytes, fmt: str = "png") -> None:
+        """One camera frame on an image topic (`drone.log.topics.image_topic`): compressed
+        bytes (drone.log.images.encode_png) and their format, as foxglove.CompressedImage."""
+        if topic not in self._images or self._closed:
+            raise LogError(f"topic {topic!r}", "not a declared image topic" if not self._closed
+                           else "written after close()", "declare it with image_topic(...)")
+        if not (t_s >= 0.0 and t_s < float("inf")):
+            raise LogError(f"topic {topic}", f"time {t_s} s", "log simulation time in seconds")
+        self._images[topic].append((float(t_s), str(fmt), bytes(data)))
+
     def _unknown(self, topic: str) -> LogError:
         if self._closed:
             return LogError(self.path or "in-memory log", f"write to {topic} after close()")
@@ -302,6 +318,13 @@ class FlightRecorder:
                 self._encode(ch, t_ns, arr[:, 1:])
                 if ch.topic.kind == "pose" and self._tf is not None:
                     self._encode(self._tf, t_ns, arr[:, 1:])
+        for name, pending in self._images.items():
+            if not pending:
+                continue
+            self._images[name] = []
+            self._image_blocks[name].extend(pending)
+            if self._out is not None:
+                self._write_images(self._image_chans[name], pending)
         if self._events:
             events, self._events = self._events, []
             self._event_blocks.extend(events)
@@ -318,6 +341,23 @@ class FlightRecorder:
         for t_s, level, text in events:
             t_ns = int(round(t_s * 1e9))
             payload = schemas.encode_event(t_ns, level, text)
+            rec = (bytes([0x05]) + (22 + len(payload)).to_bytes(8, "little")
+                   + ch.id.to_bytes(2, "little") + ch.seq.to_bytes(4, "little")
+                   + t_ns.to_bytes(8, "little") * 2 + payload)
+            ch.seq += 1
+            parts.append(rec)
+            offsets.append(pos)
+            times.append(t_ns)
+            pos += len(rec)
+        self._out.add_chunk(b"".join(parts), np.full(len(parts), ch.id, dtype=np.uint16),
+                            np.array(times, dtype=np.uint64), np.array(offsets, dtype=np.int64))
+
+    def _write_images(self, ch: _Channel, frames) -> None:
+        parts, offsets, times = [], [], []
+        pos = 0
+        for t_s, fmt, data in frames:
+            t_ns = int(round(t_s * 1e9))
+            payload = schemas.encode_image(t_ns, "camera", fmt, data)
             rec = (bytes([0x05]) + (22 + len(payload)).to_bytes(8, "little")
                    + ch.id.to_bytes(2, "little") + ch.seq.to_bytes(4, "little")
                    + t_ns.to_bytes(8, "little") * 2 + payload)
@@ -366,6 +406,10 @@ class FlightRecorder:
             for f in self._frames:
                 f.drain()
         for name, ch in self._chan.items():
+            if ch.topic.kind == "image":
+                frames = self._image_blocks[name] + self._images[name]
+                out[name] = image_columns(frames)
+                continue
             if ch.topic.kind in ("tf", "events"):
                 continue
             blocks = list(ch.blocks)
@@ -383,3 +427,13 @@ class FlightRecorder:
                           "level": np.array([e[1] for e in ev], dtype=object),
                           "text": np.array([e[2] for e in ev], dtype=object)}
         return out
+
+
+def image_columns(frames) -> dict[str, np.ndarray]:
+    """[(t_s, format, bytes)] as a log's image topic reads: "t_s", "format" and "data" (object
+    arrays of str and bytes; drone.log.images.decode_png gives the pixels)."""
+    frames = sorted(frames, key=lambda f: f[0])
+    data = np.empty(len(frames), dtype=object)
+    data[:] = [f[2] for f in frames]
+    return {"t_s": np.array([f[0] for f in frames], dtype=np.float64),
+            "format": np.array([f[1] for f in frames], dtype=object), "data": data}
