@@ -26,6 +26,13 @@ not wired into the flight loop yet, a missing toolchain) is None with the reason
   replay_s_per_flight_min  read + Rerun conversion of the flight_rtf log, per simulated minute
   startup_s          `drone fly --duration 1 --json` as a subprocess, end to end
   firmware_*         `drone firmware --json` (ARM926 image on the emulator: worst step)
+  camera_ms_per_frame  the fast camera (drone.camera.FloorCamera: numpy plane projection of
+                     the course's floor), wall ms per 160 x 120 frame along a path over the
+                     default course; camera_ms_per_frame_mujoco: MuJoCo's Renderer on the same
+                     poses (in a child process with MUJOCO_GL = egl or osmesa; None without GL)
+  camera_flight_rtf  `--mission line` on the default course in the default engine (camera at
+                     60 Hz, the follower's image processing, logging with images on): its
+                     real_time_factor; best of `repeats`
 """
 
 from __future__ import annotations
@@ -44,7 +51,8 @@ FIGURES = ("bare_physics_rtf", "flight_rtf", "loop_cost_ratio", "callback_rtf", 
            "sil_rtf", "pil_rtf",
            "batch_flights_per_s", "batch_speedup", "log_write_msgs_per_s",
            "replay_s_per_flight_min", "startup_s", "firmware_instr_per_step_max",
-           "firmware_text_bytes", "firmware_state_bytes", "firmware_stack_bytes")
+           "firmware_text_bytes", "firmware_state_bytes", "firmware_stack_bytes",
+           "camera_ms_per_frame", "camera_ms_per_frame_mujoco", "camera_flight_rtf")
 # Figures beside the headline ones, for context
 CONTEXT = ("flight_rtf_python_engine", "float_step_ns", "sil_step_ns", "batch_ceiling_speedup",
            "batch_efficiency")
@@ -56,7 +64,7 @@ NUMBER = (int, float)
 REPORT = {**{k: NUMBER for k in FIGURES + CONTEXT},
           "bare_physics_rtf_all": list, "flight_rtf_all": list, "sil_rtf_all": list,
           "fixed_rtf_all": list, "pil_rtf_all": list, "callback_rtf_all": list,
-          "flight_engine": str,
+          "flight_engine": str, "camera_flight_rtf_all": list, "camera_gl": str,
           "batch_flights": int, "batch_jobs": int, "batch_rounds": int,
           "batch_serial_s": float, "batch_parallel_s": float, "batch_serial_s_all": list,
           "batch_parallel_s_all": list, "batch_ceiling_serial_s_all": list,
@@ -78,12 +86,14 @@ class BenchConfig:
     batch_rounds: int = 5
     ceiling_steps: int = 40000  # MuJoCo steps per worker of the batch ceiling (~0.15 s)
     log_s: float = 60.0  # synthetic flight of the logging figure
+    camera_frames: int = 600  # frames rendered for each camera_ms_per_frame figure
+    camera_follow_s: float | None = None  # line flight's following time; None: the whole course
 
 
 FULL = BenchConfig()
 QUICK = BenchConfig(repeats=1, hover_s=2.0, bare_physics_s=2.0, pil_hover_s=0.0,
                     batch_flights_per_job=1, batch_hover_s=0.5, batch_rounds=2, ceiling_steps=10000,
-                    log_s=5.0)
+                    log_s=5.0, camera_frames=60, camera_follow_s=2.0)
 
 
 def bare_physics_rtf(sim_s: float = 20.0) -> float:
@@ -306,6 +316,67 @@ def firmware_figures(folder: Path) -> dict:
             "firmware_budgets": d.get("budgets")}
 
 
+def camera_frame_ms(kind: str = "fast", frames: int = 600) -> float:
+    """Wall ms per frame of one renderer ("fast" | "mujoco") over the default course: a path
+    along its line at 1 m, yawing and tilting a little (MuJoCo's needs MUJOCO_GL set)."""
+    import math
+
+    import numpy as np
+
+    from drone import camera, course as course_mod
+    from drone.flight import MODEL_DIR
+    from drone.model import DroneModel
+
+    model = DroneModel.load(MODEL_DIR)
+    c = course_mod.load_course()
+    floor = course_mod.floor_of(c, model.params.platform_half_m)
+    m = course_mod.render_spec(model, c, floor).compile()
+    cam = (camera.FloorCamera(floor, camera.camera_offset(m)) if kind == "fast"
+           else camera.MujocoCamera(m))
+    pts = np.array([(x, -y) for x, y in c.points_m])
+    poses = []
+    for i in range(frames):
+        s = i / max(1, frames - 1) * (len(pts) - 1)
+        j = min(int(s), len(pts) - 2)
+        x, y = pts[j] + (s - j) * (pts[j + 1] - pts[j])
+        yaw, tilt = 0.3 * math.sin(i / 20), 0.05 * math.cos(i / 15)
+        q = (math.cos(yaw / 2) * math.cos(tilt / 2), math.cos(yaw / 2) * math.sin(tilt / 2),
+             math.sin(yaw / 2) * math.sin(tilt / 2), math.sin(yaw / 2) * math.cos(tilt / 2))
+        poses.append(((x, y, 1.0), q))
+    cam.render(*poses[0])  # warm
+    t0 = time.perf_counter()
+    for pos, q in poses:
+        cam.render(pos, q)
+    return (time.perf_counter() - t0) / frames * 1e3
+
+
+def camera_frame_ms_mujoco(frames: int) -> tuple[float, str]:
+    """camera_frame_ms("mujoco") in a child process with a GL backend that works here."""
+    from drone.camera import gl_backend
+
+    backend, why = gl_backend()
+    if backend is None:
+        raise RuntimeError(f"no headless OpenGL for MuJoCo's renderer: {why}")
+    code = f"from drone.bench import camera_frame_ms; print(camera_frame_ms('mujoco', {frames}))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, env={**os.environ, "MUJOCO_GL": backend,
+                                           "PYTHONPATH": str(Path(__file__).resolve().parent.parent)
+                                           + os.pathsep + os.environ.get("PYTHONPATH", "")})
+    if out.returncode != 0:
+        raise RuntimeError(f"MuJoCo's renderer failed ({backend}): {out.stderr.strip()[-300:]}")
+    return float(out.stdout.strip().splitlines()[-1]), backend
+
+
+def camera_flight(follow_s: float | None, folder: Path) -> dict:
+    from drone.flight import fly
+
+    s = fly(mission="line", duration_s=follow_s, log_path=str(folder / "bench_line.mcap"),
+            seed=0).summary
+    if s["exit_status"] != "completed":
+        raise RuntimeError(f"the line flight ended {s['exit_status']}")
+    return s
+
+
 def _attempt(out: dict, notes: dict, keys, fn, *args):
     """Run one measurement; on failure set its keys to None and note why."""
     try:
@@ -382,6 +453,17 @@ def run_bench(cfg: BenchConfig = FULL, jobs: int | None = None,
                       cfg.log_s)
         if lg:
             out.update(lg)
+        progress("camera (fast renderer, MuJoCo's renderer, a line flight)")
+        out["camera_ms_per_frame"] = _attempt(out, notes, ["camera_ms_per_frame"],
+                                              camera_frame_ms, "fast", cfg.camera_frames)
+        mj = _attempt(out, notes, ["camera_ms_per_frame_mujoco", "camera_gl"],
+                      camera_frame_ms_mujoco, cfg.camera_frames)
+        if mj is not None:
+            out["camera_ms_per_frame_mujoco"], out["camera_gl"] = mj
+        cf = _attempt(out, notes, ["camera_flight_rtf", "camera_flight_rtf_all"], best_of,
+                      cfg.repeats, camera_flight, cfg.camera_follow_s, folder)
+        if cf is not None:
+            out["camera_flight_rtf"], out["camera_flight_rtf_all"] = cf[0]["real_time_factor"], cf[1]
         progress("startup")
         out["startup_s"] = _attempt(out, notes, ["startup_s"], startup, folder)
         progress("firmware")

@@ -155,7 +155,7 @@ def camera_offset(mj_model) -> np.ndarray:
 
 
 # --- MuJoCo's renderer (OpenGL, headless) ----------------------------------------------------
-GL_BACKENDS = ("egl", "osmesa")
+GL_BACKENDS = ("egl", "osmesa")  # MUJOCO_GL values that render without a display
 
 
 def gl_backend() -> tuple[str | None, str]:

@@ -29,6 +29,7 @@ from typing import Callable
 
 import numpy as np
 
+from drone.camera import GL_BACKENDS
 from drone.errors import ConfigError
 from drone.fieldspec import (ANY, BOOL, DICT, INT, PATH, PYTHON, STR, Naming, check_fields,
                              spec, spec_of)
@@ -132,6 +133,10 @@ class FlightConfig:
         if self.camera_hook is not None and not callable(self.camera_hook):
             raise ConfigError(where("camera_hook"), f"{self.camera_hook!r} is not callable",
                               "give a function of (t_s, rgb image)")
+        if self.camera == "mujoco" and os.environ.get("MUJOCO_GL") not in GL_BACKENDS:
+            raise ConfigError(where("camera"), "MuJoCo's renderer needs a headless OpenGL",
+                              "set MUJOCO_GL=egl (or osmesa) before starting, or use the fast "
+                              "camera")
         if self.mission == "line" and self.camera == "off":
             raise ConfigError(where("camera"), "the line mission flies by its camera",
                               "use --camera fast, mujoco or auto")

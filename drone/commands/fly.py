@@ -114,6 +114,12 @@ def run(args) -> int:
     from drone.flight import FlightConfig, fly
     from drone.outputs import output_file
 
+    if args.camera == "mujoco" and not os.environ.get("MUJOCO_GL"):
+        from drone.camera import gl_backend  # before mujoco is imported: it reads MUJOCO_GL
+
+        backend, _ = gl_backend()
+        if backend is not None:
+            os.environ["MUJOCO_GL"] = backend
     if args.no_log and args.replay:
         raise ConfigError("--replay", "a replay is made from the log, and --no-log writes none",
                           "drop one of the two")

@@ -37,7 +37,7 @@ def build(log: FlightLog, rrd_path: str | Path, application_id: str = "drone") -
 
     from drone.replay.mjcf import drone_geometry
     from drone.replay.scene import POSE_TOPICS, log_scene
-    from drone.replay.scopes import NEEDED, blueprint, log_scopes
+    from drone.replay.scopes import NEEDED, blueprint, log_camera, log_scopes
 
     t0 = time.perf_counter()
     log.require(NEEDED, "drone replay")
@@ -52,6 +52,7 @@ def build(log: FlightLog, rrd_path: str | Path, application_id: str = "drone") -
     rec.save(rrd_path, default_blueprint=blueprint(log))
     pose_topic, n_spun = log_scene(rec, log, geometry)
     samples = log_scopes(rec, log)
+    log_camera(rec, log)
     rec.flush()
     rec.disconnect()
     n_spin = sum(len(s.parts) for s in geometry.spinners)

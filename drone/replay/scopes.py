@@ -60,17 +60,45 @@ def log_scopes(rec: rr.RecordingStream, log: FlightLog) -> int:
     return sent
 
 
+CAMERA = "camera"  # entity of the downward camera's frames
+
+
+def image_topics(log: FlightLog) -> list[str]:
+    """The log's camera topics (foxglove.CompressedImage) that hold frames."""
+    return [name for name, decl in log.declarations.items()
+            if decl.kind == "image" and log.count(name)]
+
+
+def log_camera(rec: rr.RecordingStream, log: FlightLog) -> int:
+    """The camera frames as encoded images (the PNG bytes as logged), in bulk; their count."""
+    sent = 0
+    for name in image_topics(log):
+        cols = log.topics[name]
+        entity = CAMERA if name == "/camera/image" else f"{CAMERA}{name}"
+        media = ["image/png" if f == "png" else f"image/{f}" for f in cols["format"]]
+        rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=cols["t_s"])],
+                         columns=rr.EncodedImage.columns(blob=list(cols["data"]),
+                                                         media_type=media))
+        sent += len(cols["t_s"])
+    return sent
+
+
 def blueprint(log: FlightLog) -> rrb.Blueprint:
     trail_range = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
                                        end=rrb.TimeRangeBoundary.cursor_relative())
     scopes = [rrb.TimeSeriesView(origin=s, name=TITLES[s]) for s in SCOPES]
     left = [rrb.Spatial3DView(origin=WORLD, name="drone (MuJoCo world, z up)",
                               time_ranges=[trail_range])]
+    shares = [4]
+    if image_topics(log):  # beside the 3D drone: what its camera saw
+        left = [rrb.Horizontal(left[0], rrb.Spatial2DView(origin=CAMERA, name="downward camera"),
+                               column_shares=[3, 2])]
     if log.count("/events"):
         left.append(rrb.TextLogView(origin="events", name="supervisor events"))
+        shares.append(1)
     return rrb.Blueprint(
-        rrb.Horizontal(rrb.Vertical(*left, row_shares=[4, 1][:len(left)]),
+        rrb.Horizontal(rrb.Vertical(*left, row_shares=shares),
                        rrb.Grid(*scopes, grid_columns=2), column_shares=[2, 3]))
 
 
-__all__ = ["log_scopes", "blueprint", "SCOPES", "NEEDED"]
+__all__ = ["log_scopes", "log_camera", "blueprint", "SCOPES", "NEEDED"]
