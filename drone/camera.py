@@ -114,32 +114,39 @@ class FloorCamera:
 
     def render(self, pos, quat) -> np.ndarray:
         """The (H, W, 3) uint8 image at this pose. Rays that miss the floor (pointing up) see
-        the plain floor colour."""
+        the plain floor colour, as does the floor beyond the texture."""
         c, r = self.camera_pose(pos, quat)
-        d = self._rays_body @ r.T.astype(np.float32)
-        dz = d[:, 2]
+        d = self._rays_body @ r.T.astype(np.float32)  # world rays
         fl = self.floor
         rows, cols = fl.texture.shape[:2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = np.float32(-c[2]) / dz
-        s[dz > -1e-6] = np.nan  # rays that never reach the floor
+        dz = d[:, 2]
+        hits = bool(dz.max() < -1e-6)  # every ray reaches the floor (any sane attitude)
+        if not hits:
+            dz = np.where(dz < -1e-6, dz, np.float32(np.nan))
         inv = np.float32(1.0 / fl.texel_m)
-        u = (np.float32(c[0] - fl.x0_m) + s * d[:, 0]) * inv - np.float32(0.5)  # texel column
-        v = (np.float32(fl.y0_m + rows * fl.texel_m - c[1]) - s * d[:, 1]) * inv - np.float32(0.5)
-        inside = (u > -0.5) & (u < cols - 0.5) & (v > -0.5) & (v < rows - 0.5)
-        u = np.clip(np.where(inside, u, 0.0), 0.0, cols - 1.0)
-        v = np.clip(np.where(inside, v, 0.0), 0.0, rows - 1.0)
-        u0 = np.minimum(u.astype(np.intp), cols - 2)
-        v0 = np.minimum(v.astype(np.intp), rows - 2)
-        fu = (u - u0).astype(np.float32)[:, None]
-        fv = (v - v0).astype(np.float32)[:, None]
+        s = np.float32(-c[2]) * inv / dz  # texels per unit ray, to the floor
+        u = np.float32((c[0] - fl.x0_m) * inv - 0.5) + s * d[:, 0]  # texel column (centres .5)
+        v = np.float32((fl.y0_m - c[1]) * inv + rows - 0.5) - s * d[:, 1]  # texel row
+        inside = None
+        if not (hits and u.min() >= 0.0 and v.min() >= 0.0 and u.max() < cols - 1
+                and v.max() < rows - 1):  # part of the view is off the texture (or the sky)
+            inside = (u > -0.5) & (u < cols - 0.5) & (v > -0.5) & (v < rows - 0.5)
+            u = np.clip(np.where(inside, u, 0.0), 0.0, cols - 1.001).astype(np.float32)
+            v = np.clip(np.where(inside, v, 0.0), 0.0, rows - 1.001).astype(np.float32)
+        u0 = u.astype(np.intp)
+        v0 = v.astype(np.intp)
+        fu = (u - u0)[:, None]
+        fv = (v - v0)[:, None]
         t = self._texf
         i = v0 * cols + u0
-        top = np.take(t, i, axis=0) * (1 - fu) + np.take(t, i + 1, axis=0) * fu  # (take: 4x
-        bot = np.take(t, i + cols, axis=0) * (1 - fu) + np.take(t, i + cols + 1, axis=0) * fu  # [])
-        px = top * (1 - fv) + bot * fv
-        px[~inside] = self._plain
-        return (px + 0.5).astype(np.uint8).reshape(self.shape)
+        t00, t01 = np.take(t, i, axis=0), np.take(t, i + 1, axis=0)  # (take: 4x faster than [])
+        t10, t11 = np.take(t, i + cols, axis=0), np.take(t, i + cols + 1, axis=0)
+        top = t00 + (t01 - t00) * fu
+        px = top + (t10 + (t11 - t10) * fu - top) * fv
+        if inside is not None:
+            px[~inside] = self._plain
+        px += 0.5
+        return px.astype(np.uint8).reshape(self.shape)
 
 
 def camera_offset(mj_model) -> np.ndarray:
