@@ -262,7 +262,7 @@ SETTLE_S = 1.0
 DESCEND_M_S = 0.35  # descent rate over the circle
 TOUCHDOWN_ALT_M = 0.15  # below this commanded height: hold still, then land
 LOST_S = 2.0  # line lost for this long: hold, then land where it is
-TIMEOUT_S = 120.0  # the whole mission, s
+TIMEOUT_S = 120.0  # the whole mission at most, s (landing included)
 
 
 @dataclass
@@ -287,7 +287,6 @@ class LineMission:
     _alt: float = FOLLOW_ALT_M
     _land_t0: float = 0.0
     _land_alt0: float = 0.0
-    frames: int = 0
     seen_line: bool = False
 
     def __post_init__(self) -> None:
@@ -344,10 +343,12 @@ class LineMission:
     # -- the closed loop --------------------------------------------------------------------
     def on_frame(self, t_s: float, f: LineFeatures | None) -> None:
         """One camera frame's features: the setpoint from the next control cycle on."""
-        from drone.missions import LAND_S
+        from drone.missions import IDLE_S, LAND_S
 
-        self.frames += 1
         if t_s < self._t_follow or self.phase in ("land", "idle") or f is None:
+            return
+        if t_s >= self.timeout_s - LAND_S - IDLE_S - 2.0 / camera.FRAME_RATE_HZ:
+            self._land(t_s, LAND_S)  # out of time: land where it is, before the mission ends
             return
         if self.phase == "calibrate":
             self.phase = "follow"
@@ -423,14 +424,13 @@ class LineMission:
             "course_time_s": (self.t_landed_s - self.t_follow_s) if done else math.nan,
             "landing_distance_m": d,
             "circle_radius_m": self.course.circle_radius_m,
-            "camera_frames": self.frames,
         }
 
 
 def line_mission(course_path=None, duration_s: float | None = None) -> LineMission:
     """`--mission line` on the course file (None: the default course); `duration_s`: the
-    timeout (default TIMEOUT_S)."""
-    from drone.missions import CALIBRATE_S, TAKEOFF_S
+    longest following time (then it lands where it is); None: the whole mission's TIMEOUT_S."""
+    from drone.missions import CALIBRATE_S, IDLE_S, LAND_S, TAKEOFF_S
 
     return LineMission(load_course(course_path), timeout_s=TIMEOUT_S if duration_s is None
-                       else CALIBRATE_S + TAKEOFF_S + duration_s)
+                       else CALIBRATE_S + TAKEOFF_S + duration_s + LAND_S + IDLE_S)

@@ -211,6 +211,10 @@ def test_a_camera_flight_is_the_same_in_both_engines():
         for k, v in a.arrays[topic].items():
             assert np.array_equal(v, b.arrays[topic][k]), (topic, k)
     assert np.any(a.arrays["/setpoint/modes"]["vx_m_s"] > 0.1)  # the follower flew forward
+    # out of time (1.5 s of following) it lands where it is and ends disarmed, on the floor
+    assert a.summary["course_completed"] is False
+    assert a.summary["sim_time_s"] == pytest.approx(2 + 3 + 1.5 + 3 + 0.5, abs=0.05)
+    assert a.arrays["/setpoint"]["armed"][-1] == 0.0 and a.arrays["/truth/twist"]["alt_m"][-1] < 0.1
 
 
 def test_line_without_a_camera_or_with_a_bad_hook_is_refused():
