@@ -13,7 +13,10 @@ HELP = "measure simulator, flight-loop, batch, logging, replay, startup and firm
 UNITS = {"startup_s": "s", "replay_s_per_flight_min": "s / flight min",
          "log_write_msgs_per_s": "msg/s", "batch_flights_per_s": "flights/s",
          "firmware_instr_per_step_max": "instructions", "firmware_text_bytes": "B",
-         "firmware_state_bytes": "B", "firmware_stack_bytes": "B"}
+         "firmware_state_bytes": "B", "firmware_stack_bytes": "B",
+         "camera_ms_per_frame": "ms / 160x120 frame (fast floor renderer, numpy)",
+         "camera_ms_per_frame_mujoco": "ms / 160x120 frame (MuJoCo's renderer, headless GL)",
+         "camera_flight_rtf": "x real time: --mission line, camera at 60 Hz"}
 
 
 def add_arguments(p) -> None:
