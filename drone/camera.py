@@ -319,3 +319,37 @@ class FlightCamera:
             if self.due(k0 + j):
                 r = rows[j]
                 self.shoot(float(r[0]), r[c:c + 3], r[c + 3:c + 7])
+
+
+# --- optical flow from images ----------------------------------------------------------------
+def image_shift(prev: np.ndarray, cur: np.ndarray, min_peak: float = 0.05
+                ) -> tuple[float, float, float]:
+    """How far the floor moved in the image between two frames, by phase correlation of
+    their brightness (a whole-image, sub-pixel shift): (dx_px right, dy_px down, peak). The
+    peak (0..1) measures how well one shift explains the change; below `min_peak` the shift is
+    NaN (a featureless floor). A straight line alone fixes only the shift across it (the
+    aperture problem). Ground velocity from it: v = shift * height / FOCAL_PX * FRAME_RATE_HZ,
+    the floor moving opposite to the drone."""
+    a = rgb_to_yuv(prev)[..., 0]
+    b = rgb_to_yuv(cur)[..., 0]
+    win = np.outer(np.hanning(a.shape[0]), np.hanning(a.shape[1]))  # no wrap-around edges
+    fa = np.fft.rfft2((a - a.mean()) * win)
+    fb = np.fft.rfft2((b - b.mean()) * win)
+    cross = fb * np.conj(fa)
+    cross /= np.maximum(np.abs(cross), 1e-9)
+    corr = np.fft.irfft2(cross, s=a.shape)
+    i, j = np.unravel_index(int(np.argmax(corr)), corr.shape)
+    peak = float(corr[i, j])
+    if peak < min_peak:
+        return math.nan, math.nan, peak
+    h, w = corr.shape
+
+    def sub(c_m, c_0, c_p):  # parabola through three samples: the vertex offset
+        den = c_m - 2 * c_0 + c_p
+        return 0.0 if den == 0 else 0.5 * (c_m - c_p) / den
+
+    di = sub(corr[(i - 1) % h, j], corr[i, j], corr[(i + 1) % h, j])
+    dj = sub(corr[i, (j - 1) % w], corr[i, j], corr[i, (j + 1) % w])
+    dy = (i + di + h / 2) % h - h / 2
+    dx = (j + dj + w / 2) % w - w / 2
+    return float(dx), float(dy), peak

@@ -282,3 +282,18 @@ def test_line_flight_completes_on_the_circle_and_logs_its_frames(tmp_path):
     printed = subprocess.run([RERUN, "rrd", "print", str(res.rrd_path)], capture_output=True,
                              text=True, env=env, timeout=120).stdout
     assert any("/camera" in ln and "EncodedImage:blob" in ln for ln in printed.splitlines())
+
+
+def test_image_shift_measures_the_floors_motion_and_refuses_a_blank_floor(model):
+    fl = course_mod.floor_of(course_mod.load_course(), model.params.platform_half_m)
+    cam = camera.FloorCamera(fl)
+    level = (1.0, 0.0, 0.0, 0.0)
+    a = cam.render((1.5, 0.1, 1.0), level)  # near the first corner: texture both ways
+    # 2 cm forward and 1 cm right (MuJoCo y -0.01): the floor moves down and left
+    dx, dy, peak = camera.image_shift(a, cam.render((1.52, 0.09, 1.0), level))
+    f = camera.FOCAL_PX  # camera 1 m up, minus its offset: ~1 m
+    assert peak > 0.3
+    assert dy == pytest.approx(0.02 * f, abs=0.5) and dx == pytest.approx(-0.01 * f, abs=0.5)
+    assert camera.image_shift(a, a)[:2] == (0.0, 0.0)
+    blank = np.full((120, 160, 3), 200, np.uint8)
+    assert math.isnan(camera.image_shift(blank, blank)[0])
