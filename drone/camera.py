@@ -103,7 +103,9 @@ class FloorCamera:
         j, i = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
         rays = np.stack([(j - width / 2) / f, -(i - height / 2) / f, -np.ones_like(i)], -1)
         r_mount = quat_to_mat(*MOUNT_QUAT)
-        self._rays_body = (rays.reshape(-1, 3) @ r_mount.T).astype(np.float32)  # FLU body
+        # pixel rays in the FLU body, one contiguous array per axis (rotated without BLAS, whose
+        # thread pool would wake for each frame)
+        self._rays_body = np.ascontiguousarray((rays.reshape(-1, 3) @ r_mount.T).T, np.float32)
         self.shape = (height, width, 3)
         self._texf = floor.texture.reshape(-1, 3).astype(np.float32)  # texels, row-major
         self._plain = np.asarray(floor.rgb, np.float32)
@@ -116,17 +118,20 @@ class FloorCamera:
         """The (H, W, 3) uint8 image at this pose. Rays that miss the floor (pointing up) see
         the plain floor colour, as does the floor beyond the texture."""
         c, r = self.camera_pose(pos, quat)
-        d = self._rays_body @ r.T.astype(np.float32)  # world rays
+        bx, by, bz = self._rays_body
+        r = r.astype(np.float32)
+        dxw = bx * r[0, 0] + by * r[0, 1] + bz * r[0, 2]  # world rays
+        dyw = bx * r[1, 0] + by * r[1, 1] + bz * r[1, 2]
+        dz = bx * r[2, 0] + by * r[2, 1] + bz * r[2, 2]
         fl = self.floor
         rows, cols = fl.texture.shape[:2]
-        dz = d[:, 2]
         hits = bool(dz.max() < -1e-6)  # every ray reaches the floor (any sane attitude)
         if not hits:
             dz = np.where(dz < -1e-6, dz, np.float32(np.nan))
         inv = np.float32(1.0 / fl.texel_m)
         s = np.float32(-c[2]) * inv / dz  # texels per unit ray, to the floor
-        u = np.float32((c[0] - fl.x0_m) * inv - 0.5) + s * d[:, 0]  # texel column (centres .5)
-        v = np.float32((fl.y0_m - c[1]) * inv + rows - 0.5) - s * d[:, 1]  # texel row
+        u = np.float32((c[0] - fl.x0_m) * inv - 0.5) + s * dxw  # texel column (centres .5)
+        v = np.float32((fl.y0_m - c[1]) * inv + rows - 0.5) - s * dyw  # texel row
         inside = None
         if not (hits and u.min() >= 0.0 and v.min() >= 0.0 and u.max() < cols - 1
                 and v.max() < rows - 1):  # part of the view is off the texture (or the sky)
