@@ -16,11 +16,14 @@ from drone.fsw.controllers import controller_label
 from drone.fsw.flight_software import FlightSoftware, FswConfig
 from drone.log import FlightRecorder
 from drone.log.meta import model_attachments
-from drone.log.topics import doubles_topic
+from drone.log.topics import doubles_topic, image_topic
 from drone.missions import make_mission
 from drone.model import DroneModel, Plant
 from drone.sensors import Sensors
 from drone.signals import SETPOINT_EXTRA_UNITS, SETPOINT_EXTRAS
+
+
+IMAGE_TOPIC = "/camera/image"
 
 
 @dataclass
@@ -36,6 +39,8 @@ class FlightRig:
     after_step: Callable[[float], None] = lambda t_s: None  # per-cycle hook (PIL logs its count)
     fsw_runs_in: str = "python"  # "c" | "python callback" (set by the kernel engine) | "python"
     notice: str | None = None  # one line for the user (e.g. why the controller is not in C)
+    camera: object = None  # drone.camera.FlightCamera, or None without a camera
+    camera_mode: str = "off"  # fast | mujoco | off
 
 
 def model_hash(folder: str | Path) -> str:
@@ -69,7 +74,7 @@ def _build_flight(cfg) -> FlightRig:
 
     seeds = np.random.SeedSequence(cfg.seed).spawn(2)
     sensor_rng = np.random.default_rng(seeds[0])
-    mission = make_mission(cfg.mission, cfg.duration_s)
+    mission = make_mission(cfg.mission, cfg.duration_s, course=cfg.course)
     if cfg.reference is not None:  # connect before anything is built or written
         from drone.reference import LiveMission, ReferenceClient, split_address
 
@@ -104,6 +109,11 @@ def _build_flight(cfg) -> FlightRig:
     if cfg.controller_impl == "pil":
         topics.append(doubles_topic("/firmware/pil", [("instr_count", "1")],
                                     "instructions the emulated ARM926 executed in each step"))
+    cam_mode = camera_mode(cfg, mission)
+    if cam_mode != "off" and cfg.image_log_hz > 0:
+        topics.append(image_topic(IMAGE_TOPIC, "the downward camera's frames (PNG, 160 x 120 "
+                                  "RGB; row 0 the drone's front, column 0 its left), "
+                                  f"{cfg.image_log_hz:g} per second of the 60 Hz stream"))
     recorder = FlightRecorder(cfg.log_path, metadata, attachments, topics=topics)
     wind = None
     if cfg.wind_sigma_m_s:  # a third child seed: the first two streams stay as they were
@@ -113,6 +123,9 @@ def _build_flight(cfg) -> FlightRig:
         wind = DrydenWind(DrydenConfig.low_altitude(cfg.wind_sigma_m_s, dt_s=cfg.control_dt_s),
                           wind_rng)
     rig = FlightRig(plant, sensors, fsw, mission, recorder, model, motor_scale, wind)
+    rig.camera_mode = cam_mode
+    if cam_mode != "off":
+        rig.camera = _flight_camera(cfg, rig)
     if cfg.controller_impl == "pil":
         write = recorder.write
         rig.after_step = lambda t_s: write("/firmware/pil", t_s, (fsw.last_instructions,))
@@ -189,3 +202,44 @@ def _jsonable(obj):
     if isinstance(obj, (int, float, str, bool)) or obj is None:
         return obj
     return repr(obj)
+
+
+def camera_mode(cfg, mission) -> str:
+    """fast | mujoco | off: `auto` is fast when the mission flies by its camera or a hook
+    wants frames, else off."""
+    if cfg.camera != "auto":
+        return cfg.camera
+    return "fast" if (hasattr(mission, "on_frame") or cfg.camera_hook is not None) else "off"
+
+
+def _flight_camera(cfg, rig: FlightRig):
+    """The flight's camera over the course's floor (the default course unless `course`)."""
+    from drone import camera, course as course_mod
+
+    course = getattr(rig.mission, "course", None) or course_mod.load_course(cfg.course)
+    floor = course_mod.floor_of(course, rig.model.params.platform_half_m)
+    if rig.camera_mode == "mujoco":
+        renderer = camera.MujocoCamera(course_mod.render_spec(rig.model, course, floor).compile())
+    else:
+        renderer = camera.FloorCamera(floor, camera.camera_offset(rig.plant.mj_model))
+    hook, on_result = cfg.camera_hook, None
+    if hasattr(rig.mission, "on_frame"):
+        hook = hook or rig.mission.hook
+        on_result = rig.mission.on_frame
+    record = _image_recorder(rig.recorder, cfg.image_log_hz) if cfg.image_log_hz > 0 else None
+    return camera.FlightCamera(renderer, cfg.control_dt_s, hook, on_result, record)
+
+
+def _image_recorder(recorder, rate_hz: float):
+    """A frame callback that logs every frame at or after each 1/rate tick (PNG)."""
+    from drone.log.images import encode_png
+
+    period = 1.0 / rate_hz
+    state = {"next": 0.0}
+
+    def record(t_s: float, rgb) -> None:
+        if t_s + 1e-9 >= state["next"]:
+            recorder.image(IMAGE_TOPIC, t_s, encode_png(rgb))
+            state["next"] += period * max(1, int((t_s + 1e-9 - state["next"]) // period) + 1)
+
+    return record

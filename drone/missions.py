@@ -61,7 +61,7 @@ IDLE_S = 0.5  # s
 HOVER_ALT_M = 1.1  # m
 STEP_ALT_M = 1.6  # m
 GROUND_ALT_M = 0.0  # m: the takeoff ramp starts and the landing ramp ends at the floor
-NAMES = ("hover", "step", "square", "figure8")
+NAMES = ("hover", "step", "square", "figure8", "line")
 WAYPOINT_COLUMNS = ("time", "x", "y", "z", "yaw")
 SPEED_COLUMNS = ("x", "y", "z", "yaw", "speed")  # waypoints with a speed instead of a time
 SPEED_RANGE_M_S = (0.0, 2.0)  # mean speed of a leg, m/s (its peak is pi/2 of it)
@@ -460,7 +460,8 @@ def _csv(path: Path, duration_s: float | None) -> Mission:
     return b.finish()
 
 
-def make_mission(spec, duration_s: float | None = None, *, where: str = "mission") -> Mission:
+def make_mission(spec, duration_s: float | None = None, *, where: str = "mission",
+                 course=None) -> Mission:
     """`hover`, `step` or a CSV path (str or os.PathLike; see the module docstring).
     `duration_s`: hover time (hover), extra final hover (step), flown time of the CSV rows
     (CSV); None: defaults. `Mission.duration_s` is the whole mission, calibration and landing
@@ -478,6 +479,10 @@ def make_mission(spec, duration_s: float | None = None, *, where: str = "mission
         return _square(duration_s)
     if spec == "figure8":
         return _figure8(duration_s)
+    if spec == "line":  # closed loop on the camera (drone.course); `course`: its file
+        from drone.course import line_mission
+
+        return line_mission(course, duration_s)
     if spec.lower().endswith(".csv") or Path(spec).suffix:
         return _csv(Path(spec), duration_s)
     raise ConfigError(where, f"unknown mission {spec!r}",

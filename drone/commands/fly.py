@@ -20,7 +20,8 @@ def add_arguments(p) -> None:
                    help="open_loop | p | pid | rse (default pid), a registered or installed name, "
                    "path/file.py:Class or package.module:Class (docs/controllers.md)")
     p.add_argument("--mission", default="hover",
-                   help="hover | step | square | figure8 | FILE.csv (default hover)")
+                   help="hover | step | square | figure8 | line (follow the course's red line by "
+                   "the camera and land on its circle) | FILE.csv (default hover)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="hover time in s (hover: default 30; step: an extra final hover; CSV: "
                    "the flown time); calibration, takeoff and landing come on top")
@@ -44,6 +45,14 @@ def add_arguments(p) -> None:
     p.add_argument("--view", action="store_true",
                    help="watch the flight in MuJoCo's viewer (needs a display; implies --pace 1 "
                    "unless given)")
+    p.add_argument("--camera", default="auto", choices=("auto", "off", "fast", "mujoco"),
+                   help="the downward camera at 60 Hz: fast (numpy floor projection, no GL), "
+                   "mujoco (MuJoCo's renderer: EGL or OSMesa), off; auto (default): fast for "
+                   "--mission line, else off")
+    p.add_argument("--course", default=None, metavar="FILE.toml",
+                   help="the line course (default courses/default.toml; draw your own)")
+    p.add_argument("--image-rate", type=float, default=None, metavar="HZ",
+                   help="camera frames logged per second (default 10; 0: none; at most 60)")
     p.add_argument("--no-noise", action="store_true", help="ideal sensors (no noise or bias)")
     p.add_argument("--battery", type=float, default=100.0, metavar="PCT",
                    help="battery charge at start, percent (default 100)")
@@ -111,6 +120,12 @@ def run(args) -> int:
     from drone.flight import FlightConfig, fly
     from drone.outputs import output_file
 
+    if args.camera == "mujoco" and not os.environ.get("MUJOCO_GL"):
+        from drone.camera import gl_backend  # before mujoco is imported: it reads MUJOCO_GL
+
+        backend, _ = gl_backend()
+        if backend is not None:
+            os.environ["MUJOCO_GL"] = backend
     if args.no_log and args.replay:
         raise ConfigError("--replay", "a replay is made from the log, and --no-log writes none",
                           "drop one of the two")
@@ -121,7 +136,9 @@ def run(args) -> int:
                        log_path=log_path, sensor_noise=not args.no_noise,
                        battery_soc=args.battery / 100.0, controller_impl=args.controller_impl,
                        gains=gains, engine=args.engine, reference=args.reference,
-                       pace=args.pace if args.pace or not (args.reference or args.view) else 1.0)
+                       pace=args.pace if args.pace or not (args.reference or args.view) else 1.0,
+                       camera=args.camera, course=args.course,
+                       **({} if args.image_rate is None else {"image_log_hz": args.image_rate}))
     watch = _viewer_check() if args.view else None
     cfg.validate(CLI)  # every option checked (and named as an option) before the flight
     rrd = output_file(Path(log_path).with_suffix(".rrd"), "--replay") if args.replay else None
