@@ -160,8 +160,8 @@ class CEmitter:
         for k, (nm, _) in enumerate(g.inputs):
             out.append(f"#define {U}_IN_{c_ident(nm).upper()} {k}")
         out += ["", f"void {N}_initialize({N}_state *s);",
-                "/* Every input must lie in its range above: the int32 arithmetic relies on it.",
-                f"   The SI entries of {N}_hook.h saturate each reading to it. */",
+                "/* Any int32 record is a valid input: the step saturates each input to its",
+                "   range above first (the int32 arithmetic relies on the ranges). */",
                 f"void {N}_step(const {N}_inputs *restrict in, {N}_outputs *restrict out,",
                 f"    {N}_state *restrict s);",
                 "", "#endif", ""]
@@ -189,10 +189,24 @@ class CEmitter:
             q = fixed.state_init(st.init, g.nodes[st.read])
             if q != 0:
                 out.append(f"    s->{c_ident(st.name)} = INT32_C({q}); /* {st.init!r} */")
-        out += ["}", "", f"void {N}_step(const {N}_inputs *restrict in, {N}_outputs *restrict out, "
-                f"{N}_state *restrict s)", "{", *([] if g.states else ["    (void)s;"]), body,
-                "}", ""]
+        lims = ", ".join(f"INT32_C({v})" for _, i in g.inputs for v in fixed.input_bounds(g.nodes[i]))
+        out += ["}", "", f"/* every input's declared range, quantized (lo, hi): the step saturates its inputs",
+                "   to them, so it is safe for any int32 record (the arithmetic relies on them) */",
+                f"static const int32_t {U}_IN_LIMITS[2 * {U}_N_INPUTS] = {{{lims}}};", "",
+                f"void {N}_step(const {N}_inputs *restrict in, {N}_outputs *restrict out, "
+                f"{N}_state *restrict s)", "{", *([] if g.states else ["    (void)s;"]),
+                *self.saturate_inputs(), body, "}", ""]
         return "\n".join(out)
+
+    def saturate_inputs(self) -> list[str]:
+        """The step's first statements: `fx_in[k]`, input k saturated to its declared range
+        (one short loop over {U}_IN_LIMITS; its trip count is `loop_trips`'s)."""
+        U = self.U
+        return [f"    int32_t fx_in[{U}_N_INPUTS];", "    uint32_t fx_k;",
+                f"    for (fx_k = 0; fx_k < {U}_N_INPUTS; fx_k++) {{",
+                "        const int32_t x = ((const int32_t *)(const void *)in)[fx_k];",
+                f"        const int32_t lo = {U}_IN_LIMITS[2 * fx_k], hi = {U}_IN_LIMITS[2 * fx_k + 1];",
+                "        fx_in[fx_k] = x < lo ? lo : (x > hi ? hi : x);", "    }"]
 
     def step_body(self) -> str:
         """Statements in `order`; an input/state is read where first used, an output stored
@@ -245,7 +259,7 @@ class CEmitter:
         if op == "const":
             return ""
         if op == "input":
-            return f"const int32_t {v} = in->{c_ident(n.name)};"
+            return f"const int32_t {v} = fx_in[{self.U}_IN_{c_ident(n.name).upper()}];"
         if op == "state":
             return f"const int32_t {v} = s->{c_ident(n.name)};"
         if op in ("add", "sub", "cmp"):

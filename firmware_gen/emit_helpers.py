@@ -90,3 +90,20 @@ def lookup_fn(em: CEmitter, tid: int, n: Node, bq: list[int], fs: int) -> list[s
         out.append("    (void)step;")
     return out + [f"    return (int32_t)({T}_Y0[k] + {e});", "}", ""]
 
+
+
+def loop_trips(em: CEmitter) -> dict[str, list[int]]:
+    """The most iterations of each loop of the step's functions in one call (for the
+    static instruction bound, `armstatic`): the step's input saturation, atan2's normalization
+    (5) and CORDIC, isqrt's three loops (16 each at most), each lookup's binary search."""
+    g = em.g
+    ops = {n.op for n in g.nodes}
+    out: dict[str, list[int]] = {f"{em.N}_step": [len(g.inputs)]}
+    if "atan2" in ops:
+        out["fx_atan2"] = [5, fixed.CORDIC_ITERS]
+    if "sqrt" in ops:
+        out["fx_isqrt"] = [16, 16, 16]
+    for tid, (_, bq, _, _, _) in em.tables().items():
+        m = len(bq) - 2
+        out[f"fx_lookup{tid}"] = [m.bit_length() if m > 0 else 0]
+    return out

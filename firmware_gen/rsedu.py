@@ -329,139 +329,297 @@ def _inputs(sp: Setpoint, names: list[str]) -> dict:
     return {nm: float(vals[nm]) for nm in names}
 
 
-# --- the adapter ----------------------------------------------------------------------------
+# --- the adapter: integer operations only (the ARM926 has no FPU) -----------------------------
+
+RAMP_FRAC = 30  # the ramps' progress s in [0, 1], u = s - 1/2 and the smooth step: Q30
+COEF_FRAC = 28  # the polynomial's coefficients and its Horner sums (|c| < 5.2): Q28
+# sin(pi u), |u| <= 1/2: Taylor terms pi^(2j+1)/(2j+1)! up to u^13 (remainder < 1e-9)
+SIN_PI_Q28 = tuple(round((-1) ** j * math.pi ** (2 * j + 1) / math.factorial(2 * j + 1)
+                         * 2 ** COEF_FRAC) for j in range(7))
 
 
-def _lit(v: float) -> str:
-    return repr(float(v)) if v == int(v) and abs(v) < 1e15 else float(v).hex()
+@dataclass(frozen=True)
+class Ramp:
+    seg: int  # segment index
+    name: str  # graph input
+    a_q: int  # start and end values in the input's format
+    b_q: int
+    rate_q: int  # s = k * rate - offset, Q30 (s: the ramp's progress, clamped to [0, 1])
+    offset_q: int
+
+
+def smooth_q(k: int, r: Ramp) -> int:
+    """The missions' cosine ramp a + (b - a) (1 - cos(pi s)) / 2 at cycle k, in integers (the C
+    `rsedu_ramp` does exactly these operations): s = k dt / (t1 - t0) - t0 / (t1 - t0) in Q30,
+    (1 - cos(pi s)) / 2 = (1 + sin(pi (s - 1/2))) / 2 by its Taylor polynomial."""
+    one = 1 << RAMP_FRAC
+    sq = min(max(k * r.rate_q - r.offset_q, 0), one)
+    u = sq - (one >> 1)
+    u2 = (u * u) >> RAMP_FRAC
+    acc = SIN_PI_Q28[-1]
+    for c in reversed(SIN_PI_Q28[:-1]):
+        acc = c + ((acc * u2) >> RAMP_FRAC)
+    h = min(max((one + ((acc * u) >> COEF_FRAC)) >> 1, 0), one)
+    return r.a_q + (((r.b_q - r.a_q) * h) >> RAMP_FRAC)
+
+
+@dataclass(frozen=True)
+class OnBoardMission:
+    """The mission as integer tables: per segment its first cycle, armed flag and every
+    non-sensor graph input in its format; ramps on top."""
+    names: tuple  # the mission's graph inputs
+    k0: tuple
+    armed: tuple
+    values: tuple  # per segment, per name: int
+    ramps: tuple  # Ramp
+    phases: tuple
+
+    def segment(self, k: int) -> int:
+        j = 0
+        for i in range(1, len(self.k0)):
+            if k >= self.k0[i]:
+                j = i
+        return j
+
+    def inputs_q(self, k: int) -> tuple[dict[str, int], bool]:
+        """Every mission input at cycle k (as the C computes it) and whether it is armed."""
+        j = self.segment(k)
+        vals = dict(zip(self.names, self.values[j]))
+        for r in self.ramps:
+            if r.seg == j:
+                vals[r.name] = smooth_q(k, r)
+        return vals, bool(self.armed[j])
+
+
+def on_board_mission(graph: Graph, mission, dt_s: float) -> OnBoardMission:
+    from firmware_gen.fixed import quantize
+
+    segs = mission_segments(graph, mission, dt_s)
+    fmt = {nm: graph.nodes[i].fmt.frac for nm, i in graph.inputs}
+    names = tuple(nm for nm, _ in graph.inputs if nm not in SENSOR_SOURCES)
+    vals, ramps = [], []
+    for j, sg in enumerate(segs):
+        row = []
+        for nm in names:
+            v = sg.values[nm]
+            if isinstance(v, tuple):
+                _, a, b, t0, t1 = v
+                ramps.append(Ramp(j, nm, quantize(a, fmt[nm]), quantize(b, fmt[nm]),
+                                  round(2 ** RAMP_FRAC * dt_s / (t1 - t0)),
+                                  round(2 ** RAMP_FRAC * t0 / (t1 - t0))))
+                v = a
+            row.append(quantize(v, fmt[nm]))
+        vals.append(tuple(row))
+    return OnBoardMission(names, tuple(s.k0 for s in segs), tuple(int(s.armed) for s in segs),
+                          tuple(vals), tuple(ramps), tuple(s.phase for s in segs))
+
+
+def hal_float_sensors(graph: Graph) -> list[str]:
+    """The graph's sensor inputs read from a HAL float field, in the graph's input order."""
+    return [nm for nm, _ in graph.inputs if nm in SENSOR_SOURCES
+            and not SENSOR_SOURCES[nm].startswith("flow.") and nm != "battery_pct"]
+
+
+def loop_trips(graph: Graph, mission, dt_s: float) -> dict[str, list[int]]:
+    """The most iterations of each loop of each generated function with a loop can take in one call (the
+    static instruction bound's loop counts): the step's and the helpers' (emit_helpers) and
+    RSEDU_control's table loops."""
+    from firmware_gen.emit_helpers import loop_trips as step_trips
+
+    m = on_board_mission(graph, mission, dt_s)
+    return {**step_trips(CEmitter(graph)),
+            "RSEDU_control": [n for n in (len(hal_float_sensors(graph)), len(m.names),
+                                          len(m.k0) - 1, len(m.ramps)) if n > 0],
+            "rsedu_ramp": [len(SIN_PI_Q28) - 1]}
 
 
 def source(graph: Graph, mission, dt_s: float) -> str:
-    """rsedu.c: the three RSEDU entry points around `N_step_si` (the hook's SI conversion)."""
+    """rsedu.c: the three RSEDU entry points around `N_step` (int32), with integer operations
+    only: each float32 reading converted by its bits (`rsedu_q`), the mission from tables."""
     em = CEmitter(graph)
     N, U = em.N, em.U
-    segs = mission_segments(graph, mission, dt_s)
-    armed = [s for s in segs if s.armed]
-    if not armed:
+    m = on_board_mission(graph, mission, dt_s)
+    if not any(m.armed):
         raise FirmwareError("mission", "never arms the motors", "fly a mission with a takeoff")
-    first_armed = armed[0].k0
+    first_armed = m.k0[m.armed.index(1)]
     cal = graph_cal_cycles(graph)
     if first_armed < cal:
         raise FirmwareError("mission", f"arms at cycle {first_armed}, before the flight "
                             f"software's {cal}-cycle calibration ends", "calibrate longer")
-    pos = {nm: k for k, (nm, _) in enumerate(graph.inputs)}
+    frac = {nm: graph.nodes[i].fmt.frac for nm, i in graph.inputs}
+    idx = lambda nm: f"{U}_IN_{c_ident(nm).upper()}"  # noqa: E731
+    hal = hal_float_sensors(graph)
+    nseg, nmi = len(m.k0), len(m.names)
     out = [f"/* Generated by firmware_gen {GENERATOR_VERSION} (firmware_gen/rsedu.py) for the "
            f"traced controller '{N}',\n * IR hash {em.ihash}. Do not edit.",
            " * RSE's custom-firmware entry points (dragon-prog loads /data/edu/librsedu.so):",
            " * RSEDU_control at 200 Hz, RSEDU_optical_flow at 60 Hz, RSEDU_image_processing.",
+           " * Integer operations only (no soft-float on the ARM926): a float32 reading is",
+           " * converted from its bits.",
            f" * Mission '{mission.name}', flight-software cycles (k = counter - 1):\n *   "
-           + ";\n *   ".join(f"{s.phase} from {s.k0}" for s in segs) + ".",
+           + ";\n *   ".join(f"{ph} from {k0}" for ph, k0 in zip(m.phases, m.k0)) + ".",
            f" * Motors: motors_speed[k] = {', '.join(MOTOR_ORDER)} (front left, front right, "
            "rear right, rear left),\n * directions [1 -1 1 -1] kept by the BLDC: the "
            "commands are magnitudes, as RSE sends them. */",
-           "#include <math.h>", "#include <stddef.h>", '#include "rsedu_hal.h"', f'#include "{N}_hook.h"', "",
+           "#include <stddef.h>", '#include "rsedu_hal.h"', f'#include "{N}.h"', "",
            '#define RSEDU_EXPORT __attribute__((visibility("default")))',
+           "#define RSEDU_NOINLINE __attribute__((noinline))",
            "RSEDU_EXPORT void RSEDU_control(HAL_acquisition_t *in, HAL_command_t *out);",
            "RSEDU_EXPORT void RSEDU_optical_flow(float vx, float vy, float vz, int defined, "
            "float quality);",
            "RSEDU_EXPORT void RSEDU_image_processing(void *buffer);",
            "RSEDU_EXPORT void rsedu_reset(void);", "",
+           "typedef union { float f; uint32_t u; } rsedu_f32;",
+           "typedef uint32_t __attribute__((may_alias)) rsedu_word; /* a float's bits in place */",
+           "#define RSEDU_FINITE(u) (((u) & 0x7f800000u) != 0x7f800000u)", "",
            "/* the latest optical-flow frame: written by the vision thread, read by the control",
            "   thread (a sequence counter, odd while writing; the ARM926 is one core, so compiler",
-           "   barriers order the accesses) */",
+           "   barriers order the accesses); the floats as bits */",
            "#define RSEDU_BARRIER() __asm__ __volatile__(\"\" ::: \"memory\")",
-           "static volatile struct {", "    uint32_t seq;", "    float vx, vy, quality; /* as given */",
+           "static volatile struct {", "    uint32_t seq;", "    uint32_t vx, vy, quality;",
            "} flow;", "",
            "/* the control thread's state (RSE's interface passes no context: one struct) */",
            "static struct {", f"    {N}_state fsw; /* the flight software */",
+           f"    {N}_inputs in; /* its inputs and outputs (static: off the stack) */",
+           f"    {N}_outputs out;",
            "    int32_t counter; /* RSE's: 1 in the first call */",
            "    int stopped; /* a cut or the mission's end: BLDC_CMD_STOP for good */",
            "    uint32_t flow_seen; /* sequence number of the last frame taken */",
-           f"    double held[{U}_N_INPUTS]; /* the last finite reading of each HAL input */",
+           f"    uint32_t held[{max(len(hal), 1)}]; /* the last finite reading of each HAL float "
+           "(bits) */",
            "} ctl;", "",
+           "/* restart: counter 0, the flight software initialized (also when the library is "
+           "loaded) */",
            "void rsedu_reset(void)", "{", "    unsigned char *p = (unsigned char *)&ctl;",
            "    size_t k;", "    for (k = 0; k < sizeof ctl; k++) p[k] = 0;",
-           "    ctl.flow_seen = flow.seq;", "}", "",
-           "/* x if finite (and remembered), else the last finite reading (0 before the first) */",
-           "static double rsedu_held(double x, double *last)", "{",
-           "    if (x - x == 0.0) *last = x;", "    return *last;", "}", "",
+           f"    {N}_initialize(&ctl.fsw);", "    ctl.flow_seen = flow.seq;", "}", "",
+           "__attribute__((constructor)) static void rsedu_load(void)", "{", "    rsedu_reset();",
+           "}", "",
            "void RSEDU_image_processing(void *buffer)", "{",
            "    (void)buffer; /* the flight software uses no camera position */", "}", "",
            "void RSEDU_optical_flow(float vx, float vy, float vz, int defined, float quality)",
-           "{", "    (void)vz;", "    (void)defined; /* RSE ignores it too: quality decides */",
-           "    flow.seq = flow.seq + 1u;", "    RSEDU_BARRIER();", "    flow.vx = vx;",
-           "    flow.vy = vy;", "    flow.quality = quality;", "    RSEDU_BARRIER();",
+           "{", "    rsedu_f32 x, y, q;", "    (void)vz;",
+           "    (void)defined; /* RSE ignores it too: quality decides */",
+           "    x.f = vx;", "    y.f = vy;", "    q.f = quality;",
+           "    flow.seq = flow.seq + 1u;", "    RSEDU_BARRIER();", "    flow.vx = x.u;",
+           "    flow.vy = y.u;", "    flow.quality = q.u;", "    RSEDU_BARRIER();",
            "    flow.seq = flow.seq + 1u;", "}", "",
-           "/* the missions' cosine ramp (drone.missions._smooth), the same operations in double */",
-           "static double rsedu_smooth(double a, double b, double s)", "{",
-           "    s = s < 0.0 ? 0.0 : (s > 1.0 ? 1.0 : s);",
-           f"    return a + (b - a) * 0.5 * (1.0 - cos({math.pi.hex()} * s));", "}", "",
-           "/* the mission's inputs at flight-software cycle k (= counter - 1) */",
-           f"static int rsedu_mission(int32_t k, double in_si[{U}_N_INPUTS])", "{",
-           f"    const double t = (double)k * {float(dt_s).hex()}; /* s */", "    (void)t;"]
-    for j, s in enumerate(segs):
-        cond = (f"if (k < {segs[j + 1].k0})" if j + 1 < len(segs) else "")
-        head = ("    " + ("" if j == 0 else "} else ") + cond + " {") if cond else "    } else {"
-        out.append(f"{head} /* {s.phase} */")
-        for nm, v in s.values.items():
-            if isinstance(v, tuple):
-                _, a, b, t0, t1 = v
-                e = (f"rsedu_smooth({_lit(a)}, {_lit(b)}, (t - {_lit(t0)}) / "
-                     f"({_lit(t1)} - {_lit(t0)}))")
-            else:
-                e = _lit(v)
-            out.append(f"        in_si[{U}_IN_{c_ident(nm).upper()}] = {e};")
-        out.append(f"        return {1 if s.armed else 0};")
-    out += ["    }", "}", ""]
-    sensors = []
-    for f in fsw_spec.SENSOR_RANGES:
-        if f not in pos:
-            continue
-        src = SENSOR_SOURCES[f]
-        if src == "flow.vx":
-            e = f"{_lit(FLOW_SCALE)} * (double)vx"
-        elif src == "flow.vy":
-            e = f"{_lit(FLOW_SCALE)} * (double)vy"
-        elif src == "flow.fresh":
-            e = "fresh ? 1.0 : 0.0"
-        else:  # a non-finite reading is invalid: the last finite one of that field holds
-            e = f"rsedu_held((double)in->{src}, &ctl.held[{U}_IN_{c_ident(f).upper()}])"
-        sensors.append(f"    in_si[{U}_IN_{c_ident(f).upper()}] = {e};")
-    motors = [f"out.{c_ident(m)}" for m in MOTOR_ORDER]
-    cal_last = first_armed  # counter of the last disarmed cycle before the flight
-    out += [f"/* Called at 200 Hz by dragon-prog. */",
+           "/* floor(x * mult * 2^frac + 0.5) saturated to int32, x the finite float32 of `bits`,",
+           "   1 <= mult <= 31 (the hook's rule, exactly: |x * mult| = v * 2^(e - 150), v < 2^29) */",
+           "static RSEDU_NOINLINE int32_t rsedu_q(uint32_t bits, int32_t frac, int32_t mult)", "{",
+           "    const int32_t e = (int32_t)((bits >> 23) & 0xffu);",
+           "    const uint32_t v = ((bits & 0x7fffffu) | (e != 0 ? 0x800000u : 0u)) * (uint32_t)mult;",
+           "    const int32_t sh = (e != 0 ? e : 1) - 150 + frac;",
+           "    const int32_t sv = (bits >> 31) != 0u ? -(int32_t)v : (int32_t)v;",
+           "    if (sh >= 0) {",
+           "        if (sh > 30 || v > ((uint32_t)INT32_MAX >> sh)) return sv < 0 ? INT32_MIN : INT32_MAX;",
+           "        return sv < 0 ? -(int32_t)(v << sh) : (int32_t)(v << sh);", "    }",
+           "    if (sh < -30) return 0; /* |x * mult * 2^frac| < 1/4 */",
+           "    return (sv + (INT32_C(1) << (-sh - 1))) >> -sh;", "}",
+           ""]
+    if hal:
+        out += ["/* the HAL float readings: where each is, its input and format */",
+                f"static const uint16_t rsedu_hal_off[{len(hal)}] = {{ /* words */"
+                + ", ".join(f"offsetof(HAL_acquisition_t, {SENSOR_SOURCES[nm]}) / 4" for nm in hal)
+                + "};",
+                f"static const uint8_t rsedu_hal_in[{len(hal)}] = {{"
+                + ", ".join(idx(nm) for nm in hal) + "};",
+                f"static const int8_t rsedu_hal_frac[{len(hal)}] = {{"
+                + ", ".join(str(frac[nm]) for nm in hal) + "};", ""]
+    out += [f"/* the mission: segment j starts at cycle rsedu_k0[j]; its inputs {', '.join(m.names)} */",
+            f"static const int32_t rsedu_k0[{nseg}] = {{{', '.join(map(str, m.k0))}}};",
+            f"static const uint8_t rsedu_armed[{nseg}] = {{{', '.join(map(str, m.armed))}}};"]
+    if nmi:
+        out += [f"static const uint8_t rsedu_mission_in[{nmi}] = {{"
+                + ", ".join(idx(nm) for nm in m.names) + "};",
+                f"static const int32_t rsedu_mission_q[{nseg}][{nmi}] = {{"
+                + ", ".join("{" + ", ".join(f"INT32_C({v})" for v in row) + "}" for row in m.values)
+                + "};"]
+    if m.ramps:
+        out += ["/* cosine ramps (drone.missions._smooth): segment, input, a, b (its format), "
+                "s = k * rate - offset (Q30) */",
+                "static const struct { int32_t seg, in, a, b; int64_t rate, offset; } "
+                f"rsedu_ramps[{len(m.ramps)}] = {{"
+                + ", ".join(f"{{{r.seg}, {idx(r.name)}, INT32_C({r.a_q}), INT32_C({r.b_q}), "
+                            f"INT64_C({r.rate_q}), INT64_C({r.offset_q})}}" for r in m.ramps) + "};",
+                f"static const int32_t rsedu_sin_pi[{len(SIN_PI_Q28)}] = {{"
+                + ", ".join(f"INT32_C({c})" for c in SIN_PI_Q28) + "}; /* Q28 */", "",
+                "/* a + (b - a) (1 - cos(pi s)) / 2, s = k * rate - offset in [0, 1] (Q30) */",
+                "static RSEDU_NOINLINE int32_t rsedu_ramp(int32_t k, int32_t a, int32_t b, "
+                "int64_t rate, int64_t offset)", "{",
+                f"    const int32_t one = INT32_C(1) << {RAMP_FRAC};",
+                "    int64_t s = (int64_t)k * rate - offset;",
+                "    int32_t u, u2, acc, h, j;",
+                "    s = s < 0 ? 0 : (s > one ? one : s);",
+                "    u = (int32_t)s - (one >> 1);", f"    u2 = (int32_t)(((int64_t)u * u) >> {RAMP_FRAC});",
+                f"    acc = rsedu_sin_pi[{len(SIN_PI_Q28) - 1}];",
+                f"    for (j = {len(SIN_PI_Q28) - 2}; j >= 0; j--)",
+                f"        acc = rsedu_sin_pi[j] + (int32_t)(((int64_t)acc * u2) >> {RAMP_FRAC});",
+                f"    h = (int32_t)((one + (((int64_t)acc * u) >> {COEF_FRAC})) >> 1);",
+                "    h = h < 0 ? 0 : (h > one ? one : h);",
+                f"    return (int32_t)(a + ((((int64_t)b - a) * h) >> {RAMP_FRAC}));", "}"]
+    out += ["", "/* Called at 200 Hz by dragon-prog. */",
             "void RSEDU_control(HAL_acquisition_t *in, HAL_command_t *out_cmd)", "{",
-            f"    double in_si[{U}_N_INPUTS];", f"    {N}_outputs out;",
-            "    uint32_t seq;", "    float vx = 0.0f, vy = 0.0f, quality = 0.0f;",
-            "    int fresh = 0, armed, k;",
+            "    int32_t *q = (int32_t *)(void *)&ctl.in;",
+            "    uint32_t seq, vx = 0u, vy = 0u, quality = 0u;",
+            "    int fresh = 0, armed;", "    int32_t k, j, seg = 0;",
             "    if (ctl.counter < INT32_MAX) ctl.counter++;",
-            f"    if (ctl.counter == 1) {N}_initialize(&ctl.fsw);",
-            "    /* the latest optical-flow frame, if a new one came (RSE: quality > 0 and a",
-            "       non-zero flow) */",
+            "    k = ctl.counter - 1;"]
+    if hal:
+        out += ["    /* a non-finite reading is invalid: that input's last finite reading holds */",
+                f"    for (j = 0; j < {len(hal)}; j++) {{", "        uint32_t b;",
+                "        __builtin_memcpy(&b, (const unsigned char *)in + rsedu_hal_off[j], 4);",
+                "        if (RSEDU_FINITE(b)) ctl.held[j] = b;",
+                "        q[rsedu_hal_in[j]] = rsedu_q(ctl.held[j], rsedu_hal_frac[j], 1);", "    }"]
+    if "battery_pct" in frac:  # a uint32 percentage, times 2^frac, saturated to int32
+        fb, src = frac["battery_pct"], f"in->{SENSOR_SOURCES['battery_pct']}"
+        if fb < 0:
+            raise FirmwareError("battery_pct", f"format with fraction {fb}", "give it a range "
+                                "below 2^31")
+        out.append(f"    q[{idx('battery_pct')}] = {src} > ((uint32_t)INT32_MAX >> {fb}) ? "
+                   f"INT32_MAX : (int32_t)({src} << {fb});")
+    out += ["    /* the latest optical-flow frame, if a new one came (RSE: quality > 0 and a",
+            "       non-zero flow), finite */",
             "    seq = flow.seq;", "    RSEDU_BARRIER();",
             "    if (seq != ctl.flow_seen && (seq & 1u) == 0u) {",
             "        vx = flow.vx;", "        vy = flow.vy;", "        quality = flow.quality;",
             "        RSEDU_BARRIER();",
             "        if (flow.seq == seq) {", "            ctl.flow_seen = seq;",
-            "            fresh = quality > 0.0f && (vx != 0.0f || vy != 0.0f)",
-            "                && vx - vx == 0.0f && vy - vy == 0.0f; /* finite */",
+            "            fresh = (quality >> 31) == 0u && (quality & 0x7fffffffu) != 0u",
+            "                && (quality & 0x7fffffffu) <= 0x7f800000u /* > 0, not NaN */",
+            "                && ((vx | vy) & 0x7fffffffu) != 0u && RSEDU_FINITE(vx) && RSEDU_FINITE(vy);",
             "        }", "    }",
-            "    if (!fresh) { vx = 0.0f; vy = 0.0f; }",
-            *sensors,
-            "    k = ctl.counter - 1;",
-            "    armed = rsedu_mission(k, in_si);",
-            f"    {N}_step_si(in_si, &out, &ctl.fsw);",
+            "    if (!fresh) { vx = 0u; vy = 0u; }"]
+    for f, src in (("flow_vx_m_s", "vx"), ("flow_vy_m_s", "vy")):
+        if f in frac:
+            out.append(f"    q[{idx(f)}] = rsedu_q({src}, {frac[f]}, {int(FLOW_SCALE)});")
+    if FLOW_SCALE != int(FLOW_SCALE) or not 1 <= FLOW_SCALE <= 31:
+        raise FirmwareError("rsedu.FLOW_SCALE", f"{FLOW_SCALE} is not an integer in [1, 31]",
+                            "rsedu_q multiplies the float's mantissa by it")
+    if "flow_valid" in frac:
+        out.append(f"    q[{idx('flow_valid')}] = fresh ? (INT32_C(1) << {frac['flow_valid']}) : 0;")
+    out += ["    /* the mission */", f"    for (j = 1; j < {nseg}; j++) if (k >= rsedu_k0[j]) seg = j;",
+            "    armed = rsedu_armed[seg];"]
+    if nmi:
+        out.append(f"    for (j = 0; j < {nmi}; j++) q[rsedu_mission_in[j]] = rsedu_mission_q[seg][j];")
+    if m.ramps:
+        out += [f"    for (j = 0; j < {len(m.ramps)}; j++)",
+                "        if (rsedu_ramps[j].seg == seg)",
+                "            q[rsedu_ramps[j].in] = rsedu_ramp(k, rsedu_ramps[j].a, rsedu_ramps[j].b,",
+                "                                              rsedu_ramps[j].rate, rsedu_ramps[j].offset);"]
+    motors = [f"ctl.out.{c_ident(mo)}" for mo in MOTOR_ORDER]
+    out += [f"    {N}_step(&ctl.in, &ctl.out, &ctl.fsw);",
             "    if (out_cmd == 0 || out_cmd->motors_speed == 0) return;",
-            f"    if (out.{c_ident('sup_code')} != 0 || (!armed && k >= {first_armed})) ctl.stopped = 1;",
+            f"    if (ctl.out.{c_ident('sup_code')} != 0 || (!armed && k >= {first_armed})) ctl.stopped = 1;",
             "    if (!ctl.stopped && armed) {",
             "        out_cmd->command = BLDC_CMD_RUN;"]
-    out += [f"        out_cmd->motors_speed[{k}] = {m};" for k, m in enumerate(motors)]
+    out += [f"        out_cmd->motors_speed[{j}] = {mo};" for j, mo in enumerate(motors)]
     out += ["        return;", "    }",
-            *[f"    out_cmd->motors_speed[{k}] = 0;" for k in range(len(motors))],
+            *[f"    out_cmd->motors_speed[{j}] = 0;" for j in range(len(motors))],
             "    if (ctl.stopped) out_cmd->command = BLDC_CMD_STOP;",
             "    else if (ctl.counter == 1) out_cmd->command = BLDC_CMD_NO_CMD;",
             f"    else if (ctl.counter == {START_COUNTER}) out_cmd->command = BLDC_CMD_START;",
-            f"    else if (ctl.counter < {cal_last}) out_cmd->command = BLDC_CMD_STOP; "
+            f"    else if (ctl.counter < {first_armed}) out_cmd->command = BLDC_CMD_STOP; "
             "/* RSE's calibration stage */",
             "    else out_cmd->command = BLDC_CMD_RUN; /* motors powered at 0 before take-off */",
             "}", ""]
@@ -485,7 +643,8 @@ def files(graph: Graph, mission, dt_s: float) -> dict[str, tuple[str, str]]:
 
 
 ARM_TARGET = ["-target", "arm-linux-gnueabi", "-mcpu=arm926ej_s", "-marm", "-mfloat-abi=soft"]
-FLAGS = ["-std=c11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-ffp-contract=off"]
+FLAGS = ["-std=c11", "-Os", "-fPIC", "-shared", "-fvisibility=hidden", "-ffp-contract=off",
+         "-fomit-frame-pointer", "-fno-unwind-tables", "-fno-asynchronous-unwind-tables"]
 
 
 def build(graph: Graph, mission, dt_s: float, out_dir: Path, arm: bool = True) -> dict:
@@ -499,14 +658,14 @@ def build(graph: Graph, mission, dt_s: float, out_dir: Path, arm: bool = True) -
     for kind, (fname, text) in files(graph, mission, dt_s).items():
         (out_dir / fname).write_text(text)
         paths[kind] = out_dir / fname
-    srcs = [str(paths[k]) for k in ("source", "hook", "rsedu")]
+    srcs = [str(paths[k]) for k in ("source", "rsedu")]
     warn = [w for w in b.WARNINGS if not w.startswith("-std=")]
     host = out_dir / "librsedu_host.so"
-    b.run(b.host_cc() + FLAGS + warn + srcs + ["-o", str(host), "-lm"], "librsedu host build")
+    b.run(b.host_cc() + FLAGS + warn + srcs + ["-o", str(host)], "librsedu host build")
     res = {"paths": paths, "host": host}
     if arm:
         lib = out_dir / "librsedu.so"
-        b.run(b.zig() + ["cc", *ARM_TARGET, *FLAGS, *warn, "-s", *srcs, "-o", str(lib), "-lm"],
+        b.run(b.zig() + ["cc", *ARM_TARGET, *FLAGS, *warn, "-s", *srcs, "-o", str(lib)],
               "librsedu ARM build", cwd=out_dir)
         res["arm"] = lib
     return res
