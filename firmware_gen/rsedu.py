@@ -207,11 +207,14 @@ def hal_header() -> str:
     return "\n".join(out)
 
 
-def ctypes_types() -> dict[str, type]:
-    """ctypes mirrors of every HAL struct (host tests fill HAL_acquisition_t with them)."""
+def ctypes_types(pointer=None) -> dict[str, type]:
+    """ctypes mirrors of every HAL struct (host tests fill HAL_acquisition_t with them);
+    `pointer=ctypes.c_uint32`: every pointer a 32-bit address (the ARM's ILP32 layout)."""
     types: dict[str, type] = {}
 
     def ctype(f: Field):
+        if pointer is not None and f.ctype.endswith("*"):
+            return pointer
         t = _SCALARS.get(f.ctype) or (ctypes.POINTER(_SCALARS[f.ctype[:-1]])
                                       if f.ctype.endswith("*") else types[f.ctype])
         return t * f.count if f.count > 1 else t
@@ -644,7 +647,8 @@ def files(graph: Graph, mission, dt_s: float) -> dict[str, tuple[str, str]]:
 
 ARM_TARGET = ["-target", "arm-linux-gnueabi", "-mcpu=arm926ej_s", "-marm", "-mfloat-abi=soft"]
 FLAGS = ["-std=c11", "-Os", "-fPIC", "-shared", "-fvisibility=hidden", "-ffp-contract=off",
-         "-fomit-frame-pointer", "-fno-unwind-tables", "-fno-asynchronous-unwind-tables"]
+         "-fomit-frame-pointer", "-fno-unwind-tables", "-fno-asynchronous-unwind-tables",
+         "-fno-builtin"]
 
 
 def build(graph: Graph, mission, dt_s: float, out_dir: Path, arm: bool = True) -> dict:
@@ -668,7 +672,28 @@ def build(graph: Graph, mission, dt_s: float, out_dir: Path, arm: bool = True) -
         b.run(b.zig() + ["cc", *ARM_TARGET, *FLAGS, *warn, "-s", *srcs, "-o", str(lib)],
               "librsedu ARM build", cwd=out_dir)
         res["arm"] = lib
+        # the same link with its symbols (for the static bound; the code is the same bytes)
+        sym = out_dir / "librsedu_symbols.so"
+        b.run(b.zig() + ["cc", *ARM_TARGET, *FLAGS, *warn, "-g", *srcs, "-o", str(sym)],
+              "librsedu ARM build (symbols)", cwd=out_dir)
+        if _text(sym) != _text(lib):
+            raise FirmwareError(str(sym), "code differs from librsedu.so's", "report this")
+        res["arm_symbols"] = sym
+        objs = []
+        for src in srcs:  # each source alone: its undefined symbols (no soft-float helper)
+            obj = out_dir / (Path(src).stem + "_arm.o")
+            b.run(b.zig() + ["cc", *ARM_TARGET, *[f for f in FLAGS if f != "-shared"], *warn,
+                             "-c", src, "-o", str(obj)], "librsedu ARM object", cwd=out_dir)
+            objs.append(obj)
+        res["arm_objects"] = objs
     return res
+
+
+def _text(lib: Path) -> bytes:
+    from elftools.elf.elffile import ELFFile
+
+    with open(lib, "rb") as f:
+        return ELFFile(f).get_section_by_name(".text").data()
 
 
 def exported_functions(lib: Path) -> dict[str, str]:
