@@ -570,8 +570,8 @@ def source(graph: Graph, mission, dt_s: float) -> str:
             "    k = ctl.counter - 1;"]
     if hal:
         out += ["    /* a non-finite reading is invalid: that input's last finite reading holds */",
-                f"    for (j = 0; j < {len(hal)}; j++) {{", "        uint32_t b;",
-                "        __builtin_memcpy(&b, (const unsigned char *)in + rsedu_hal_off[j], 4);",
+                f"    for (j = 0; j < {len(hal)}; j++) {{",
+                "        const uint32_t b = ((const rsedu_word *)(const void *)in)[rsedu_hal_off[j]];",
                 "        if (RSEDU_FINITE(b)) ctl.held[j] = b;",
                 "        q[rsedu_hal_in[j]] = rsedu_q(ctl.held[j], rsedu_hal_frac[j], 1);", "    }"]
     if "battery_pct" in frac:  # a uint32 percentage, times 2^frac, saturated to int32

@@ -1,5 +1,5 @@
 """librsedu.so on real sensor streams and its budgets as a whole: RSE's 7 real flights through
-the host library (every cycle) and the emulated ARM926 library (PIL, the first cycles of each),
+the host library (every cycle) and the emulated ARM926 library (PIL, every cycle too),
 motor commands bit-exact with the fixed-point model; the static instruction and stack bound of
 RSEDU_control never exceeded by the emulator; no soft-float on the path."""
 
@@ -18,7 +18,7 @@ from firmware_gen.rsedu_replay import (RseduHost, RseduModel, RseduPil, f32,
 FLIGHTS = Path(__file__).resolve().parents[2] / "shared" / "data" / "rolling_spider" / "flights"
 MATS = sorted(FLIGHTS.glob("*.mat")) if FLIGHTS.is_dir() else []
 needs_flights = pytest.mark.skipif(not MATS, reason=f"the real flights are not at {FLIGHTS}")
-PIL_CYCLES = 1500  # per flight in CI: calibration (400) and the first 5.5 s of flight
+
 
 
 @pytest.fixture(scope="module")
@@ -121,7 +121,7 @@ def test_real_flight_on_the_emulated_arm_library_is_the_host_bit_for_bit(lib, ma
 
     graph, cfg, mission, built, *_ = lib
     host, pil = RseduHost(built["host"]), RseduPil(built["arm"])
-    for k, (r, flow) in enumerate(real_flight_cycles(load(mat), limit=PIL_CYCLES)):
+    for k, (r, flow) in enumerate(real_flight_cycles(load(mat))):
         assert pil.cycle(r, flow) == host.cycle(r, flow), k
     bound = Analyzer(load_image(built["arm_symbols"]),
                      rsedu.loop_trips(graph, mission, cfg.vehicle.dt_s)).bound("RSEDU_control")
