@@ -240,48 +240,46 @@ HAL_FLOATS = ("acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z", "sonar_m"
 
 def _replay(built, cfg, mission, arr, faults=None, rule="hold") -> tuple[list[int], int]:
     """Replay recorded sensors (float32, as the HAL holds them) through HAL structs and
-    RSEDU_optical_flow into the host librsedu, and the SIL flight software of `drone fly` on the
-    same readings and the mission's setpoints; every cycle's motors must be equal. `faults`:
-    {cycle: {field: value}} written into the HAL instead (the reference gets the rule's value:
-    the last finite reading; rule "zero": 0). Returns the BLDC commands and the count of
-    spinning cycles."""
-    from drone.signals import SensorReadings
+    RSEDU_optical_flow into the host librsedu, and the fixed-point model of the adapter
+    (`rsedu_replay.RseduModel`: the hook's quantization rule, the mission's integer tables, the
+    SIL flight software of `drone fly`) on the same readings; every cycle's motors must be
+    equal. `faults`: {cycle: {field: value}} written into the HAL instead (the model gets them
+    too and holds the last finite reading; rule "zero": the model reads 0 instead). Returns the
+    BLDC commands and the count of spinning cycles."""
+    from firmware_gen.cache import cached_build
+    from firmware_gen.intinterp import IntInterpreter
+    from firmware_gen.rsedu_replay import RseduHost, RseduModel
     from firmware_gen.runtime import FirmwareFlightSoftware
+    from firmware_gen.sil import SilLibrary
 
-    ref = FirmwareFlightSoftware(cfg, impl="sil")
-    xy = (0.0, 0.0) if "x_m" in inspect.signature(ref.step).parameters else ()
-    hal = _Hal(built["host"])
+    graph = FirmwareFlightSoftware(cfg, impl="fixed").graph
+    sil = SilLibrary(graph, cached_build(graph)["library"])
+    sil.initialize()
+    model = RseduModel(graph, mission, cfg.vehicle.dt_s, sil.step,
+                       IntInterpreter(graph).quantize_inputs)
+    hal = RseduHost(built["host"])
     imu, sonar, press, bat, flow = (arr[t] for t in ("/sensors/imu", "/sensors/sonar",
                                                      "/sensors/pressure", "/sensors/battery",
                                                      "/sensors/flow"))
     cols = {**{f: imu[f] for f in HAL_FLOATS[:6]}, "sonar_m": sonar["sonar_m"],
             "pressure_pa": press["pressure_pa"], "battery_v": bat["battery_v"]}
-    dt = cfg.vehicle.dt_s
-    commands, spinning, last = [], 0, {}
+    commands, spinning = [], 0
     for k in range(len(imu["t_s"])):
-        r = {}
+        r, ref = {}, {}
         for f in HAL_FLOATS:
             v = _f32(float(cols[f][k]))
             bad = (faults or {}).get(k, {}).get(f)
-            hal.set(f, v if bad is None else bad)
-            if bad is None:
-                r[f] = last[f] = v
-            else:
-                r[f] = last.get(f, 0.0) if rule == "hold" else 0.0
-        r["battery_pct"] = float(int(bat["battery_pct"][k]))
-        hal.set("battery_pct", int(r["battery_pct"]))
-        vx, vy = (_f32(float(flow[f][k]) / rsedu.FLOW_SCALE) for f in ("flow_vx_m_s", "flow_vy_m_s"))
-        fresh = flow["flow_valid"][k] > 0.5 and (vx != 0.0 or vy != 0.0)
+            r[f] = v if bad is None else bad
+            ref[f] = v if bad is None else (bad if rule == "hold" else 0.0)
+        r["battery_pct"] = ref["battery_pct"] = int(bat["battery_pct"][k])
+        frame = None
         if flow["flow_valid"][k] > 0.5:
-            hal.lib.RSEDU_optical_flow(vx, vy, 0.0, 1, 1.0)
-        r.update(flow_vx_m_s=rsedu.FLOW_SCALE * vx if fresh else 0.0,
-                 flow_vy_m_s=rsedu.FLOW_SCALE * vy if fresh else 0.0,
-                 flow_valid=1.0 if fresh else 0.0)
-        want = ref.step(SensorReadings(**r), mission.setpoint(k * dt), *xy).as_tuple()
-        command, speeds = hal.control()
+            frame = tuple(_f32(float(flow[f][k]) / rsedu.FLOW_SCALE)
+                          for f in ("flow_vx_m_s", "flow_vy_m_s")) + (1.0,)
+        command, speeds = hal.cycle(r, frame)
+        assert (command, speeds) == model.cycle(ref, frame), k
         commands.append(command)
         if command == dict(rsedu.BLDC.values)["BLDC_CMD_RUN"]:
-            assert speeds == list(want), k
             spinning += any(speeds)
         else:
             assert speeds == [0, 0, 0, 0], k
