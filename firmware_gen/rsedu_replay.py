@@ -256,3 +256,82 @@ def real_flight_cycles(flight, limit: int | None = None):
         flow = ((float(of[j, 0]), float(of[j, 1]), 1.0)
                 if k >= CAL_CYCLES_HELD and fresh[j] > 0.5 else None)
         yield r, flow
+
+
+class FloatReference:
+    """The float flight software (`drone.fsw.FlightSoftware`, what `drone fly` flies) fed the
+    same readings as the library (non-finite HAL floats held, flow x 20 when fresh) and the
+    mission's own setpoints: its motor commands while the library's run."""
+
+    def __init__(self, cfg, mission):
+        from drone.fsw.flight_software import FlightSoftware
+
+        self.fsw, self.mission, self.dt = FlightSoftware(cfg), mission, cfg.vehicle.dt_s
+        self.k, self.held, self.flow = 0, {}, None
+
+    def cycle(self, readings: dict, flow=None) -> list[int]:
+        import inspect
+
+        from drone.signals import SensorReadings
+
+        if flow is not None:
+            self.flow = tuple(f32(v) for v in flow)
+        r = {}
+        for f, v in readings.items():
+            if f == "battery_pct" or math.isfinite(v):
+                self.held[f] = v
+            r[f] = float(self.held.get(f, 0.0))
+        fresh = False
+        if self.flow is not None:
+            vx, vy, qual = self.flow
+            fresh = qual > 0.0 and (vx != 0.0 or vy != 0.0) and math.isfinite(vx + vy)
+            self.flow = None
+        r.update(flow_vx_m_s=rsedu.FLOW_SCALE * vx if fresh else 0.0,
+                 flow_vy_m_s=rsedu.FLOW_SCALE * vy if fresh else 0.0,
+                 flow_valid=1.0 if fresh else 0.0)
+        sp = self.mission.setpoint(self.k * self.dt)
+        self.k += 1
+        extra = (0.0, 0.0) if "x_m" in inspect.signature(self.fsw.step).parameters else ()
+        return list(self.fsw.step(SensorReadings(**r), sp, *extra).as_tuple())
+
+
+def replay_real_flight(mat, built: dict, graph, cfg, mission, pil: bool = True) -> dict:
+    """One RSE log through the host library, the fixed-point model, the ARM PIL (optional) and
+    the float flight software: cycles, bit-exact counts, and the per-motor max and RMS
+    difference between the library's commands and the float flight software's while both
+    spin (RUN with the float one's motors > 0)."""
+    import numpy as np
+
+    from drone.log.rse_import import load
+    from firmware_gen.cache import cached_build
+    from firmware_gen.intinterp import IntInterpreter
+    from firmware_gen.sil import SilLibrary
+
+    sil = SilLibrary(graph, cached_build(graph)["library"])
+    sil.initialize()
+    model = RseduModel(graph, mission, cfg.vehicle.dt_s, sil.step,
+                       IntInterpreter(graph).quantize_inputs)
+    host = RseduHost(built["host"])
+    emu = RseduPil(built["arm"]) if pil else None
+    ref = FloatReference(cfg, mission)
+    n = model_eq = pil_eq = lib_spin = float_spin = 0
+    diffs = []
+    for r, flow in real_flight_cycles(load(mat)):
+        got = host.cycle(r, flow)
+        model_eq += got == model.cycle(r, flow)
+        if emu is not None:
+            pil_eq += emu.cycle(r, flow) == got
+        want = ref.cycle(r, flow)
+        lib_spin += got[0] == BLDC["BLDC_CMD_RUN"] and any(got[1])
+        float_spin += any(want)
+        if got[0] == BLDC["BLDC_CMD_RUN"] and any(got[1]) and any(want):
+            diffs.append(np.array(got[1], float) - np.array(want, float))
+        n += 1
+    d = np.array(diffs) if diffs else np.zeros((0, 4))
+    return {"flight": Path(mat).stem, "cycles": n, "model_equal": model_eq,
+            "pil_equal": pil_eq if pil else None, "spinning": len(d), "library_spinning": lib_spin,
+            "float_spinning": float_spin,
+            "max_abs_diff": [float(x) for x in np.abs(d).max(axis=0)] if len(d) else None,
+            "rms_diff": [float(x) for x in np.sqrt((d ** 2).mean(axis=0))] if len(d) else None,
+            "pil_max_instructions": emu.max_instructions if emu else None,
+            "pil_stack_bytes": emu.stack_bytes if emu else None}

@@ -17,6 +17,7 @@ from firmware_gen.rsedu_replay import (RseduHost, RseduModel, RseduPil, f32,
 
 FLIGHTS = Path(__file__).resolve().parents[2] / "shared" / "data" / "rolling_spider" / "flights"
 MATS = sorted(FLIGHTS.glob("*.mat")) if FLIGHTS.is_dir() else []
+HOVER_S = 40.0  # the library flies a 40 s hover: every flight (at most 38 s) is hovering while it lasts
 needs_flights = pytest.mark.skipif(not MATS, reason=f"the real flights are not at {FLIGHTS}")
 
 
@@ -35,7 +36,7 @@ def lib(tmp_path_factory):
     out = tmp_path_factory.mktemp("rsedu_real")
     cfg = fsw_config(FlightConfig())
     graph = trace_fsw(FlightSoftware(cfg))
-    mission = make_mission("hover", 0.0)
+    mission = make_mission("hover", HOVER_S)
     built = rsedu.build(graph, mission, cfg.vehicle.dt_s, out)
     sil = SilLibrary(graph, cached_build(graph, root=out / "cache")["library"])
     return graph, cfg, mission, built, sil, IntInterpreter(graph)
