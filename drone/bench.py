@@ -43,7 +43,7 @@ from pathlib import Path
 FIGURES = ("bare_physics_rtf", "flight_rtf", "loop_cost_ratio", "callback_rtf", "fixed_rtf",
            "sil_rtf", "pil_rtf",
            "batch_flights_per_s", "batch_speedup", "log_write_msgs_per_s",
-           "replay_s_per_flight_min", "startup_s", "firmware_instr_per_step_max",
+           "replay_s_per_flight_min", "startup_s", "firmware_instr_per_step_max", "firmware_instr_static_bound",
            "firmware_text_bytes", "firmware_state_bytes", "firmware_stack_bytes")
 # Figures beside the headline ones, for context
 CONTEXT = ("flight_rtf_python_engine", "float_step_ns", "sil_step_ns", "batch_ceiling_speedup",
@@ -299,7 +299,9 @@ def firmware_figures(folder: Path) -> dict:
         raise RuntimeError(f"drone firmware exited {out.returncode}: {out.stderr.strip()[-300:]}")
     d = json.loads(out.stdout[out.stdout.index("{"):])
     m = d.get("budgets", {}).get("measured", {})
-    return {"firmware_instr_per_step_max": m.get("instructions_per_step"),
+    b = d.get("budgets", {})
+    return {"firmware_instr_per_step_max": b.get("pil_max_instructions"),
+            "firmware_instr_static_bound": m.get("instructions_static"),
             "firmware_text_bytes": m.get("text_bytes", d.get("text_bytes")),
             "firmware_state_bytes": m.get("state_bytes", d.get("state_bytes")),
             "firmware_stack_bytes": m.get("stack_bytes", d.get("stack_bytes")),

@@ -12,7 +12,8 @@ HELP = "measure simulator, flight-loop, batch, logging, replay, startup and firm
 
 UNITS = {"startup_s": "s", "replay_s_per_flight_min": "s / flight min",
          "log_write_msgs_per_s": "msg/s", "batch_flights_per_s": "flights/s",
-         "firmware_instr_per_step_max": "instructions", "firmware_text_bytes": "B",
+         "firmware_instr_per_step_max": "instructions",
+         "firmware_instr_static_bound": "instructions", "firmware_text_bytes": "B",
          "firmware_state_bytes": "B", "firmware_stack_bytes": "B"}
 
 

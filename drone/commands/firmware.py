@@ -8,8 +8,10 @@ Writes <name>.c/.h, <name>_params.h, <name>_hook.c/.h (C99, <stdint.h> only), th
 host library (SIL), the ARM926 object and linked image (PIL), RSE's custom-firmware library
 `librsedu.so` for the drone (arm-linux-gnueabi; `firmware_gen.rsedu`, flying `--mission`) and its
 host build `librsedu_host.so`, and prints where they are with the
-IR hash, .text/.rodata bytes, state struct bytes, stack bytes and (emulated) the worst
-instruction count of one step against the budgets.
+IR hash, the bare step's .text/.rodata/stack bytes, and the budgets of `firmware_gen.budget`
+for RSEDU_control -> step as a whole: the static worst-case instruction count and stack of the
+ARM librsedu.so, its .text, the state struct, no soft-float on the path (with the emulated
+worst case, which never exceeds the static one).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ def add_arguments(p) -> None:
                    "a registered or installed name, path/file.py:Class or package.module:Class")
     p.add_argument("--no-arm", action="store_true", help="skip the ARM926 build")
     p.add_argument("--pil-steps", type=int, default=500,
-                   help="emulated steps for the worst-case instruction count (0: skip)")
+                   help="emulated RSEDU_control calls checked against the static bound (0: none)")
     p.add_argument("--power-gain", type=float, default=1.0, metavar="G",
                    help="scale of all motor commands, in (0, 1] (default 1, as drone fly)")
     p.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
@@ -79,10 +81,11 @@ def run(args) -> int:
         summary.update(arm_object=str(a.obj), arm_image=str(a.elf), text_bytes=a.text_bytes,
                        rodata_bytes=a.rodata_bytes,
                        stack_bytes=a.step_stack_bytes or a.stack_bytes.get(f"{graph.name}_step"))
-        if args.pil_steps > 0:
-            from firmware_gen.budget import measure
+    if "arm" in lib:
+        from firmware_gen.budget import measure
 
-            summary["budgets"] = measure(graph, a, steps=args.pil_steps)
+        summary["budgets"] = measure(graph, lib, mission, cfg.vehicle.dt_s,
+                                     cycles=args.pil_steps)
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0
@@ -99,7 +102,12 @@ def run(args) -> int:
     print(f"  state     : {summary['state_bytes']} B")
     if "budgets" in summary:
         b = summary["budgets"]
+        print("  librsedu.so, RSEDU_control -> step as a whole (static, from the ARM code):")
         for k, v in b["measured"].items():
             mark = "ok" if b["within"][k] else "OVER"
-            print(f"  {k:<22}: {v} (budget {b['budget'][k]}, {mark})")
+            print(f"    {k:<20}: {v} (budget {b['budget'][k]}, {mark})")
+        if b["cycles"]:
+            print(f"    emulated ({b['cycles']} calls): at most {b['pil_max_instructions']} "
+                  f"instructions, {b['pil_stack_bytes']} B stack "
+                  f"({'within' if b['pil_within_static'] else 'ABOVE'} the static bound)")
     return 0
