@@ -347,16 +347,17 @@ class Ramp:
     name: str  # graph input
     a_q: int  # start and end values in the input's format
     b_q: int
-    rate_q: int  # s = k * rate - offset, Q30 (s: the ramp's progress, clamped to [0, 1])
+    k0: int  # the segment's first cycle
+    rate_q: int  # s = (k - k0) * rate - offset, Q30 (s: the ramp's progress, clamped to [0, 1])
     offset_q: int
 
 
 def smooth_q(k: int, r: Ramp) -> int:
     """The missions' cosine ramp a + (b - a) (1 - cos(pi s)) / 2 at cycle k, in integers (the C
-    `rsedu_ramp` does exactly these operations): s = k dt / (t1 - t0) - t0 / (t1 - t0) in Q30,
+    `rsedu_ramp` does exactly these operations): s = ((k - k0) dt - (t0 - k0 dt)) / (t1 - t0) in Q30,
     (1 - cos(pi s)) / 2 = (1 + sin(pi (s - 1/2))) / 2 by its Taylor polynomial."""
     one = 1 << RAMP_FRAC
-    sq = min(max(k * r.rate_q - r.offset_q, 0), one)
+    sq = min(max((k - r.k0) * r.rate_q - r.offset_q, 0), one)
     u = sq - (one >> 1)
     u2 = (u * u) >> RAMP_FRAC
     acc = SIN_PI_Q28[-1]
@@ -407,9 +408,9 @@ def on_board_mission(graph: Graph, mission, dt_s: float) -> OnBoardMission:
             v = sg.values[nm]
             if isinstance(v, tuple):
                 _, a, b, t0, t1 = v
-                ramps.append(Ramp(j, nm, quantize(a, fmt[nm]), quantize(b, fmt[nm]),
+                ramps.append(Ramp(j, nm, quantize(a, fmt[nm]), quantize(b, fmt[nm]), sg.k0,
                                   round(2 ** RAMP_FRAC * dt_s / (t1 - t0)),
-                                  round(2 ** RAMP_FRAC * t0 / (t1 - t0))))
+                                  round(2 ** RAMP_FRAC * (t0 - sg.k0 * dt_s) / (t1 - t0))))
                 v = a
             row.append(quantize(v, fmt[nm]))
         vals.append(tuple(row))
@@ -432,7 +433,7 @@ def loop_trips(graph: Graph, mission, dt_s: float) -> dict[str, list[int]]:
     m = on_board_mission(graph, mission, dt_s)
     return {**step_trips(CEmitter(graph)),
             "RSEDU_control": [n for n in (len(hal_float_sensors(graph)), len(m.names),
-                                          len(m.k0) - 1, len(m.ramps)) if n > 0],
+                                          len(m.k0) - 1) if n > 0],
             "rsedu_ramp": [len(SIN_PI_Q28) - 1]}
 
 
@@ -539,15 +540,11 @@ def source(graph: Graph, mission, dt_s: float) -> str:
                 + ", ".join("{" + ", ".join(f"INT32_C({v})" for v in row) + "}" for row in m.values)
                 + "};"]
     if m.ramps:
-        out += ["/* cosine ramps (drone.missions._smooth): segment, input, a, b (its format), "
-                "s = k * rate - offset (Q30) */",
-                "static const struct { int32_t seg, in, a, b; int64_t rate, offset; } "
-                f"rsedu_ramps[{len(m.ramps)}] = {{"
-                + ", ".join(f"{{{r.seg}, {idx(r.name)}, INT32_C({r.a_q}), INT32_C({r.b_q}), "
-                            f"INT64_C({r.rate_q}), INT64_C({r.offset_q})}}" for r in m.ramps) + "};",
+        out += ["/* cosine ramps (drone.missions._smooth) */",
                 f"static const int32_t rsedu_sin_pi[{len(SIN_PI_Q28)}] = {{"
                 + ", ".join(f"INT32_C({c})" for c in SIN_PI_Q28) + "}; /* Q28 */", "",
-                "/* a + (b - a) (1 - cos(pi s)) / 2, s = k * rate - offset in [0, 1] (Q30) */",
+                "/* a + (b - a) (1 - cos(pi s)) / 2, s = k * rate - offset in [0, 1] (Q30), k from the",
+                "   segment's first cycle */",
                 "static RSEDU_NOINLINE int32_t rsedu_ramp(int32_t k, int32_t a, int32_t b, "
                 "int64_t rate, int64_t offset)", "{",
                 f"    const int32_t one = INT32_C(1) << {RAMP_FRAC};",
@@ -605,11 +602,9 @@ def source(graph: Graph, mission, dt_s: float) -> str:
             "    armed = rsedu_armed[seg];"]
     if nmi:
         out.append(f"    for (j = 0; j < {nmi}; j++) q[rsedu_mission_in[j]] = rsedu_mission_q[seg][j];")
-    if m.ramps:
-        out += [f"    for (j = 0; j < {len(m.ramps)}; j++)",
-                "        if (rsedu_ramps[j].seg == seg)",
-                "            q[rsedu_ramps[j].in] = rsedu_ramp(k, rsedu_ramps[j].a, rsedu_ramps[j].b,",
-                "                                              rsedu_ramps[j].rate, rsedu_ramps[j].offset);"]
+    for r in m.ramps:  # one call per ramp (no loop: the static bound sees each one)
+        out.append(f"    if (seg == {r.seg}) q[{idx(r.name)}] = rsedu_ramp(k - {r.k0}, INT32_C({r.a_q}), "
+                   f"INT32_C({r.b_q}), INT64_C({r.rate_q}), INT64_C({r.offset_q}));")
     motors = [f"ctl.out.{c_ident(mo)}" for mo in MOTOR_ORDER]
     out += [f"    {N}_step(&ctl.in, &ctl.out, &ctl.fsw);",
             "    if (out_cmd == 0 || out_cmd->motors_speed == 0) return;",
