@@ -44,7 +44,10 @@ def test_the_quick_run_measures_its_own_configuration(bench_json):
     assert min(b["batch_serial_s_all"]) == b["batch_serial_s"] > 0
     log = b["logging_detail"]
     assert log["log_sim_s"] == pytest.approx(QUICK.log_s) and log["log_messages"] > 0
-    assert all(isinstance(v, NUMBER) and v > 0 for v in b["firmware_budgets"]["measured"].values())
+    fw = b["firmware_budgets"]["measured"]
+    assert all(isinstance(v, NUMBER) and v >= 0 for v in fw.values())
+    assert fw["instructions_static"] > 0 and fw["text_bytes"] > 0 and fw["stack_bytes"] > 0
+    assert 0 < b["firmware_instr_per_step_max"] <= b["firmware_instr_static_bound"]
 
 
 def test_every_figure_is_a_positive_number_or_null_with_a_reason(bench_json):
