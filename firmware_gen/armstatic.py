@@ -4,7 +4,7 @@ The machine code is decoded from the entry (no disassembler needed: only what ch
 control flow or the stack pointer is decoded; every other instruction falls through and counts
 1, executed or not, as the emulator counts it). Calls (`bl`) add the callee's bound; a `b` to
 another function's entry is a tail call. Loops: `trips[function]` lists the most iterations of each of the
-function's loops in one call; each loop (a header of back edges found by a depth-first walk)
+function's loops in one call (an entry `(n, callee)`: the one loop whose body calls callee); each loop (a header of back edges found by a depth-first walk)
 adds at most its count times its body's longest path. Which machine loop is which source loop is
 not needed: the counts sorted and paired with the bodies sorted is the most any pairing costs,
 
@@ -221,6 +221,24 @@ class Analyzer:
                             dist[b] = d
             return dist
 
+        callee_of = {a: decode(self.img.code[a], a)[1] for a in succ
+                     if decode(self.img.code[a], a)[0] == "call"}
+
+        def loop_body(h: int, back_edges) -> set[int]:
+            """The natural loop of header h: h and what reaches a back edge's source to h
+            without passing h."""
+            pred: dict[int, list[int]] = {}
+            for a, bs in succ.items():
+                for b in bs:
+                    pred.setdefault(b, []).append(a)
+            body, work = {h}, [t for t, hh in back_edges if hh == h]
+            while work:
+                a = work.pop()
+                if a not in body:
+                    body.add(a)
+                    work += pred.get(a, [])
+            return body
+
         total = max(longest_from(entry).values())
         if back:
             if name not in self.trips:
@@ -230,15 +248,29 @@ class Analyzer:
             for t, h in back:  # each loop (header): its longest body
                 heads[h] = max(heads.get(h, 0), longest_from(h).get(t, 0))
             declared = self.trips[name]
-            declared = sorted(declared if isinstance(declared, (list, tuple)) else [declared],
-                              reverse=True)
+            declared = list(declared) if isinstance(declared, (list, tuple)) else [declared]
+            # a count given as (n, callee) belongs to the one loop whose body calls callee
+            for spec in [d for d in declared if isinstance(d, tuple)]:
+                n, callee = spec
+                tgt = self.img.functions.get(callee)
+                mine = [h for h in heads if tgt is not None and any(
+                    callee_of.get(a) == tgt for a in loop_body(h, back))]
+                if len(mine) != 1:
+                    raise FirmwareError(name, f"{len(mine)} loops call {callee}",
+                                        "declare that count without the callee")
+                total += n * heads.pop(mine[0])
+                declared.remove(spec)
+            declared = sorted(declared, reverse=True)
             bodies = sorted(heads.values(), reverse=True)
-            if len(bodies) <= len(declared) and len(back) == len(heads):
+            if not bodies:
+                bodies, declared = [0], declared
+            if len(bodies) <= len(declared) and len({h for _, h in back}) == len(back):
                 # whichever loop has which count, pairing the largest counts with the largest
                 # bodies is the most any assignment can cost (rearrangement inequality)
                 total += sum(n * b for n, b in zip(declared, bodies))
             else:  # loops split or with several back edges: every trip the longest body
                 total += sum(declared) * bodies[0]
+        del callee_of
         # stack: sp offsets along the DAG (each address has one offset on every path)
         off = {entry: 0}
         deepest = 0

@@ -432,8 +432,9 @@ def loop_trips(graph: Graph, mission, dt_s: float) -> dict[str, list[int]]:
 
     m = on_board_mission(graph, mission, dt_s)
     return {**step_trips(CEmitter(graph)),
-            "RSEDU_control": [n for n in (len(hal_float_sensors(graph)), len(m.names),
-                                          len(m.k0) - 1) if n > 0],
+            "RSEDU_control": [*([(len(hal_float_sensors(graph)), "rsedu_q")]
+                                if hal_float_sensors(graph) else []),
+                              *[n for n in (len(m.names), len(m.k0) - 1) if n > 0]],
             "rsedu_ramp": [len(SIN_PI_Q28) - 1]}
 
 
