@@ -180,11 +180,11 @@ def elf_summary(obj: Path) -> tuple[int, int, list[str]]:
 
 def chain_stack(src_text: str, frames: dict[str, int], root: str) -> int:
     """Worst stack of `root` with everything it calls: its -fstack-usage frame plus the deepest
-    chain of the static helpers it calls (read off the C source; helpers do not recurse)."""
+    chain of the functions it calls (read off the C source; nothing recurses)."""
     calls: dict[str, set[str]] = {}
     for m in re.finditer(r"^(?:static\s+(?:FX_NOINLINE\s+)?)?\w+\s+(\w+)\(([^)]*)\)\s*\n\{(.*?)^\}",
                          src_text, flags=re.M | re.S):
-        calls[m.group(1)] = {c for c in re.findall(r"\b(fx_\w+)\(", m.group(3)) if c in frames}
+        calls[m.group(1)] = {c for c in re.findall(r"\b(\w+)\(", m.group(3)) if c in frames}
 
     def depth(fn: str, seen: frozenset = frozenset()) -> int:
         inner = [depth(c, seen | {fn}) for c in calls.get(fn, ()) if c not in seen]

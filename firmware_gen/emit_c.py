@@ -164,6 +164,10 @@ class CEmitter:
                 "   range above first (the int32 arithmetic relies on the ranges). */",
                 f"void {N}_step(const {N}_inputs *restrict in, {N}_outputs *restrict out,",
                 f"    {N}_state *restrict s);",
+                "/* The same step without the saturation: every input must lie in its range (the",
+                "   RSEDU adapter's readings are saturated where they are converted). */",
+                f"void {N}_step_ranged(const {N}_inputs *restrict in, {N}_outputs *restrict out,",
+                f"    {N}_state *restrict s);",
                 "", "#endif", ""]
         return "\n".join(out)
 
@@ -190,23 +194,22 @@ class CEmitter:
             if q != 0:
                 out.append(f"    s->{c_ident(st.name)} = INT32_C({q}); /* {st.init!r} */")
         lims = ", ".join(f"INT32_C({v})" for _, i in g.inputs for v in fixed.input_bounds(g.nodes[i]))
-        out += ["}", "", f"/* every input's declared range, quantized (lo, hi): the step saturates its inputs",
-                "   to them, so it is safe for any int32 record (the arithmetic relies on them) */",
+        out += ["}", "", f"/* every input's declared range, quantized (lo, hi) */",
                 f"static const int32_t {U}_IN_LIMITS[2 * {U}_N_INPUTS] = {{{lims}}};", "",
+                "/* the step on inputs inside their ranges (the int32 arithmetic relies on them) */",
+                f"void {N}_step_ranged(const {N}_inputs *restrict in, {N}_outputs *restrict out, "
+                f"{N}_state *restrict s)", "{", *([] if g.states else ["    (void)s;"]), body,
+                "}", "",
+                "/* the step on any int32 record: each input saturated to its range first */",
                 f"void {N}_step(const {N}_inputs *restrict in, {N}_outputs *restrict out, "
-                f"{N}_state *restrict s)", "{", *([] if g.states else ["    (void)s;"]),
-                *self.saturate_inputs(), body, "}", ""]
+                f"{N}_state *restrict s)", "{", f"    {N}_inputs q;",
+                "    const int32_t *x = (const int32_t *)(const void *)in;",
+                "    int32_t *y = (int32_t *)(void *)&q;", "    uint32_t k;",
+                f"    for (k = 0; k < {U}_N_INPUTS; k++) {{",
+                f"        const int32_t lo = {U}_IN_LIMITS[2 * k], hi = {U}_IN_LIMITS[2 * k + 1];",
+                "        y[k] = x[k] < lo ? lo : (x[k] > hi ? hi : x[k]);", "    }",
+                f"    {N}_step_ranged(&q, out, s);", "}", ""]
         return "\n".join(out)
-
-    def saturate_inputs(self) -> list[str]:
-        """The step's first statements: `fx_in[k]`, input k saturated to its declared range
-        (one short loop over {U}_IN_LIMITS; its trip count is `loop_trips`'s)."""
-        U = self.U
-        return [f"    int32_t fx_in[{U}_N_INPUTS];", "    uint32_t fx_k;",
-                f"    for (fx_k = 0; fx_k < {U}_N_INPUTS; fx_k++) {{",
-                "        const int32_t x = ((const int32_t *)(const void *)in)[fx_k];",
-                f"        const int32_t lo = {U}_IN_LIMITS[2 * fx_k], hi = {U}_IN_LIMITS[2 * fx_k + 1];",
-                "        fx_in[fx_k] = x < lo ? lo : (x > hi ? hi : x);", "    }"]
 
     def step_body(self) -> str:
         """Statements in `order`; an input/state is read where first used, an output stored
@@ -259,7 +262,7 @@ class CEmitter:
         if op == "const":
             return ""
         if op == "input":
-            return f"const int32_t {v} = fx_in[{self.U}_IN_{c_ident(n.name).upper()}];"
+            return f"const int32_t {v} = in->{c_ident(n.name)};"
         if op == "state":
             return f"const int32_t {v} = s->{c_ident(n.name)};"
         if op in ("add", "sub", "cmp"):
