@@ -450,6 +450,13 @@ def hal_float_sensors(graph: Graph) -> list[str]:
             and not SENSOR_SOURCES[nm].startswith("flow.") and nm != "battery_pct"]
 
 
+def _varying(m: OnBoardMission) -> list[int]:
+    """Indexes of the mission inputs that change between segments (or ramp)."""
+    ramped = {r.name for r in m.ramps}
+    return [j for j, nm in enumerate(m.names)
+            if nm in ramped or len({row[j] for row in m.values}) > 1]
+
+
 def loop_trips(graph: Graph, mission, dt_s: float) -> dict[str, list[int]]:
     """The most iterations of each loop of each generated function with a loop can take in one call (the
     static instruction bound's loop counts): the step's and the helpers' (emit_helpers) and
@@ -460,7 +467,7 @@ def loop_trips(graph: Graph, mission, dt_s: float) -> dict[str, list[int]]:
     return {**step_trips(CEmitter(graph)),
             "RSEDU_control": [*([(len(hal_float_sensors(graph)), "rsedu_q")]
                                 if hal_float_sensors(graph) else []),
-                              *[n for n in (len(m.names), len(m.k0) - 1) if n > 0]],
+                              *[n for n in (len(_varying(m)), len(m.k0) - 1) if n > 0]],
             "rsedu_ramp": [len(SIN_PI_Q28) - 1]}
 
 
@@ -484,7 +491,12 @@ def source(graph: Graph, mission, dt_s: float) -> str:
     conv_off = [f"offsetof(HAL_acquisition_t, {SENSOR_SOURCES[c.name]}) / 4"
                 if c.name in hal else "0" for c in conv]
     lim = {nm: input_bounds(graph.nodes[i]) for nm, i in graph.inputs}
-    nseg, nmi = len(m.k0), len(m.names)
+    nseg = len(m.k0)
+    # the mission inputs that change between segments are copied per cycle; the others are
+    # written once, by rsedu_reset
+    vary = _varying(m)
+    fixed_vals = [(nm, m.values[0][j]) for j, nm in enumerate(m.names) if j not in vary]
+    nmi = len(vary)
     per_seg = [[r for r in m.ramps if r.seg == j] for j in range(nseg)]
     slots = [[rs[i] if i < len(rs) else None for rs in per_seg]
              for i in range(max(map(len, per_seg), default=0))]
@@ -530,7 +542,10 @@ def source(graph: Graph, mission, dt_s: float) -> str:
            "loaded) */",
            "void rsedu_reset(void)", "{", "    unsigned char *p = (unsigned char *)&ctl;",
            "    size_t k;", "    for (k = 0; k < sizeof ctl; k++) p[k] = 0;",
-           f"    {N}_initialize(&ctl.fsw);", "    ctl.flow_seen = flow.seq;", "}", "",
+           f"    {N}_initialize(&ctl.fsw);",
+           "    /* the mission inputs that are the same in every segment */",
+           *[f"    ctl.in.{c_ident(nm)} = INT32_C({v});" for nm, v in fixed_vals if v != 0],
+           "    ctl.flow_seen = flow.seq;", "}", "",
            "__attribute__((constructor)) static void rsedu_load(void)", "{", "    rsedu_reset();",
            "}", "",
            "void RSEDU_image_processing(void *buffer)", "{",
@@ -564,15 +579,16 @@ def source(graph: Graph, mission, dt_s: float) -> str:
             "    } else {", "        const int32_t sv = neg ? -(int32_t)v : (int32_t)v;",
             "        r = (sv + (INT32_C(1) << (-sh - 1))) >> -sh;", "    }",
             "    return r < lo ? lo : (r > hi ? hi : r);", "}", ""]
-    out += [f"/* the mission: segment j starts at cycle rsedu_k0[j]; its inputs {', '.join(m.names)} */",
+    out += [f"/* the mission: segment j starts at cycle rsedu_k0[j]; the inputs it changes: "
+            f"{', '.join(m.names[j] for j in vary)} */",
             f"static const int32_t rsedu_k0[{nseg}] = {{{', '.join(map(str, m.k0))}}};",
             f"static const uint8_t rsedu_armed[{nseg}] = {{{', '.join(map(str, m.armed))}}};"]
     if nmi:
         out += [f"static const uint8_t rsedu_mission_in[{nmi}] = {{"
-                + ", ".join(idx(nm) for nm in m.names) + "};",
+                + ", ".join(idx(m.names[j]) for j in vary) + "};",
                 f"static const int32_t rsedu_mission_q[{nseg}][{nmi}] = {{"
-                + ", ".join("{" + ", ".join(f"INT32_C({v})" for v in row) + "}" for row in m.values)
-                + "};"]
+                + ", ".join("{" + ", ".join(f"INT32_C({row[j]})" for j in vary) + "}"
+                            for row in m.values) + "};"]
     if m.ramps:
         out += ["/* cosine ramps (drone.missions._smooth) */",
                 f"static const int32_t rsedu_sin_pi[{len(SIN_PI_Q28)}] = {{"

@@ -60,43 +60,50 @@ def test_the_integer_ramp_is_the_missions_cosine_ramp(lib):
 
 
 def test_a_float_reading_is_converted_by_its_bits_like_the_hooks_rule(lib, tmp_path):
-    """rsedu_q against the project's quantization on float32 edge cases and random bits."""
+    """rsedu_q (integer operations on the float's bits) against the project's quantization,
+    saturated to the input's range, for every conversion RSEDU_control makes (HAL floats, flow
+    x 20), on float32 edge cases near each format's grid and random bits."""
     import random
+    import struct
     import subprocess
 
     from firmware_gen import build
     from firmware_gen.fixed import quantize
 
-    built = lib[3]
+    graph, built = lib[0], lib[3]
     drv = tmp_path / "q.c"
     drv.write_text('#include "rsedu.c"\n#include <stdio.h>\nint main(void)\n{\n'
-                   '    unsigned b; int f, m;\n'
-                   '    while (scanf("%u %d %d", &b, &f, &m) == 3) printf("%d\\n", rsedu_q(b, f, m));\n'
+                   '    unsigned b, j;\n'
+                   '    while (scanf("%u %u", &b, &j) == 2) printf("%d\\n", rsedu_q(b, j));\n'
                    '    return 0;\n}\n')
     exe = tmp_path / "q"
     p = built["paths"]
     build.run(build.host_cc() + ["-std=gnu11", "-O1", "-fsanitize=undefined",
                                  "-fno-sanitize-recover=all", "-I", str(p["rsedu"].parent),
                                  str(drv), str(p["source"]), "-o", str(exe)], "rsedu_q driver")
+    conv = rsedu.conversions(graph)
+    assert [c.name for c in conv][-2:] == ["flow_vx_m_s", "flow_vy_m_s"] and conv[-1].mult == 20
     rng = random.Random(1)
     cases = []
-    for _ in range(4000):
-        b = rng.getrandbits(32)
-        if rng.random() < 0.5:  # near the integer grid of some format: ties and carries
-            b = (rng.choice([0, 1]) << 31) | (rng.randint(100, 160) << 23) | rng.getrandbits(23)
-        if (b >> 23) & 0xFF == 0xFF:
-            continue
-        cases.append((b, rng.randint(-10, 31), rng.choice([1, 20])))
-    text = "".join(f"{b} {f} {m}\n" for b, f, m in cases)
-    proc = subprocess.run([str(exe)], input=text, capture_output=True, text=True, check=True)
+    for _ in range(6000):
+        j = rng.randrange(len(conv))
+        c = conv[j]
+        if rng.random() < 0.5:  # near the format's integer grid (ties, carries) and its range
+            e = 150 - c.frac - rng.randint(-3, 24)
+            b = (rng.getrandbits(1) << 31) | (min(max(e, 0), 254) << 23) | rng.getrandbits(23)
+        else:
+            b = rng.getrandbits(32)
+        if (b >> 23) & 0xFF != 0xFF:  # finite (the caller holds the others)
+            cases.append((b, j))
+    proc = subprocess.run([str(exe)], input="".join(f"{b} {j}\n" for b, j in cases),
+                          capture_output=True, text=True, check=True)
     got = list(map(int, proc.stdout.split()))
-    import struct
-    for (b, f, m), g in zip(cases, got):
-        x = struct.unpack("<f", struct.pack("<I", b))[0] * m
-        want = min(max(quantize(x, f), -2**31), 2**31 - 1) if abs(x) < 1e30 else (
-            -2**31 if x < 0 else 2**31 - 1)
-        assert g == want, (hex(b), f, m)
-    assert len(got) == len(cases) > 3000
+    assert len(got) == len(cases) > 5000
+    for (b, j), g in zip(cases, got):
+        c = conv[j]
+        x = struct.unpack("<f", struct.pack("<I", b))[0] * c.mult
+        want = min(max(quantize(max(min(x, 1e12), -1e12), c.frac), c.lo), c.hi)
+        assert g == want, (hex(b), c)
 
 
 @needs_flights
@@ -165,7 +172,7 @@ def test_no_soft_float_on_the_rsedu_control_path(lib):
     graph, cfg, mission, built, *_ = lib
     img = load_image(built["arm_symbols"])
     b = Analyzer(img, rsedu.loop_trips(graph, mission, cfg.vehicle.dt_s)).bound("RSEDU_control")
-    assert f"{graph.name}_step" in b.calls
+    assert f"{graph.name}_step_ranged" in b.calls
     assert not [c for c in b.calls if c.startswith(("__aeabi_f", "__aeabi_d", "__aeabi_"))]
     assert not [n for n in img.functions if n.startswith(("__aeabi_f", "__aeabi_d"))]
     for obj in built["arm_objects"]:
