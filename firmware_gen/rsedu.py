@@ -22,6 +22,12 @@ reading (0 before the first), then, like every reading, it is converted by the h
 non-finite vx or vy is not fresh. A reading out of its range is saturated (e.g. a sonar
 reading beyond 10 m reads 10 m).
 
+No floating point at run time (the ARM926 has no FPU; soft-float costs ~100 instructions per
+operation): a float32 reading is converted from its bits with integer operations (`rsedu_q`,
+exactly the hook's rule), the mission is integer tables with the cosine ramps in integers
+(`on_board_mission`, `smooth_q`), and RSEDU_control calls the step without its input
+saturation (`N_step_ranged`): every input it builds is inside its range already.
+
 Sequencing (RSE's counter: incremented on entry, 1 at the first call; FSW cycle k = counter - 1,
 so the flight software's own 400-cycle calibration covers counters 1..400, RSE's calibration
 average covers 2..399, and the first armed cycle is counter 401, RSE's first take-off cycle):

@@ -4,7 +4,6 @@ table the code reads, and RSE's custom-firmware interface (`librsedu.so`) genera
 from __future__ import annotations
 
 import ctypes
-import inspect
 import json
 import os
 import re
