@@ -140,7 +140,9 @@ def test_fly_pil_hovers_with_the_firmware_on_the_emulated_arm926_and_logs_instru
     pil = read(log)["/firmware/pil"]
     n = len(read(log)["/motors"]["t_s"])
     assert len(pil["t_s"]) == n
-    assert 0 < pil["instr_count"].min() and pil["instr_count"].max() <= 3000
+    from firmware_gen.budget import BUDGETS  # the drone's whole RSEDU_control call's budget
+
+    assert 0 < pil["instr_count"].min() and pil["instr_count"].max() <= BUDGETS["instructions_static"]
 
 
 def test_gain_override_reaches_the_controller_and_the_log_metadata(tmp_path):
