@@ -705,6 +705,8 @@ ARM_TARGET = ["-target", "arm-linux-gnueabi", "-mcpu=arm926ej_s", "-marm", "-mfl
 FLAGS = ["-std=c11", "-Os", "-fPIC", "-shared", "-fvisibility=hidden", "-ffp-contract=off",
          "-fomit-frame-pointer", "-fno-unwind-tables", "-fno-asynchronous-unwind-tables",
          "-fno-builtin"]
+# clang's (zig cc's) only: -190 B of ARM .text and -26 instructions for +24 B of stack
+ARM_ONLY = ["-mllvm", "-pre-RA-sched=linearize"]
 
 
 def build(graph: Graph, mission, dt_s: float, out_dir: Path, arm: bool = True) -> dict:
@@ -725,12 +727,12 @@ def build(graph: Graph, mission, dt_s: float, out_dir: Path, arm: bool = True) -
     res = {"paths": paths, "host": host}
     if arm:
         lib = out_dir / "librsedu.so"
-        b.run(b.zig() + ["cc", *ARM_TARGET, *FLAGS, *warn, "-s", *srcs, "-o", str(lib)],
+        b.run(b.zig() + ["cc", *ARM_TARGET, *FLAGS, *ARM_ONLY, *warn, "-s", *srcs, "-o", str(lib)],
               "librsedu ARM build", cwd=out_dir)
         res["arm"] = lib
         # the same link with its symbols (for the static bound; the code is the same bytes)
         sym = out_dir / "librsedu_symbols.so"
-        b.run(b.zig() + ["cc", *ARM_TARGET, *FLAGS, *warn, "-g", *srcs, "-o", str(sym)],
+        b.run(b.zig() + ["cc", *ARM_TARGET, *FLAGS, *ARM_ONLY, *warn, "-g", *srcs, "-o", str(sym)],
               "librsedu ARM build (symbols)", cwd=out_dir)
         if _text(sym) != _text(lib):
             raise FirmwareError(str(sym), "code differs from librsedu.so's", "report this")
@@ -738,7 +740,7 @@ def build(graph: Graph, mission, dt_s: float, out_dir: Path, arm: bool = True) -
         objs = []
         for src in srcs:  # each source alone: its undefined symbols (no soft-float helper)
             obj = out_dir / (Path(src).stem + "_arm.o")
-            b.run(b.zig() + ["cc", *ARM_TARGET, *[f for f in FLAGS if f != "-shared"], *warn,
+            b.run(b.zig() + ["cc", *ARM_TARGET, *[f for f in FLAGS if f != "-shared"], *ARM_ONLY, *warn,
                              "-c", src, "-o", str(obj)], "librsedu ARM object", cwd=out_dir)
             objs.append(obj)
         res["arm_objects"] = objs
