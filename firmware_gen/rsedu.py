@@ -716,8 +716,9 @@ ARM_TARGET = ["-target", "arm-linux-gnueabi", "-mcpu=arm926ej_s", "-marm", "-mfl
 FLAGS = ["-std=c11", "-Os", "-fPIC", "-shared", "-fvisibility=hidden", "-ffp-contract=off",
          "-fomit-frame-pointer", "-fno-unwind-tables", "-fno-asynchronous-unwind-tables",
          "-fno-builtin"]
-# clang's (zig cc's) only: -190 B of ARM .text and -26 instructions for +24 B of stack
-ARM_ONLY = ["-mllvm", "-pre-RA-sched=linearize", "-ffunction-sections", "-fdata-sections"]
+# (LLVM's -mllvm -pre-RA-sched=linearize would save 190 B of .text, but the library it gives
+#  flies other motor commands than the host build on the emulated ARM926: not used)
+ARM_ONLY = ["-ffunction-sections", "-fdata-sections"]
 ARM_LINK = ["-Wl,--gc-sections"]  # what no entry point reaches (the saturating rs_fsw_step) goes
 
 
