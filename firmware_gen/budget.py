@@ -6,7 +6,8 @@ runs it (the ARM librsedu.so), declared once here (`BUDGETS`).
                        callee included; checked against the emulator (`pil_max_instructions`,
                        the whole library on unicorn: never above the bound)
   stack_bytes          the static stack of the whole call chain (sp offsets of the machine code)
-  text_bytes           .text of everything linked into librsedu.so
+  text_bytes           the code of everything linked into librsedu.so (every executable
+                       section: .text, and .plt if there were one)
   state_bytes          the flight software's state struct
   soft_float_calls     __aeabi_f*/__aeabi_d* helpers reachable from RSEDU_control or referenced
                        by its objects (the ARM926 has no FPU: float32 -> fixed by integer ops)
@@ -52,7 +53,7 @@ def measure(graph: Graph, lib: dict, mission, dt_s: float, cycles: int = 1000,
         flow = (f32(rng.uniform(-0.1, 0.1)), f32(rng.uniform(-0.1, 0.1)), 1.0) \
             if rng.random() < 0.3 else None
         pil.cycle(r, flow)
-    text = next(s for s in _sections(lib["arm"]) if s[0] == ".text")[1]
+    text = sum(size for _, size, flags in _sections(lib["arm"]) if flags & 0x4)  # SHF_EXECINSTR
     measured = {"instructions_static": bound.instructions, "stack_bytes": bound.stack_bytes,
                 "text_bytes": text, "state_bytes": 4 * max(len(graph.states), 1),
                 "soft_float_calls": len(soft)}
@@ -68,4 +69,4 @@ def _sections(path):
     from elftools.elf.elffile import ELFFile
 
     with open(path, "rb") as f:
-        return [(s.name, s["sh_size"]) for s in ELFFile(f).iter_sections()]
+        return [(s.name, s["sh_size"], s["sh_flags"]) for s in ELFFile(f).iter_sections()]
