@@ -425,6 +425,10 @@ def on_board_mission(graph: Graph, mission, dt_s: float) -> OnBoardMission:
             lo, hi = bounds[nm]  # inside the input's range, as the saturating step would take it
             row.append(min(max(quantize(v, fmt[nm]), lo), hi))
         vals.append(tuple(row))
+    k0 = [sg.k0 for sg in segs]
+    if k0[0] != 0 or any(a >= b for a, b in zip(k0, k0[1:])):  # RSEDU_control advances by one
+        raise FirmwareError("mission", f"segments start at cycles {k0}", "every segment at "
+                            "least one cycle long, the first at cycle 0")
     for r in ramps:  # rsedu_ramp's int32 progress k * rate - offset over the whole segment
         n = (segs[r.seg + 1].k0 if r.seg + 1 < len(segs) else r.k0 + 1) - r.k0
         worst = max(abs((n - 1) * r.rate_q - r.offset_q), abs(r.offset_q))
@@ -479,7 +483,7 @@ def loop_trips(graph: Graph, mission, dt_s: float) -> dict[str, list[int]]:
     return {**step_trips(CEmitter(graph)),
             "RSEDU_control": [*([(len(hal_float_sensors(graph)), "rsedu_q")]
                                 if hal_float_sensors(graph) else []),
-                              *[n for n in (len(_varying(m)), len(m.k0) - 1) if n > 0]],
+                              *[n for n in (len(_varying(m)),) if n > 0]],
             "rsedu_ramp": [len(SIN_PI_Q28) - 1]}
 
 
@@ -547,6 +551,7 @@ def source(graph: Graph, mission, dt_s: float) -> str:
            "    int32_t counter; /* RSE's: 1 in the first call */",
            "    int stopped; /* a cut or the mission's end: BLDC_CMD_STOP for good */",
            "    uint32_t flow_seen; /* sequence number of the last frame taken */",
+           "    int32_t seg; /* the mission's segment of the last cycle */",
            f"    uint32_t held[{max(len(hal), 1)}]; /* the last finite reading of each HAL float "
            "(bits) */",
            "} ctl;", "",
@@ -627,7 +632,7 @@ def source(graph: Graph, mission, dt_s: float) -> str:
             "void RSEDU_control(HAL_acquisition_t *in, HAL_command_t *out_cmd)", "{",
             "    int32_t *q = (int32_t *)(void *)&ctl.in;",
             "    uint32_t seq, vx = 0u, vy = 0u, quality = 0u;",
-            "    int fresh = 0, armed;", "    int32_t k, j, seg = 0;",
+            "    int fresh = 0, armed;", "    int32_t k, j, seg;",
             "    if (ctl.counter < INT32_MAX) ctl.counter++;",
             "    k = ctl.counter - 1;"]
     if hal:
@@ -668,7 +673,10 @@ def source(graph: Graph, mission, dt_s: float) -> str:
         raise FirmwareError("flow_valid", "its range does not hold 0 and 1", "declare [0, 1]")
     if "flow_valid" in frac:
         out.append(f"    q[{idx('flow_valid')}] = fresh ? (INT32_C(1) << {frac['flow_valid']}) : 0;")
-    out += ["    /* the mission */", f"    for (j = 1; j < {nseg}; j++) if (k >= rsedu_k0[j]) seg = j;",
+    out += ["    /* the mission: k grows by 1 per call and every segment is at least one cycle long,",
+            "       so the segment advances by at most one per call */",
+            f"    if (ctl.seg + 1 < {nseg} && k >= rsedu_k0[ctl.seg + 1]) ctl.seg++;",
+            "    seg = ctl.seg;",
             "    armed = rsedu_armed[seg];"]
     if nmi:
         out.append(f"    for (j = 0; j < {nmi}; j++) q[rsedu_mission_in[j]] = rsedu_mission_q[seg][j];")
