@@ -160,9 +160,13 @@ class CEmitter:
         for k, (nm, _) in enumerate(g.inputs):
             out.append(f"#define {U}_IN_{c_ident(nm).upper()} {k}")
         out += ["", f"void {N}_initialize({N}_state *s);",
-                "/* Every input must lie in its range above: the int32 arithmetic relies on it.",
-                f"   The SI entries of {N}_hook.h saturate each reading to it. */",
+                "/* Any int32 record is a valid input: the step saturates each input to its",
+                "   range above first (the int32 arithmetic relies on the ranges). */",
                 f"void {N}_step(const {N}_inputs *restrict in, {N}_outputs *restrict out,",
+                f"    {N}_state *restrict s);",
+                "/* The same step without the saturation: every input must lie in its range (the",
+                "   RSEDU adapter's readings are saturated where they are converted). */",
+                f"void {N}_step_ranged(const {N}_inputs *restrict in, {N}_outputs *restrict out,",
                 f"    {N}_state *restrict s);",
                 "", "#endif", ""]
         return "\n".join(out)
@@ -189,9 +193,22 @@ class CEmitter:
             q = fixed.state_init(st.init, g.nodes[st.read])
             if q != 0:
                 out.append(f"    s->{c_ident(st.name)} = INT32_C({q}); /* {st.init!r} */")
-        out += ["}", "", f"void {N}_step(const {N}_inputs *restrict in, {N}_outputs *restrict out, "
+        lims = ", ".join(f"INT32_C({v})" for _, i in g.inputs for v in fixed.input_bounds(g.nodes[i]))
+        out += ["}", "", f"/* every input's declared range, quantized (lo, hi) */",
+                f"static const int32_t {U}_IN_LIMITS[2 * {U}_N_INPUTS] = {{{lims}}};", "",
+                "/* the step on inputs inside their ranges (the int32 arithmetic relies on them) */",
+                f"void {N}_step_ranged(const {N}_inputs *restrict in, {N}_outputs *restrict out, "
                 f"{N}_state *restrict s)", "{", *([] if g.states else ["    (void)s;"]), body,
-                "}", ""]
+                "}", "",
+                "/* the step on any int32 record: each input saturated to its range first */",
+                f"void {N}_step(const {N}_inputs *restrict in, {N}_outputs *restrict out, "
+                f"{N}_state *restrict s)", "{", f"    {N}_inputs q;",
+                "    const int32_t *x = (const int32_t *)(const void *)in;",
+                "    int32_t *y = (int32_t *)(void *)&q;", "    uint32_t k;",
+                f"    for (k = 0; k < {U}_N_INPUTS; k++) {{",
+                f"        const int32_t lo = {U}_IN_LIMITS[2 * k], hi = {U}_IN_LIMITS[2 * k + 1];",
+                "        y[k] = x[k] < lo ? lo : (x[k] > hi ? hi : x[k]);", "    }",
+                f"    {N}_step_ranged(&q, out, s);", "}", ""]
         return "\n".join(out)
 
     def step_body(self) -> str:
