@@ -48,8 +48,14 @@ FIGURES = ("bare_physics_rtf", "flight_rtf", "loop_cost_ratio", "callback_rtf", 
 # Figures beside the headline ones, for context
 CONTEXT = ("flight_rtf_python_engine", "float_step_ns", "sil_step_ns", "batch_ceiling_speedup",
            "batch_efficiency")
-# Peers at 1 kHz physics, 200 Hz control, one drone, this kind of machine
-PEERS_RTF = {"gym-pybullet-drones": 8.4, "RotorPy": 2.4}
+# Peers at 1 kHz physics, 200 Hz control, one drone: quoted figures, NOT measured by this
+# bench (the peers are not installed here); each carries where it comes from.
+PEERS_RTF = {
+    "gym-pybullet-drones": {"rtf": 8.4, "source": "quoted, not measured here: the figure "
+                            "this project was specified against (origin not recorded)"},
+    "RotorPy": {"rtf": 2.4, "source": "quoted, not measured here: the figure this project "
+                "was specified against (origin not recorded)"},
+}
 NUMBER = (int, float)
 # Every key of a report and its type. FIGURES and CONTEXT: a number, or None with notes[key]
 # saying why; the detail keys of a measurement are None (with the same note) when it failed.
@@ -262,7 +268,7 @@ def _ready(_: int) -> int:
 
 
 def logging_rate(duration_s: float) -> dict:
-    from drone.log.bench import bench_logging
+    from drone.log.logging_bench import bench_logging
 
     d = bench_logging(duration_s)
     wall = d["log_write_loop_s"] + d["log_encode_close_s"]
@@ -395,7 +401,7 @@ def run_bench(cfg: BenchConfig = FULL, jobs: int | None = None,
     import mujoco
 
     out["notes"] = notes
-    out["peers_rtf"] = dict(PEERS_RTF)
+    out["peers_rtf"] = {name: dict(p) for name, p in PEERS_RTF.items()}
     out["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(),
                       "processor": platform.processor() or platform.machine(),
                       "python": platform.python_version(), "mujoco": mujoco.__version__,

@@ -16,12 +16,10 @@ IEEE-double C; `sil`: the fixed-point firmware). They give the same flight bit f
 from __future__ import annotations
 
 import dataclasses
-import functools
 import inspect
 import math
 import os
 from operator import attrgetter
-import subprocess
 import time
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -35,7 +33,7 @@ from drone.fieldspec import (ANY, BOOL, DICT, INT, PATH, PYTHON, STR, Naming, ch
 from drone.frames import vec_from_frd
 from drone.fsw.controllers import controller_label
 from drone.metrics import rms, stepinfo
-from drone.signals import SETPOINT_EXTRAS, ExitStatus
+from drone.signals import SETPOINT_EXTRAS, Event, ExitStatus, event_level
 
 MODEL_DIR = Path(__file__).resolve().parent.parent / "models" / "rolling_spider"
 CONTROLLER_IMPLS = ("float", "fixed", "sil", "pil")
@@ -139,17 +137,6 @@ class FlightResult:
     @property
     def exit_status(self) -> ExitStatus:
         return ExitStatus(self.summary["exit_status"])
-
-
-@functools.lru_cache(maxsize=1)
-def git_revision() -> str:
-    """The source tree's commit (once per process: flights of a campaign share it)."""
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                             text=True, cwd=Path(__file__).parent, timeout=5)
-        return out.stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
 
 
 def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float], None] | None = None,
@@ -271,11 +258,6 @@ class _LoopState:
             self.logged[i] = len(evs)
 
 
-def event_level(text: str) -> str:
-    """What stopped the flight is an error, the rest information."""
-    return "error" if ("motors cut" in text or "diverged" in text) else "info"
-
-
 def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
     """The reference loop: every cycle in Python."""
     plant, sensors, fsw, mission, rec = rig.plant, rig.sensors, rig.fsw, rig.mission, rig.recorder
@@ -334,7 +316,7 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
         why = plant.health()
         if why is not None:
             st.status = ExitStatus.SIM_DIVERGED
-            st.events.append((t + dt, f"simulator diverged: {why}"))
+            st.events.append((t + dt, Event(f"simulator diverged: {why}", "error")))
             return
         if fsw.status is not None:
             st.status = fsw.status
@@ -393,12 +375,13 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
         frame.write_block(rows[:done])
         if stop == layout.STOP_NONFINITE:
             st.status = ExitStatus.SIM_DIVERGED
-            st.events.append((st.t + dt, "simulator diverged: non-finite MuJoCo state at "
-                                         f"t = {rig.plant.mj_data.time:.3f} s"))
+            st.events.append((st.t + dt, Event("simulator diverged: non-finite MuJoCo state at "
+                                               f"t = {rig.plant.mj_data.time:.3f} s", "error")))
             return
         if stop == layout.STOP_WARNING:
             st.status = ExitStatus.SIM_DIVERGED
-            st.events.append((st.t + dt, f"simulator diverged: {rig.plant.warnings()}"))
+            st.events.append((st.t + dt, Event(f"simulator diverged: {rig.plant.warnings()}",
+                                               "error")))
             return
         code = kern.k.flags[3]
         if code:

@@ -4,6 +4,8 @@ mission, recorder. Kept apart from the loop so `drone.flight` stays the loop alo
 from __future__ import annotations
 
 import dataclasses
+import functools
+import subprocess
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +40,17 @@ class FlightRig:
     notice: str | None = None  # one line for the user (e.g. why the controller is not in C)
 
 
+@functools.lru_cache(maxsize=1)
+def git_revision() -> str:
+    """The source tree's commit (once per process: flights of a campaign share it)."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, cwd=Path(__file__).parent, timeout=5)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
 def model_hash(folder: str | Path) -> str:
     """SHA-256 over the model folder's MJCF, STL parts and tables (names and bytes)."""
     h = hashlib.sha256()
@@ -65,7 +78,6 @@ def build_flight(cfg) -> FlightRig:
 
 
 def _build_flight(cfg) -> FlightRig:
-    from drone.flight import git_revision
 
     seeds = np.random.SeedSequence(cfg.seed).spawn(2)
     sensor_rng = np.random.default_rng(seeds[0])

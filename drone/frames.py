@@ -20,6 +20,10 @@ from __future__ import annotations
 import math
 
 
+# Standard gravity (CGPM 1901, exact), m/s^2: the one g of the project. The MuJoCo model sets
+# it as its gravity (drone.model.builder); sensors, estimator and controllers use the same.
+GRAVITY_M_S2 = 9.80665
+
 # T's diagonal: the sign each MuJoCo axis takes in firmware axes. The C flight kernel
 # (drone/kernel/kernel.c) converts with these numbers, so this module stays the one place.
 FRD_SIGNS = (1.0, -1.0, -1.0)

@@ -31,10 +31,11 @@ import math
 
 import numpy as np
 
-from drone.params import Param, ParamSet
+from drone.frames import GRAVITY_M_S2
+from drone.paramset import Param, ParamSet
 from drone.signals import SensorReadings, Truth
 
-G = 9.80665  # m/s^2
+G = GRAVITY_M_S2
 CSV = "models/rolling_spider/imu_at_rest.csv"
 QUIET = "std over the quiet windows (rows 300-600, 2700-3035) of " + CSV
 

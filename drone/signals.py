@@ -178,3 +178,49 @@ _REASONS = {
     ExitStatus.TILT_LIMIT: "tumble: tilted past 60 degrees for 0.3 s",
     ExitStatus.SIM_DIVERGED: "simulator diverged (non-finite state or MuJoCo warning)",
 }
+
+
+EVENT_LEVELS = ("info", "error")
+
+
+class Event(str):
+    """An event's text with its severity (`level`, one of EVENT_LEVELS), given where the event
+    is raised: an `Event` is the text itself (compares, prints and logs as it), so a flight's
+    `(t_s, text)` pairs stay pairs; the log's level comes from `level`, never from the words."""
+
+    level: str
+
+    def __new__(cls, text: str, level: str = "info") -> "Event":
+        if level not in EVENT_LEVELS:
+            raise ValueError(f"event level {level!r} is not one of {EVENT_LEVELS}")
+        ev = super().__new__(cls, text)
+        ev.level = level
+        return ev
+
+    def __reduce__(self):  # pickles (campaign workers) with its level
+        return (Event, (str(self), self.level))
+
+
+def event_level(text: str) -> str:
+    """The level of an event's text: its own for an `Event`, "info" for a plain string."""
+    return getattr(text, "level", "info")
+
+
+def flag_events(was: tuple, now: tuple, battery_pct: float, landing_below_pct: float,
+                calibration_detail: str = "") -> list[Event]:
+    """The flight software's events between two cycles, one wording for every implementation
+    (Python, fixed point, C). `was` / `now`: (calibrated, flown, landing, status: ExitStatus or
+    None); `battery_pct` the readings' charge; `calibration_detail` what an implementation
+    knows of its calibration (e.g. the gyro bias), appended after a colon."""
+    out = []
+    if now[0] and not was[0]:
+        out.append(Event("calibration done" + (f": {calibration_detail}" if calibration_detail
+                                               else "")))
+    if now[1] and not was[1]:
+        out.append(Event(f"takeoff: battery {battery_pct:.0f} %"))
+    if now[2] and not was[2]:
+        out.append(Event(f"battery {battery_pct:.1f} % < {landing_below_pct:g} % in flight: "
+                         "landing"))
+    if now[3] is not None and was[3] is None:
+        out.append(Event(f"motors cut: {now[3].reason}", "error"))
+    return out

@@ -12,11 +12,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from drone.frames import GRAVITY_M_S2
 from drone.fsw import ops
 from drone.model.thrust_table import ThrustTable
 from firmware_gen.capture import OutputDecl
 
-G = 9.81  # m/s^2
+G = GRAVITY_M_S2
 DT = 0.005  # s, 200 Hz
 TABLE = Path(__file__).resolve().parents[1] / "models" / "rolling_spider" / "thrust_stand.csv"
 

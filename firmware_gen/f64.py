@@ -41,11 +41,6 @@ def build_key(files: dict[str, tuple[str, str]]) -> str:
                         "flags": build.WARNINGS + CFLAGS, "files": file_hashes(files)})
 
 
-def cached_f64_build(graph: Graph, root: Path | None = None) -> Path:
-    """Path of lib<name>_f64.so for `graph`, compiled once per emitted C and toolchain."""
-    return _cached_build(graph, F64Emitter(graph).files(), root)
-
-
 def _cached_build(graph: Graph, files: dict, root: Path | None) -> Path:
     from firmware_gen import build
     from firmware_gen.cache import build_once, cache_root
@@ -139,9 +134,6 @@ class F64Library:
         self._step(ctypes.addressof(self._in), ctypes.addressof(self._out),
                    ctypes.addressof(state))
         return self._out[:self.n_out]
-
-    def state_dict(self, state: ctypes.Array) -> dict[str, float]:
-        return dict(zip(self.state_names, state[:self.n_state]))
 
     def set_state(self, state: ctypes.Array, values: dict[str, float]) -> None:
         for k, nm in enumerate(self.state_names):

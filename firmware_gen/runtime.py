@@ -25,7 +25,7 @@ from drone.errors import FirmwareError
 from drone.fsw.flight_software import NEAR_GROUND_PHASES, FlightSoftware, FswConfig
 from drone.fsw.supervisor import TRIP_STATUSES
 from drone.signals import (SETPOINT_EXTRAS, ControlOutput, Estimate, ExitStatus, MotorCommands,
-                           SensorReadings, Setpoint)
+                           SensorReadings, Setpoint, flag_events)
 from firmware_gen import fsw_spec
 from firmware_gen.intinterp import IntInterpreter
 from firmware_gen.ir import Graph
@@ -212,12 +212,8 @@ class FirmwareFlightSoftware:
         if (cal, flown, land, code) == self._prev:
             return
         p_cal, p_flown, p_land, p_code = self._prev
-        if cal and not p_cal:
-            self.events.append((t, "calibration done"))
-        if flown and not p_flown:
-            self.events.append((t, f"takeoff: battery {r.battery_pct:.0f} %"))
-        if land and not p_land:
-            self.events.append((t, f"battery {r.battery_pct:.0f} % in flight: landing"))
-        if code and not p_code:
-            self.events.append((t, f"motors cut: {TRIP_STATUSES[code].reason}"))
+        self.events.extend((t, ev) for ev in flag_events(
+            (p_cal, p_flown, p_land, TRIP_STATUSES[p_code]),
+            (cal, flown, land, TRIP_STATUSES[code]), r.battery_pct,
+            self.cfg.supervisor.battery_flight_pct))
         self._prev = (cal, flown, land, code)

@@ -73,7 +73,9 @@ def test_ratios_are_computed_from_figures_of_the_same_run(bench_json):
 
 def test_report_names_the_machine_and_the_peers(bench_json):
     assert bench_json["machine"]["cpus"] >= 1 and bench_json["machine"]["mujoco"]
-    assert bench_json["peers_rtf"] == {"gym-pybullet-drones": 8.4, "RotorPy": 2.4}
+    # the peers are quoted, not measured: each is a number labelled with where it comes from
+    for peer in bench_json["peers_rtf"].values():
+        assert isinstance(peer["rtf"], (int, float)) and "not measured here" in peer["source"]
 
 
 def test_a_figure_that_cannot_be_measured_is_null_with_the_error_not_a_number():

@@ -100,6 +100,7 @@ class _Model:  # what FswConfig.from_model reads from a DroneModel
     k_over_b_m = 0.0024
     table = TABLE
     hover_command = 250.0
+    command_range = (12.0, 480.0)
 
 
 def test_config_from_a_model_carries_its_mass_inertia_geometry_and_table():
@@ -109,6 +110,11 @@ def test_config_from_a_model_carries_its_mass_inertia_geometry_and_table():
     assert cfg.estimator.alt_on_ground_m == 0.036 and cfg.estimator.sonar_offset_m == -0.004
     fsw = FlightSoftware(cfg)
     assert fsw.controller.cfg.weight_n == pytest.approx(0.07 * G)
+    # the model's motor command limits reach the mixer (no defaults of its own)
+    assert (fsw.mixer.cfg.command_min, fsw.mixer.cfg.command_max) == (12.0, 480.0)
+    low = fsw.mixer.step(0.0, 0.0, 0.0, 0.0, True)
+    high = fsw.mixer.step(10.0, 0.0, 0.0, 0.0, True)
+    assert low == (12.0,) * 4 and high == pytest.approx((480.0,) * 4, abs=1e-9)
 
 
 def test_config_from_a_resting_truth_places_the_sonar_relative_to_the_floor():

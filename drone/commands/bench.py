@@ -55,9 +55,9 @@ def run(args) -> int:
                       ("batch_efficiency", "batch_speedup / batch_ceiling_speedup")):
         if res.get(key) is not None:
             table.add_row(f"({key})", f"{res[key]:.4g}", unit)
-    for name, rtf in res["peers_rtf"].items():
-        table.add_row(f"peer: {name}", f"{rtf:.3g}",
-                      "x real time (the peer at 1 kHz physics, 200 Hz control)")
+    for name, peer in res["peers_rtf"].items():
+        table.add_row(f"peer: {name}", f"{peer['rtf']:.3g}",
+                      f"x real time at 1 kHz physics, 200 Hz control; {peer['source']}")
     Console().print(table)
     if json_path is not None:
         path = json_path

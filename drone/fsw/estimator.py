@@ -37,11 +37,12 @@ from dataclasses import dataclass
 import numpy as np
 from drone.linalg import solve_discrete_are
 
+from drone.frames import GRAVITY_M_S2
 from drone.fsw import ops
 from drone.fsw.approx import cos_approx, cos_sin_angle, sin_approx
 from drone.signals import Estimate, SensorReadings
 
-G = 9.80665  # m/s^2
+G = GRAVITY_M_S2  # m/s^2 (drone.frames)
 
 
 @dataclass(frozen=True)

@@ -18,11 +18,12 @@ from dataclasses import dataclass, field
 from drone.fsw import ops
 from drone.fsw.controllers import Vehicle, make_controller
 from drone.fsw.estimator import Estimator, EstimatorConfig
-from drone.fsw.mixer import DEFAULT_ROTOR_XY, DEFAULT_SPIN, K_OVER_B, Mixer, MixerConfig
+from drone.fsw.mixer import (COMMAND_RANGE, DEFAULT_ROTOR_XY, DEFAULT_SPIN, K_OVER_B, Mixer,
+                             MixerConfig)
 from drone.fsw.supervisor import Supervisor, SupervisorConfig
 from drone.model.thrust_table import ThrustTable
 from drone.signals import (MODE_ATTITUDE, MODE_POSITION, ControlOutput, Estimate, ExitStatus,
-                           MotorCommands, SensorReadings, Setpoint)
+                           MotorCommands, SensorReadings, Setpoint, flag_events)
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,7 @@ class FswConfig:
     rotor_xy_m: tuple = DEFAULT_ROTOR_XY  # FRD rotor positions, m
     spin: tuple = DEFAULT_SPIN  # rotor spin directions
     k_over_b_m: float = K_OVER_B  # yaw torque per thrust, m
+    command_range: tuple = COMMAND_RANGE  # armed motor command limits (the model's), units
     hover_command: float | None = None  # per-motor hover command (open_loop default); None: table
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
@@ -44,7 +46,7 @@ class FswConfig:
                    alt_on_ground_m: float | None = None, sonar_offset_m: float | None = None,
                    **kw) -> "FswConfig":
         """From a `drone.model.DroneModel`-like object (duck-typed: mass_kg, inertia_kgm2 (FRD),
-        rotor_xy_frd_m, spin_dirs, k_over_b_m, table, hover_command).
+        rotor_xy_frd_m, spin_dirs, k_over_b_m, table, hover_command, command_range).
 
         The estimator needs where the CoG sits at rest and where the sonar is: give
         `rest_truth`, a `Truth` of the drone at rest (after at least one physics step, so the
@@ -64,6 +66,7 @@ class FswConfig:
                               sonar_offset_m=sonar_offset_m or 0.0)
         return cls(table=model.table, vehicle=v, rotor_xy_m=tuple(model.rotor_xy_frd_m),
                    spin=tuple(model.spin_dirs), k_over_b_m=model.k_over_b_m,
+                   command_range=tuple(model.command_range),
                    hover_command=model.hover_command, estimator=est,
                    supervisor=SupervisorConfig(dt_s=v.dt_s), **kw)
 
@@ -83,7 +86,8 @@ class FlightSoftware:
                                           config.hover_command)
         self.mixer = Mixer(MixerConfig.from_table(
             config.table, rotor_xy_m=config.rotor_xy_m, spin=config.spin,
-            k_over_b_m=config.k_over_b_m, power_gain=config.power_gain))
+            k_over_b_m=config.k_over_b_m, power_gain=config.power_gain,
+            command_min=config.command_range[0], command_max=config.command_range[1]))
         self.supervisor = Supervisor(config.supervisor)
         self.reset()
 
@@ -101,7 +105,7 @@ class FlightSoftware:
         self.control = ControlOutput()
         self.setpoint = Setpoint()  # the setpoint the controller got (after a battery landing)
         self.commands_float = (0.0, 0.0, 0.0, 0.0)
-        self._was = (False, 0.0, False, None)  # calibrated, flown, land, status
+        self._was = (False, False, False, None)  # calibrated, flown, land, status
 
     # --- the traceable core -----------------------------------------------------------------
     def core_step(self, r: SensorReadings, cmd: Setpoint, takeoff):
@@ -139,22 +143,17 @@ class FlightSoftware:
 
     def _note_events(self, t: float, r: SensorReadings) -> None:
         e, s = self.estimator, self.supervisor
-        was_cal, was_flown, was_land, was_status = self._was
-        cal = bool(self.estimate.calibrated)
-        if cal and not was_cal:
+        now = (bool(self.estimate.calibrated), s.flown > 0.5, s.land > 0.5, s.status)
+        if now == self._was:
+            return
+        detail = ""
+        if now[0] and not self._was[0]:
             n = self.estimator.inv_n
-            self.events.append((t, "calibration done: gyro bias ({:.4f}, {:.4f}, {:.4f}) rad/s, "
-                                   "reference pressure {:.1f} Pa".format(
-                                       e.sum_gx * n, e.sum_gy * n, e.sum_gz * n, e.sum_p * n)))
-        if s.flown > 0.5 and not was_flown > 0.5:
-            self.events.append((t, f"takeoff: battery {r.battery_pct:.0f} %"))
-        if s.land > 0.5 and not was_land:
-            self.events.append((t, f"battery {r.battery_pct:.1f} % < "
-                                   f"{s.cfg.battery_flight_pct:g} % in flight: landing"))
-        status = s.status
-        if status is not None and was_status is None:
-            self.events.append((t, f"motors cut: {status.reason}"))
-        self._was = (cal, s.flown, s.land > 0.5, status)
+            detail = "gyro bias ({:.4f}, {:.4f}, {:.4f}) rad/s, reference pressure {:.1f} Pa".format(
+                e.sum_gx * n, e.sum_gy * n, e.sum_gz * n, e.sum_p * n)
+        self.events.extend((t, ev) for ev in flag_events(
+            self._was, now, r.battery_pct, s.cfg.battery_flight_pct, detail))
+        self._was = now
 
     # --- read-outs -----------------------------------------------------------------------------
     @property

@@ -15,9 +15,10 @@ Capping (Crazyflie style): if a motor asks for more than the maximum thrust, the
 from all four alike, so their differences (the torques) survive; then each is limited to
 [t_min, t_max]. Thrust -> command inverts the measured thrust-stand table (`ops.interp` over its
 (thrust_n, command) columns), then the power gain (the thesis's Flight Control Interface) scales
-all commands, and armed commands are clamped to [10, 500]; disarmed ones are 0.
+all commands, and armed commands are clamped to [command_min, command_max] (the model parameters', default
+[10, 500]); disarmed ones are 0.
 
-Integer conversion is left to the caller: `step` returns float commands already in [0, 500];
+Integer conversion is left to the caller: `step` returns float commands already in [0, command_max];
 `FlightSoftware` rounds them half up to the firmware's int16 (the fixed-point build gives its
 output an integer format instead).
 """
@@ -29,7 +30,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from drone.fsw import ops
+from drone.model.parameters import MODEL_PARAMS
 from drone.model.thrust_table import ThrustTable
+
+# The motor command limits are the model's parameters (drone.model.parameters, declared once);
+# FswConfig.from_model hands the configured ones to the mixer.
+COMMAND_RANGE = (MODEL_PARAMS.defaults().command_min, MODEL_PARAMS.defaults().command_max)
 
 # Published geometry (data README): hubs at +-0.04412 m in x and y; motor 1 front left, then
 # clockwise seen from above: 2 front right, 3 rear right, 4 rear left. FRD: y right.
@@ -47,21 +53,12 @@ class MixerConfig:
     spin: tuple[int, ...] = DEFAULT_SPIN  # spin directions
     k_over_b_m: float = K_OVER_B  # yaw torque per thrust, m
     power_gain: float = 1.0  # scales all motor commands, (0, 1]
-    command_min: float = 10.0  # armed command floor, units
-    command_max: float = 500.0  # command ceiling, units
+    command_min: float = COMMAND_RANGE[0]  # armed command floor, units
+    command_max: float = COMMAND_RANGE[1]  # command ceiling, units
 
     @classmethod
     def from_table(cls, table: ThrustTable, **kw) -> "MixerConfig":
         return cls(thrust_table_n=table.thrust_n, command_table=table.command, **kw)
-
-
-def _interp_const(xs, ys, x: float) -> float:
-    """Construction-time twin of `ops.interp` (end segments extended) on plain floats, so that
-    building a Mixer never goes through the traced primitives."""
-    i = 1 if x < xs[1] else len(xs) - 1 if x >= xs[-2] else next(
-        k for k in range(1, len(xs)) if x < xs[k])
-    x0, x1, y0, y1 = xs[i - 1], xs[i], ys[i - 1], ys[i]
-    return float(y0 + (y1 - y0) * (x - x0) / (x1 - x0))
 
 
 class Mixer:
@@ -79,8 +76,8 @@ class Mixer:
         self.inverse = tuple(tuple(float(v) for v in row) for row in np.linalg.inv(a))  # 4x4
         self.xs, self.ys = tuple(c.thrust_table_n), tuple(c.command_table)
         # thrust limits: what the table gives at the command limits (commands are the truth)
-        self.t_max = _interp_const(self.ys, self.xs, c.command_max)
-        self.t_min = max(0.0, _interp_const(self.ys, self.xs, c.command_min))
+        self.t_max = float(ops.interp(self.ys, self.xs, c.command_max))
+        self.t_min = max(0.0, float(ops.interp(self.ys, self.xs, c.command_min)))
         self.thrusts = (0.0, 0.0, 0.0, 0.0)  # last per-motor thrusts, N (for logging)
 
     def reset(self) -> None:
@@ -94,7 +91,8 @@ class Mixer:
         return tuple(ops.clamp(ti - excess, self.t_min, self.t_max) for ti in t)
 
     def step(self, thrust_n, tau_x, tau_y, tau_z, armed):
-        """Four motor commands (float, firmware units): [10, 500] when armed, else 0."""
+        """Four motor commands (float, firmware units): [command_min, command_max] when armed,
+        else 0."""
         c = self.cfg
         self.thrusts = self.allocate(thrust_n, tau_x, tau_y, tau_z)
         out = []

@@ -2,7 +2,7 @@
 
 Rules (data README, "Safety rules of the firmware that flew it"), checked every cycle:
   at takeoff (the first armed cycle):
-    * NOT_LEVEL_AT_TAKEOFF   |9.81 + mean acc_z over the calibration cycles| > 0.7 m/s^2
+    * NOT_LEVEL_AT_TAKEOFF   |g + mean acc_z over the calibration cycles| > 0.7 m/s^2
     * NO_PRESSURE            the pressure sensor has never read non-zero
     * BATTERY_LOW_AT_TAKEOFF battery < 50 %
   in flight (armed, after the takeoff cycle):
@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from drone.frames import GRAVITY_M_S2
 from drone.fsw import ops
 from drone.fsw.approx import cos_tilt
 from drone.signals import Estimate, ExitStatus, SensorReadings
@@ -47,7 +48,7 @@ TRIP_STATUSES: tuple[ExitStatus | None, ...] = (
 class SupervisorConfig:
     dt_s: float = 0.005  # cycle period, s
     cal_cycles: int = 400  # calibration cycles whose acc_z mean is checked
-    g_rule_m_s2: float = 9.81  # the firmware rule's g, m/s^2
+    g_rule_m_s2: float = GRAVITY_M_S2  # the firmware rule's g, m/s^2 (drone.frames)
     level_limit_m_s2: float = 0.7  # |g + mean acc_z| limit, m/s^2
     battery_takeoff_pct: float = 50.0  # %
     battery_flight_pct: float = 30.0  # %
@@ -59,10 +60,6 @@ class SupervisorConfig:
     land_rate_m_s: float = 0.3  # battery-low descent rate of the altitude setpoint, m/s
     landed_alt_m: float = 0.1  # estimated altitude counted as landed, m
     land_floor_m: float = -0.2  # the descending setpoint stops here, m
-
-
-def code_of(status: ExitStatus) -> int:
-    return TRIP_STATUSES.index(status)
 
 
 class Supervisor:

@@ -197,7 +197,7 @@ class Kernel:
         if missing or len(fsw.inputs) > layout.MAX_IO or len(wanted) > layout.MAX_IO:
             raise KernelError("flight software", f"cannot wire {missing or 'sizes'}",
                               "the kernel knows the fsw_spec names; update drone/kernel")
-        k.n_in, k.n_out = len(fsw.inputs), len(fsw.outputs)
+        k.n_in = len(fsw.inputs)
         for i, n in enumerate(fsw.inputs):
             k.in_map[i] = src[n]
         k.n_row_out, k.n_row_head = len(wanted), len(ROW_OUTPUTS)
@@ -240,8 +240,7 @@ class Kernel:
         k.drag_xy, k.drag_z = p.drag_xy_n_s_m, p.drag_z_n_s_m
         k.wind[:] = plant.wind_m_s
         mot = plant.motors
-        k.tau, k.table_v, k.cmd_min, k.cmd_max = mot.tau_s, mot.table_voltage_v, \
-            mot.command_min, mot.command_max
+        k.table_v, k.cmd_min, k.cmd_max = mot.table_voltage_v, mot.command_min, mot.command_max
         k.mot_a = math.exp(-dt_s / mot.tau_s)  # as MotorBank.advance caches them
         k.mot_m = mot.tau_s / dt_s * (1.0 - k.mot_a)
         k.two_pi = 2.0 * math.pi
@@ -305,7 +304,7 @@ class Kernel:
     @property
     def outputs(self) -> np.ndarray:
         """The flight software's outputs of the last cycle (its output order)."""
-        return np.ctypeslib.as_array(self.k.fsw_out)[:self.k.n_out].copy()
+        return np.ctypeslib.as_array(self.k.fsw_out)[:len(self.fsw.outputs)].copy()
 
 
 def time_step(entry: FswEntry, inputs: dict[str, float], n: int = 20000, repeats: int = 5

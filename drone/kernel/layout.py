@@ -15,7 +15,6 @@ from drone.signals import SETPOINT_EXTRAS
 
 MAX_TABLE = 64  # thrust-stand rows
 MAX_IO = 160  # flight-software inputs / outputs
-MAX_ROW = 256  # values in one logged frame
 N_WARNING = int(mujoco.mjtWarning.mjNWARNING)  # MuJoCo's own count (kernel.c asserts mujoco.h's)
 N_TRUTH = 30
 N_READ = 13  # SensorReadings fields
@@ -50,7 +49,7 @@ FIELDS = [
     ("ground_effect", I, 1), ("drag", I, 1), ("noise", I, 1), ("p_dead", I, 1),
     ("n_table", I, 1), ("warn_every", I, 1), ("health_calls", I, 1), ("warn0", I, N_WARNING),
     # --- flight-software wiring -----------------------------------------------------------
-    ("n_in", I, 1), ("n_out", I, 1), ("in_map", I, MAX_IO), ("n_row_out", I, 1),
+    ("n_in", I, 1), ("in_map", I, MAX_IO), ("n_row_out", I, 1),
     ("n_row_head", I, 1),  # of row_map: that many after the readings, the rest at the end
     ("row_map", I, MAX_IO), ("o_armed", I, 1), ("o_cal", I, 1), ("o_land", I, 1),
     ("o_code", I, 1), ("o_motor", I, 4),
@@ -64,7 +63,7 @@ FIELDS = [
     # Dryden gusts (drone.wind.DrydenWind): coefficients, filter states, present output (FRD)
     ("dryden", I, 1), ("dr_ua", D, 1), ("dr_ul", D, 1), ("dr_uc", D, 1), ("dr_lat", D, 9),
     ("dr_ver", D, 9), ("dr_xu", D, 1), ("dr_xv", D, 2), ("dr_xw", D, 2), ("dr_out", D, 3),
-    ("omega", D, 4), ("tau", D, 1), ("table_v", D, 1), ("cmd_min", D, 1), ("cmd_max", D, 1),
+    ("omega", D, 4), ("table_v", D, 1), ("cmd_min", D, 1), ("cmd_max", D, 1),
     ("mot_a", D, 1), ("mot_m", D, 1), ("two_pi", D, 1),
     ("tab_cmd", D, MAX_TABLE), ("tab_thrust", D, MAX_TABLE), ("tab_hz", D, MAX_TABLE),
     ("soc", D, 1), ("current", D, 1), ("cap_ah", D, 1), ("v_full", D, 1), ("v_empty", D, 1),

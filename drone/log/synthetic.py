@@ -11,10 +11,11 @@ import math
 import struct
 from pathlib import Path
 
+from drone.frames import GRAVITY_M_S2
 from drone.log.writer import FlightRecorder
 
 DT_S = 0.005  # 200 Hz, the flight software's rate
-G = 9.81  # m/s^2
+G = GRAVITY_M_S2
 
 
 def box_stl(sx: float, sy: float, sz: float) -> bytes:

@@ -126,8 +126,3 @@ def doubles_topic(name: str, fields, description: str = "", message: str | None 
         message = "".join(p.capitalize() for p in re.split(r"[^A-Za-z0-9]+", name) if p)
     return Topic(name, message, tuple(items), description or f"{name} (declared at run time)")
 
-
-def internals_topic(fields, description: str = "controller internals (P/I/D terms per loop)"
-                    ) -> Topic:
-    """`/control/internals` with the controller's own field names."""
-    return doubles_topic("/control/internals", fields, description, message="ControlInternals")

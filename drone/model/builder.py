@@ -91,6 +91,7 @@ def build_spec(model: DroneModel, *, physics_dt_s: float = 0.001, ground: bool =
     spec.compiler.autolimits = True
     spec.option.timestep = physics_dt_s
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.gravity = [0.0, 0.0, -GRAVITY_M_S2]  # drone.frames: the project's one g
     # Divergence must be reported (Plant.health), never silently reset.
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
     _add_defaults(spec)

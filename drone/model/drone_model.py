@@ -22,12 +22,12 @@ import trimesh
 
 from drone.errors import ModelError
 from drone.model.mass import MassProps, combine, part_props
+from drone.frames import GRAVITY_M_S2
 from drone.model.parameters import MODEL_PARAMS
 from drone.model.stl import load_part
 from drone.model.thrust_table import ThrustTable
-from drone.params import ParamValues
+from drone.paramset import ParamValues
 
-GRAVITY_M_S2 = 9.81  # MuJoCo's default gravity, used everywhere in the model
 SPIN_DIRS = (1, -1, 1, -1)  # published, motors 1..4
 DEFAULT_FOLDER = Path(__file__).resolve().parents[2] / "models" / "rolling_spider"
 PART_FILES = ("frame", "battery", "motor", "propeller", "wheel")
@@ -144,6 +144,11 @@ class DroneModel:
         return self.command_for_thrust_at(self.weight_n / 4.0, self.params.battery_v_nominal)
 
     @property
+    def command_range(self) -> tuple[float, float]:
+        """(command_min, command_max): the armed motor command limits, firmware units."""
+        return (self.params.command_min, self.params.command_max)
+
+    @property
     def max_thrust_to_weight(self) -> float:
         """4 x thrust at command_max at the nominal voltage, over the weight."""
         v = self.params
@@ -179,7 +184,7 @@ class DroneModel:
             "k_over_b_m": self.k_over_b_m,
             "yaw_torque_per_thrust_frd_m": list(self.yaw_torque_per_thrust_frd_m),
             "motor_tau_s": self.params.motor_tau_s,
-            "command_range": [self.params.command_min, self.params.command_max],
+            "command_range": list(self.command_range),
             "battery_v_nominal": self.params.battery_v_nominal,
             "thrust_table": self.table.source,
             "parts": {n: str(p) for n, p in self.stl_files.items()},

@@ -29,8 +29,8 @@ class MotorBank:
     table: ThrustTable
     tau_s: float  # first-order time constant of rotor speed
     table_voltage_v: float  # terminal voltage the table represents
-    command_min: float = 10.0  # units, when armed
-    command_max: float = 500.0  # units
+    command_min: float  # units, when armed (drone.model.parameters: command_min)
+    command_max: float  # units (drone.model.parameters: command_max)
     omega: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])  # rad/s, unsigned
     _h: float = field(default=-1.0, repr=False)  # period of the cached decay factors, s
     _a: float = field(default=0.0, repr=False)  # exp(-h / tau)

@@ -11,7 +11,7 @@ propellers need bodies of their own (they spin on hinge joints), so each propell
 
 from __future__ import annotations
 
-from drone.params import Param, ParamSet
+from drone.paramset import Param, ParamSet
 
 _RS = "RS data"
 

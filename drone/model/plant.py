@@ -77,8 +77,8 @@ class Plant:
         self.mj_model = model.compile(physics_dt_s=self.physics_dt_s)
         self.mj_data = mujoco.MjData(self.mj_model)
         p = model.params
-        self.motors = MotorBank(model.table, p.motor_tau_s, p.table_voltage_v, p.command_min,
-                                p.command_max)
+        self.motors = MotorBank(model.table, p.motor_tau_s, p.table_voltage_v,
+                                *model.command_range)
         self.battery = Battery(p.battery_capacity_ah, p.battery_v_full, p.battery_v_empty,
                                p.battery_r_ohm, p.hover_current_a, p.electronics_current_a,
                                model.weight_n / 4.0)

@@ -2,7 +2,7 @@
 <mujoco model="rolling_spider">
   <compiler angle="radian" meshdir="assets"/>
 
-  <option timestep="0.001" integrator="implicitfast">
+  <option timestep="0.001" gravity="0 0 -9.80665" integrator="implicitfast">
     <flag autoreset="disable"/>
   </option>
 
@@ -97,6 +97,6 @@
   </sensor>
 
   <keyframe>
-    <key name="hover" qpos="0 0 1 1 0 0 0 0 0 0 0" qvel="0 0 0 0 0 0 1877.94 -1877.94 1877.94 -1877.94" ctrl="0.16677 0.16677 0.16677 0.16677 0 0 0 0"/>
+    <key name="hover" qpos="0 0 1 1 0 0 0 0 0 0 0" qvel="0 0 0 0 0 0 1877.66 -1877.66 1877.66 -1877.66" ctrl="0.166713 0.166713 0.166713 0.166713 0 0 0 0"/>
   </keyframe>
 </mujoco>

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from drone.frames import GRAVITY_M_S2
 from drone.fsw import ops
 from drone.signals import ControlOutput, Estimate, Setpoint
 
-G = 9.80665  # m/s^2
+G = GRAVITY_M_S2
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ import math
 from dataclasses import dataclass, replace
 
 from drone.fieldspec import spec
+from drone.frames import GRAVITY_M_S2
 
 from drone.fsw import ops
 from drone.fsw.approx import cos_sin_angle
@@ -78,7 +79,7 @@ class PidConfig:
     # attitude integrators: the same (-1: whenever armed, so a motor mismatch is trimmed from
     # lift-off; the clamp bounds what the ground adds)
     integrate_att_above_m: float = spec(-1.0, lo=-1.0, hi=10.0, unit="m")
-    weight_n: float = spec(0.068 * 9.80665, lo=0.0, hi=2.5, unit="N")  # gravity feed-forward
+    weight_n: float = spec(0.068 * GRAVITY_M_S2, lo=0.0, hi=2.5, unit="N")  # gravity feed-forward
     # Velocity hold (outer loop on the optical-flow velocity estimate): tilt against horizontal
     # velocity, added to the mission's roll/pitch setpoints (which act as feed-forward). The
     # loop v' = g * angle under angle = -kv * v has its pole at g * kv = 1.5 rad/s, a decade

@@ -1,4 +1,5 @@
-"""Parameters declared once: name, unit, default, range, source and kind.
+"""The machinery of parameter declarations (name, unit, default, range, source, kind); the
+model's own parameters are declared in `drone.model.parameters`, the sensors' in `drone.sensors`.
 
 A `ParamSet` is a list of declarations; `ParamSet.resolve(overrides)` checks names and ranges and
 returns a frozen `ParamValues` with attribute access. The model README's parameter table is
