@@ -19,7 +19,6 @@ import dataclasses
 import inspect
 import math
 import os
-from operator import attrgetter
 import time
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -33,7 +32,9 @@ from drone.fieldspec import (ANY, BOOL, DICT, INT, PATH, PYTHON, STR, Naming, ch
 from drone.frames import vec_from_frd
 from drone.fsw.controllers import controller_label
 from drone.metrics import rms, stepinfo
-from drone.signals import SETPOINT_EXTRAS, Event, ExitStatus, event_level
+from drone.frame_values import frame_getter
+from drone.log.topics import FRAME_TOPICS, frame_sources
+from drone.signals import Event, ExitStatus, event_level
 
 MODEL_DIR = Path(__file__).resolve().parent.parent / "models" / "rolling_spider"
 CONTROLLER_IMPLS = ("float", "fixed", "sil", "pil")
@@ -266,8 +267,9 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
     n_sub = int(round(dt / cfg.physics_dt_s))
     duration = mission.duration_s  # the mission fits its phases to cfg.duration_s
     n_steps = int(round(duration / dt))
-    frame = rec.frame(frame_topics(fsw)).write  # the order of the values written below
-    sp_extras = attrgetter(*SETPOINT_EXTRAS)
+    frame_obj = rec.frame(frame_topics(fsw))
+    frame = frame_obj.write
+    values = frame_getter(frame_sources(frame_obj.topics), fsw.internal_fields)
     truth = plant.truth()
     wind = rig.wind
     next_progress = 0
@@ -292,24 +294,9 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
         plant.set_commands(c, armed, dt)
         plant.advance(n_sub)
         # --- log what this cycle saw and did (time = the cycle's start): one frame ----------
-        r, e, sp_eff, u, w = readings, fsw.estimate, fsw.setpoint, fsw.control, truth
-        px, py, pz = vec_from_frd(w.x_m, w.y_m, -w.alt_m)  # MuJoCo world, for Foxglove/Rerun
-        om = w.rotor_speed_rad_s
         if len(fsw.events) > st.logged[1]:
             st.log_events(rec)  # before the frame, whose write may flush
-        frame(t, (r.acc_x, r.acc_y, r.acc_z, r.gyro_x, r.gyro_y, r.gyro_z, r.sonar_m,
-                  r.pressure_pa, r.battery_v, r.battery_pct,
-                  r.flow_vx_m_s, r.flow_vy_m_s, r.flow_valid,
-                  e.roll_rad, e.pitch_rad, e.yaw_rad, e.p_rad_s, e.q_rad_s, e.r_rad_s,
-                  e.alt_m, e.vz_up_m_s, e.vx_m_s, e.vy_m_s,
-                  sp_eff.alt_m, sp_eff.roll_rad, sp_eff.pitch_rad, sp_eff.yaw_rad,
-                  1.0 if sp_eff.armed else 0.0,
-                  u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm,
-                  c[0], c[1], c[2], c[3], om[0], om[1], om[2], om[3],
-                  px, py, pz, w.qw, w.qx, w.qy, w.qz,
-                  w.x_m, w.y_m, w.alt_m, w.vx_m_s, w.vy_m_s, w.vz_m_s, w.roll_rad,
-                  w.pitch_rad, w.yaw_rad, w.p_rad_s, w.q_rad_s, w.r_rad_s)
-              + sp_extras(sp_eff) + fsw.internals())
+        frame(t, values(readings, fsw, c, truth))  # drone.log.topics.FRAME's sources
         rig.after_step(t)
         # --- next state, health, supervisor ------------------------------------------------
         truth = plant.truth()
@@ -336,7 +323,9 @@ def _prepare_kernel(cfg, rig):
     entry = fsw_entry(cfg, rig)
     rig.fsw_runs_in = "python callback" if entry.notice else "c"
     rig.notice = entry.notice
-    return entry, Kernel(rig.plant, rig.sensors, entry, rig.fsw.internal_fields,
+    topics = rig.recorder.topics
+    sources = frame_sources([topics[n] for n in frame_topics(rig.fsw)])
+    return entry, Kernel(rig.plant, rig.sensors, entry, sources,
                          cfg.control_dt_s, wind=rig.wind)
 
 
@@ -368,9 +357,8 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
         st.phases.extend((t, p) for j, t, p in chunk_phases if j < done)
         st.k = k + done - 1
         st.t = st.k * dt
-        last = rows[done - 1]
         if kern.k.flags_changed:
-            entry.note_events(st.t, tuple(last[1:1 + layout.N_READ]), kern.outputs)
+            entry.note_events(st.t, kern.readings, kern.outputs)
         st.log_events(rec)  # before the block, whose write may flush
         frame.write_block(rows[:done])
         if stop == layout.STOP_NONFINITE:
@@ -391,12 +379,6 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
             progress(st.t, duration)
         k += done
     st.k = n_steps
-
-
-# Topics logged every cycle, in the order of the frame's values in `fly`.
-FRAME_TOPICS = ("/sensors/imu", "/sensors/sonar", "/sensors/pressure", "/sensors/battery",
-                "/sensors/flow", "/estimate", "/setpoint", "/control", "/motors", "/truth/pose",
-                "/truth/twist", "/setpoint/modes", "/control/internals")
 
 
 def frame_topics(fsw) -> tuple[str, ...]:

@@ -18,11 +18,10 @@ from drone.fsw.controllers import controller_label
 from drone.fsw.flight_software import FlightSoftware, FswConfig
 from drone.log import FlightRecorder
 from drone.log.meta import model_attachments
-from drone.log.topics import doubles_topic
+from drone.log.topics import TOPICS, doubles_topic, flight_frame_topics
 from drone.missions import make_mission
 from drone.model import DroneModel, Plant
 from drone.sensors import Sensors
-from drone.signals import SETPOINT_EXTRA_UNITS, SETPOINT_EXTRAS
 
 
 @dataclass
@@ -102,13 +101,10 @@ def _build_flight(cfg) -> FlightRig:
     if cfg.controller_impl != "float":
         metadata["firmware_ir_hash"] = fsw.graph.hash()
     attachments = model_attachments(cfg.model_dir) if cfg.log_path else ()
-    topics = [doubles_topic("/setpoint/modes", list(zip(SETPOINT_EXTRAS, SETPOINT_EXTRA_UNITS)),
-                            "the setpoint's per-axis modes (x, y: 0 position, 1 velocity, "
-                            "2 attitude; z: 0 position, 1 velocity; yaw: 0 angle, 1 rate) "
-                            "and their references, as the controller got them")]
-    if fsw.internal_fields:  # (a controller may log no terms)
-        topics.append(doubles_topic("/control/internals", fsw.internal_fields,
-                                    f"{controller_label(cfg.controller)} controller terms"))
+    # the frame's run-time topics (a controller may log no terms: no /control/internals)
+    topics = [t for t in flight_frame_topics(
+        fsw.internal_fields, f"{controller_label(cfg.controller)} controller terms")
+        if t.name not in TOPICS]
     if cfg.controller_impl == "pil":
         topics.append(doubles_topic("/firmware/pil", [("instr_count", "1")],
                                     "instructions the emulated ARM926 executed in each step"))

@@ -36,3 +36,45 @@ def test_every_implementation_words_the_flag_events_alike():
                    "motors cut: " + ExitStatus.TILT_LIMIT.reason]
     assert [e.level for e in evs] == ["info", "info", "info", "error"]
     assert flag_events(now, now, 29.5, 30.0) == []
+
+
+def test_the_frame_is_declared_once_and_every_value_has_a_source_the_engines_know():
+    from drone.errors import LogError
+    from drone.kernel import layout
+    from drone.log.topics import (FRAME_TOPICS, doubles_topic, flight_frame_topics,
+                                  frame_sources)
+    from drone.signals import SETPOINT_EXTRAS
+
+    topics = flight_frame_topics(("p_term", "i_term"))
+    assert [t.name for t in topics] == list(FRAME_TOPICS)
+    src = frame_sources(topics)
+    assert len(src) == sum(len(t.fields) for t in topics)
+    for kind, name in src:
+        if kind == "reading":
+            assert name in layout.READINGS
+        elif kind == "truth":
+            assert name in layout.TRUTH
+    outputs = [n for k, n in src if k == "output"]
+    assert outputs[-2:] == ["int_p_term", "int_i_term"]
+    assert [f"sp_{f}" for f in SETPOINT_EXTRAS] == outputs[-2 - len(SETPOINT_EXTRAS):-2]
+    assert [t.name for t in flight_frame_topics(())] == list(FRAME_TOPICS[:-1])
+    with pytest.raises(LogError, match="FRAME"):
+        frame_sources([doubles_topic("/camera", ["px"])])
+
+
+def test_the_python_frame_getter_reads_what_the_sources_name():
+    from drone.frame_values import frame_getter
+    from drone.signals import ControlOutput, Estimate, SensorReadings, Setpoint, Truth
+
+    class Fsw:
+        estimate, setpoint, control = Estimate(alt_m=1.5), Setpoint(armed=True), ControlOutput()
+
+        def internals(self):
+            return (7.0,)
+
+    w = Truth(x_m=1.0, y_m=2.0, alt_m=3.0, rotor_speed_rad_s=(1.0, -2.0, 3.0, -4.0))
+    get = frame_getter([("reading", "sonar_m"), ("output", "est_alt_m"), ("output", "sp_armed"),
+                        ("output", "int_k"), ("command", "2"), ("truth", "w2"), ("world", "1"),
+                        ("world", "2")], ("k",))
+    assert get(SensorReadings(sonar_m=0.7), Fsw(), (1, 2, 3, 4), w) == (
+        0.7, 1.5, 1.0, 7.0, 3, -2.0, -2.0, 3.0)

@@ -35,7 +35,6 @@ import numpy as np
 
 from drone.errors import DroneError
 from drone.kernel import layout
-from drone.signals import SETPOINT_EXTRAS
 
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "kernel.c"
@@ -85,7 +84,6 @@ def library() -> ctypes.CDLL:
                                ctypes.c_int, ctypes.POINTER(ctypes.c_int)]
     lib.kernel_run.restype = ctypes.c_int
     lib.kernel_truth.argtypes = [vp, vp, vp]
-    lib.kernel_row_len.argtypes = [vp]
     lib.kernel_time_step.argtypes = [vp, vp, vp, vp, ctypes.c_int]
     lib.kernel_time_step.restype = ctypes.c_double
     _LIB = lib
@@ -136,13 +134,13 @@ class FswEntry:
     notice: str | None = None  # set when the step is Python called back (why, and the fix)
 
 
-ROW_OUTPUTS = (["est_" + f for f in ("roll_rad", "pitch_rad", "yaw_rad", "p_rad_s", "q_rad_s",
-                                     "r_rad_s", "alt_m", "vz_up_m_s", "vx_m_s", "vy_m_s")]
-               + ["sp_" + f for f in ("alt_m", "roll_rad", "pitch_rad", "yaw_rad", "armed")]
-               + ["u_" + f for f in ("thrust_n", "tau_x_nm", "tau_y_nm", "tau_z_nm")])
-# after the truth, before the controller's internals: the setpoint's modes and references
-# (the /setpoint/modes topic)
-ROW_TAIL_SETPOINT = ["sp_" + f for f in SETPOINT_EXTRAS]
+# the flight-software outputs the kernel reads besides the frame's (events, motor commands)
+LOOP_OUTPUTS = ("m1", "m2", "m3", "m4", "est_calibrated", "sup_code", "sup_land", "sp_armed")
+
+
+def frame_outputs(sources) -> list[str]:
+    """The flight-software outputs a frame of these sources logs (drone.log.topics.FRAME)."""
+    return [name for kind, name in sources if kind == "output"]
 
 
 class Stream:
@@ -164,8 +162,10 @@ class Stream:
 class Kernel:
     """The kernel state for one flight rig (plant + sensors + one flight software)."""
 
-    def __init__(self, plant, sensors, fsw: FswEntry, internal_fields, dt_s: float,
+    def __init__(self, plant, sensors, fsw: FswEntry, sources, dt_s: float,
                  wind=None) -> None:
+        """`sources`: the frame's (kind, name) per value (drone.log.topics.frame_sources):
+        each kernel row is t, then those values."""
         self.lib = library()
         self.plant, self.sensors, self.fsw = plant, sensors, fsw
         if plant._thrust != [0, 1, 2, 3] or plant._spin != [4, 5, 6, 7]:
@@ -191,23 +191,29 @@ class Kernel:
         src = {name: i for i, name in enumerate(layout.SOURCES)}
         out = {name: i for i, name in enumerate(fsw.outputs)}
         missing = [n for n in fsw.inputs if n not in src]
-        wanted = ROW_OUTPUTS + ROW_TAIL_SETPOINT + [f"int_{f}" for f in internal_fields]
-        missing += [n for n in wanted + ["sup_code", "sup_land", "est_calibrated", "m1", "m2",
-                                         "m3", "m4"] if n not in out]
-        if missing or len(fsw.inputs) > layout.MAX_IO or len(wanted) > layout.MAX_IO:
+        missing += [n for n in [*LOOP_OUTPUTS, *frame_outputs(sources)] if n not in out]
+        if (missing or len(fsw.inputs) > layout.MAX_IO or len(fsw.outputs) > layout.MAX_IO
+                or len(sources) > layout.MAX_ROW):
             raise KernelError("flight software", f"cannot wire {missing or 'sizes'}",
                               "the kernel knows the fsw_spec names; update drone/kernel")
         k.n_in = len(fsw.inputs)
         for i, n in enumerate(fsw.inputs):
             k.in_map[i] = src[n]
-        k.n_row_out, k.n_row_head = len(wanted), len(ROW_OUTPUTS)
-        for i, n in enumerate(wanted):
-            k.row_map[i] = out[n]
+        truth = {name: i for i, name in enumerate(layout.TRUTH)}
+        base = {"reading": lambda n: layout.V_READ + layout.READINGS.index(n),
+                "command": lambda n: layout.V_CMD + int(n),
+                "truth": lambda n: layout.V_TRUTH + truth[n],
+                "world": lambda n: layout.V_TRUTH + truth[("world_x_m", "world_y_m",
+                                                           "world_z_m")[int(n)]],
+                "output": lambda n: layout.V_OUT + out[n]}
+        k.n_row = len(sources)
+        for i, (kind, name) in enumerate(sources):
+            k.row_map[i] = base[kind](name)
         k.o_armed, k.o_cal = out["sp_armed"], out["est_calibrated"]
         k.o_land, k.o_code = out["sup_land"], out["sup_code"]
         for i in range(4):
             k.o_motor[i] = out[f"m{i + 1}"]
-        self.row_len = self.lib.kernel_row_len(ctypes.byref(k))
+        self.row_len = 1 + len(sources)
         self._m = plant.mj_model._address
         self._d = plant.mj_data._address
         self.lib.kernel_truth(ctypes.byref(k), self._m, self._d)
@@ -304,7 +310,13 @@ class Kernel:
     @property
     def outputs(self) -> np.ndarray:
         """The flight software's outputs of the last cycle (its output order)."""
-        return np.ctypeslib.as_array(self.k.fsw_out)[:len(self.fsw.outputs)].copy()
+        v = layout.V_OUT
+        return np.ctypeslib.as_array(self.k.vals)[v:v + len(self.fsw.outputs)].copy()
+
+    @property
+    def readings(self) -> tuple:
+        """The readings the flight software got in the last cycle (SensorReadings order)."""
+        return tuple(self.k.vals[layout.V_READ:layout.V_READ + layout.N_READ])
 
 
 def time_step(entry: FswEntry, inputs: dict[str, float], n: int = 20000, repeats: int = 5

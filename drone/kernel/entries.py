@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import ctypes
 import math
-from operator import attrgetter
 
 import numpy as np
 
 from drone.fsw.flight_software import FlightSoftware
-from drone.kernel import ROW_OUTPUTS, ROW_TAIL_SETPOINT, FswEntry, layout
-from drone.signals import SETPOINT_EXTRAS, SensorReadings, Setpoint
+from drone.frame_values import output_getter
+from drone.kernel import LOOP_OUTPUTS, FswEntry, frame_outputs, layout
+from drone.log.topics import flight_frame_topics, frame_sources
+from drone.signals import SensorReadings, Setpoint
 
 STEP_FN = ctypes.CFUNCTYPE(None, ctypes.POINTER(ctypes.c_double),
                            ctypes.POINTER(ctypes.c_double), ctypes.c_void_p)
@@ -54,11 +55,11 @@ def untraceable_notice(fsw: FlightSoftware, exc) -> str:
 def python_entry(fsw: FlightSoftware) -> FswEntry:
     """The Python FlightSoftware behind a C function pointer (an untraceable controller in the
     kernel; tests and debugging)."""
-    internals = [f"int_{f}" for f in fsw.internal_fields]
-    outputs = (["m1", "m2", "m3", "m4", "est_calibrated", "sup_code", "sup_land"]
-               + ROW_OUTPUTS + ROW_TAIL_SETPOINT + internals)
+    frame = frame_outputs(frame_sources(flight_frame_topics(fsw.internal_fields)))
+    named = [n for n in dict.fromkeys([*LOOP_OUTPUTS[4:], *frame])]  # after m1..m4
+    outputs = ["m1", "m2", "m3", "m4", *named]
+    values = output_getter(named, fsw.internal_fields)
     n_read, n_sp = layout.N_READ, layout.SETPOINT_COLS
-    extras = attrgetter(*SETPOINT_EXTRAS)
 
     def step(inp, out, _state):
         r = SensorReadings(*inp[0:n_read])
@@ -69,13 +70,7 @@ def python_entry(fsw: FlightSoftware) -> FswEntry:
         t = fsw.cycle * fsw.cfg.vehicle.dt_s
         fsw.cycle += 1
         fsw._note_events(t, r)
-        e, sp, u, sup = fsw.estimate, fsw.setpoint, fsw.control, fsw.supervisor
-        vals = [math.floor(v + 0.5) for v in c] + [
-            1.0 if e.calibrated else 0.0, float(sup.code), 1.0 if sup.land > 0.5 else 0.0,
-            e.roll_rad, e.pitch_rad, e.yaw_rad, e.p_rad_s, e.q_rad_s, e.r_rad_s, e.alt_m,
-            e.vz_up_m_s, e.vx_m_s, e.vy_m_s, sp.alt_m, sp.roll_rad, sp.pitch_rad, sp.yaw_rad,
-            1.0 if sp.armed else 0.0, u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm,
-            *extras(sp), *fsw.internals()]
+        vals = [math.floor(v + 0.5) for v in c] + values(fsw)
         for i, v in enumerate(vals):
             out[i] = v
 

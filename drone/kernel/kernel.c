@@ -132,7 +132,7 @@ void kernel_truth(Kernel *K, const mjModel *m, const mjData *d)
     (void)m;
     Kin k = kinematics(K, d);
     const double *qp = d->qpos + K->qadr, *sd = d->sensordata;
-    double *T = K->truth;
+    double *T = K->vals + V_TRUTH;
     double w = qp[3], x = qp[4], y = qp[5], z = qp[6];
     const double *S = K->frd_sign;  /* drone.frames.FRD_SIGNS: MuJoCo axes -> firmware axes */
     T[T_T_S] = d->time;
@@ -156,6 +156,7 @@ void kernel_truth(Kernel *K, const mjModel *m, const mjData *d)
     T[T_BATTERY_SOC] = K->soc;
     for (int i = 0; i < 4; i++) T[T_W1 + i] = K->spin[i] * K->omega[i];
     T[T_TILT_RAD] = acos(clamp1(1.0 - 2.0 * (x * x + y * y)));
+    T[T_WORLD_X_M] = qp[0] + k.rx; T[T_WORLD_Y_M] = qp[1] + k.ry; T[T_WORLD_Z_M] = qp[2] + k.rz;
 }
 
 /* --- sensors (Sensors.measure / Sensors.step) ----------------------------------------------- */
@@ -167,7 +168,7 @@ static double quant_sat(double x, double lsb, double r)
 
 static void measure(Kernel *K, const double *n, double *out)
 {
-    const double *T = K->truth;
+    const double *T = K->vals + V_TRUTH;
     double r = T[T_SONAR_RANGE_M], sonar, t = T[T_T_S];
     if (r < K->smin) sonar = K->junk + K->junk_std * n[7];
     else if (r > K->smax || !isfinite(r)) sonar = 0.0;
@@ -301,8 +302,8 @@ static int health(Kernel *K, const mjModel *m, const mjData *d)
 /* Run up to n control cycles from cycle k0. Per cycle j: setpoint row sp[j] (SETPOINT_COLS),
    gust_noise[j] (GUST_NOISE_COLS normals of the Dryden filters; unused in still air),
    noise[j] (NOISE_COLS; ignored without noise).
-   Writes one frame row per cycle (row_len values: t, then the topics' fields in
-   drone.flight.FRAME_TOPICS order). Stops early after a cycle that changed an event flag
+   Writes one frame row per cycle: t, then vals[row_map[i]] for the frame's n_row values (the
+   layout drone.log.topics.FRAME declares; drone.kernel derives row_map from it). Stops early after a cycle that changed an event flag
    (calibrated, armed, landing, supervisor code) or found the simulation unsound; returns the
    stop reason and the number of cycles run in *done. */
 int kernel_run(Kernel *K, mjModel *m, mjData *d, int k0, int n, const double *sp,
@@ -314,7 +315,6 @@ int kernel_run(Kernel *K, mjModel *m, mjData *d, int k0, int n, const double *sp
     double now[N_READ], src[N_READ + SETPOINT_COLS];
     int stop = STOP_DONE, j;
     for (j = 0; j < n && stop == STOP_DONE; j++) {
-        const double *T = K->truth;
         double *row = rows + (size_t)j * row_len;
         double t = (double)(k0 + j) * K->dt;
         /* sensors, one sample late */
@@ -327,29 +327,16 @@ int kernel_run(Kernel *K, mjModel *m, mjData *d, int k0, int n, const double *sp
         const double *s = sp + (size_t)j * SETPOINT_COLS;
         for (int i = 0; i < SETPOINT_COLS; i++) src[N_READ + i] = s[i];  /* no truth */
         for (int i = 0; i < K->n_in; i++) K->fsw_in[i] = src[K->in_map[i]];
-        fsw(K->fsw_in, K->fsw_out, K->fsw_state);
-        const double *o = K->fsw_out;
-        double cmd[4];
+        double *o = K->vals + V_OUT, *cmd = K->vals + V_CMD;
+        fsw(K->fsw_in, o, K->fsw_state);
         for (int i = 0; i < 4; i++) cmd[i] = o[K->o_motor[i]];
         int armed = o[K->o_armed] > 0.5;
         if (K->dryden) dryden_step(K, gust_noise + (size_t)j * GUST_NOISE_COLS);
         set_commands(K, m, d, cmd, armed);
         /* the frame: what this cycle saw and did (time = the cycle's start) */
-        double *p = row;
-        *p++ = t;
-        memcpy(p, src, sizeof(double) * N_READ); p += N_READ;
-        for (int i = 0; i < K->n_row_head; i++) *p++ = o[K->row_map[i]];
-        for (int i = 0; i < 4; i++) *p++ = cmd[i];
-        for (int i = 0; i < 4; i++) *p++ = T[T_W1 + i];
-        /* pose in MuJoCo's world: vec_from_frd(x, y, -alt) */
-        *p++ = K->frd_sign[0] * T[T_X_M]; *p++ = K->frd_sign[1] * T[T_Y_M];
-        *p++ = K->frd_sign[2] * -T[T_ALT_M];
-        *p++ = T[T_QW]; *p++ = T[T_QX]; *p++ = T[T_QY]; *p++ = T[T_QZ];
-        *p++ = T[T_X_M]; *p++ = T[T_Y_M]; *p++ = T[T_ALT_M];
-        *p++ = T[T_VX_M_S]; *p++ = T[T_VY_M_S]; *p++ = T[T_VZ_M_S];
-        *p++ = T[T_ROLL_RAD]; *p++ = T[T_PITCH_RAD]; *p++ = T[T_YAW_RAD];
-        *p++ = T[T_P_RAD_S]; *p++ = T[T_Q_RAD_S]; *p++ = T[T_R_RAD_S];
-        for (int i = K->n_row_head; i < K->n_row_out; i++) *p++ = o[K->row_map[i]];
+        memcpy(K->vals + V_READ, src, sizeof(double) * N_READ);
+        row[0] = t;
+        for (int i = 0; i < K->n_row; i++) row[1 + i] = K->vals[K->row_map[i]];
         /* physics (Plant.advance): sensors are read once per cycle, so MuJoCo evaluates them
            in the last step only (the state is the same either way); a non-finite state is
            never stepped (MuJoCo 4.1 can crash in collision on one): health() then stops */
@@ -388,5 +375,4 @@ double kernel_time_step(const void *step, void *state, const double *in, double 
     return ((double)(b.tv_sec - a.tv_sec) * 1e9 + (double)(b.tv_nsec - a.tv_nsec)) / n;
 }
 
-int kernel_row_len(const Kernel *K) { return 1 + N_READ + 4 + 4 + 7 + 12 + K->n_row_out; }
 int kernel_sizeof(void) { return (int)sizeof(Kernel); }

@@ -11,20 +11,23 @@ import ctypes
 
 import mujoco
 
-from drone.signals import SETPOINT_EXTRAS
+from drone.signals import SETPOINT_EXTRAS, SensorReadings
 
 MAX_TABLE = 64  # thrust-stand rows
 MAX_IO = 160  # flight-software inputs / outputs
+MAX_ROW = 256  # values in one logged frame (row_map)
 N_WARNING = int(mujoco.mjtWarning.mjNWARNING)  # MuJoCo's own count (kernel.c asserts mujoco.h's)
-N_TRUTH = 30
-N_READ = 13  # SensorReadings fields
 N_BAT = 12  # rows of the battery discharge curve (drone.model.battery)
 
 # Truth vector layout (drone.signals.Truth, rotor speeds signed by spin)
 TRUTH = ("t_s", "x_m", "y_m", "alt_m", "vx_m_s", "vy_m_s", "vz_m_s", "roll_rad", "pitch_rad",
          "yaw_rad", "qw", "qx", "qy", "qz", "p_rad_s", "q_rad_s", "r_rad_s", "fx_m_s2",
          "fy_m_s2", "fz_m_s2", "sonar_range_m", "battery_v", "battery_soc", "w1", "w2", "w3",
-         "w4", "tilt_rad")
+         "w4", "tilt_rad",
+         "world_x_m", "world_y_m", "world_z_m")  # the CoG in MuJoCo's world (frame kind "world")
+N_TRUTH = len(TRUTH)
+READINGS = tuple(SensorReadings.__dataclass_fields__)  # what the flight software gets
+N_READ = len(READINGS)
 # FSW input sources, in this order: the 13 readings, then the setpoint columns (no truth)
 SOURCES = ("acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z", "sonar_m", "pressure_pa",
            "battery_v", "battery_pct", "flow_vx_m_s", "flow_vy_m_s", "flow_valid",
@@ -35,6 +38,14 @@ SOURCES = ("acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z", "sonar_m", "
 SETPOINT_COLS = 6 + len(SETPOINT_EXTRAS)
 NOISE_COLS = 12
 GUST_NOISE_COLS = 5  # drone.wind: u, lateral (2), vertical (2)
+
+# One cycle's values, where the frame's rows are gathered from (drone.log.topics.FRAME's source
+# kinds): the readings the flight software got, the motor commands, the Truth at the cycle's
+# start (kind "truth" and "world"), the flight software's outputs.
+V_READ, V_CMD = 0, N_READ
+V_TRUTH = V_CMD + 4
+V_OUT = V_TRUTH + N_TRUTH
+N_VALS = V_OUT + MAX_IO
 
 # stop reasons of kernel_run
 STOP_DONE, STOP_EVENT, STOP_NONFINITE, STOP_WARNING = 0, 1, 2, 3
@@ -49,9 +60,9 @@ FIELDS = [
     ("ground_effect", I, 1), ("drag", I, 1), ("noise", I, 1), ("p_dead", I, 1),
     ("n_table", I, 1), ("warn_every", I, 1), ("health_calls", I, 1), ("warn0", I, N_WARNING),
     # --- flight-software wiring -----------------------------------------------------------
-    ("n_in", I, 1), ("in_map", I, MAX_IO), ("n_row_out", I, 1),
-    ("n_row_head", I, 1),  # of row_map: that many after the readings, the rest at the end
-    ("row_map", I, MAX_IO), ("o_armed", I, 1), ("o_cal", I, 1), ("o_land", I, 1),
+    ("n_in", I, 1), ("in_map", I, MAX_IO),
+    ("n_row", I, 1), ("row_map", I, MAX_ROW),  # the frame's values: indices into vals
+    ("o_armed", I, 1), ("o_cal", I, 1), ("o_land", I, 1),
     ("o_code", I, 1), ("o_motor", I, 4),
     ("has_prev", I, 1), ("has_held", I, 1), ("flags", I, 4),  # calibrated, armed, land, code
     ("flags_changed", I, 1),
@@ -77,7 +88,7 @@ FIELDS = [
     ("drop", D, 1), ("p0", D, 1), ("grad", D, 1), ("p_std", D, 1), ("stuck_s", D, 1),
     ("prev", D, N_READ), ("held", D, 1), ("flow_next", D, 1),
     # --- loop -------------------------------------------------------------------------------
-    ("truth", D, N_TRUTH), ("fsw_in", D, MAX_IO), ("fsw_out", D, MAX_IO),
+    ("vals", D, N_VALS), ("fsw_in", D, MAX_IO),
 ]
 
 _CTYPES = {I: ctypes.c_int32, D: ctypes.c_double, P: ctypes.c_void_p}
@@ -91,7 +102,9 @@ def c_header() -> str:
     lines.append("} Kernel;")
     for k, name in enumerate(TRUTH):
         lines.append(f"#define T_{name.upper()} {k}")
-    lines += [f"#define N_READ {N_READ}", f"#define N_BAT {N_BAT}", f"#define N_TRUTH {N_TRUTH}", f"#define N_WARNING {N_WARNING}",
+    lines += [f"#define N_READ {N_READ}", f"#define N_BAT {N_BAT}", f"#define N_TRUTH {N_TRUTH}",
+              f"#define V_READ {V_READ}", f"#define V_CMD {V_CMD}", f"#define V_TRUTH {V_TRUTH}",
+              f"#define V_OUT {V_OUT}", f"#define N_WARNING {N_WARNING}",
               f"#define SETPOINT_COLS {SETPOINT_COLS}", f"#define NOISE_COLS {NOISE_COLS}",
               f"#define GUST_NOISE_COLS {GUST_NOISE_COLS}",
               f"#define STOP_DONE {STOP_DONE}", f"#define STOP_EVENT {STOP_EVENT}",

@@ -126,3 +126,76 @@ def doubles_topic(name: str, fields, description: str = "", message: str | None 
         message = "".join(p.capitalize() for p in re.split(r"[^A-Za-z0-9]+", name) if p)
     return Topic(name, message, tuple(items), description or f"{name} (declared at run time)")
 
+
+
+# --- the frame: the topics logged every cycle, in this order, and where each value comes from --
+# One declaration for every engine: the Python loop's values, the C kernel's row layout and the
+# flight-software outputs the kernel wires into its rows all derive from FRAME (see
+# `frame_sources`). A source is "<kind>:<prefix>" applied to every field of the topic, or a
+# per-field {field: "<kind>:<name>"}. Kinds:
+#   reading   a SensorReadings field the flight software got this cycle
+#   output    a flight-software output (drone.kernel's names: est_*, sp_*, u_*, int_*)
+#   command   motor command k (0..3) of this cycle, firmware units
+#   truth     a field of the plant's Truth at the cycle's start (w1..w4: rotor speeds, signed)
+#   world     the CoG position in MuJoCo's world (x, y, z up): drone.frames.vec_from_frd of Truth
+FRAME = (
+    ("/sensors/imu", "reading:"),
+    ("/sensors/sonar", "reading:"),
+    ("/sensors/pressure", "reading:"),
+    ("/sensors/battery", "reading:"),
+    ("/sensors/flow", "reading:"),
+    ("/estimate", "output:est_"),
+    ("/setpoint", "output:sp_"),
+    ("/control", "output:u_"),
+    ("/motors", {**{f"cmd{k + 1}": f"command:{k}" for k in range(4)},
+                 **{f"omega{k + 1}": f"truth:w{k + 1}" for k in range(4)}}),
+    ("/truth/pose", {"x_m": "world:0", "y_m": "world:1", "z_m": "world:2", "qw": "truth:qw",
+                     "qx": "truth:qx", "qy": "truth:qy", "qz": "truth:qz"}),
+    ("/truth/twist", "truth:"),
+    ("/setpoint/modes", "output:sp_"),  # declared at run time (drone.flight_setup)
+    ("/control/internals", "output:int_"),  # declared at run time, when a controller has terms
+)
+FRAME_TOPICS = tuple(name for name, _ in FRAME)
+
+
+def setpoint_modes_topic() -> Topic:
+    """/setpoint/modes: declared by each flight (not every log has it), fields from
+    drone.signals.SETPOINT_EXTRAS."""
+    from drone.signals import SETPOINT_EXTRA_UNITS, SETPOINT_EXTRAS
+
+    return doubles_topic("/setpoint/modes", list(zip(SETPOINT_EXTRAS, SETPOINT_EXTRA_UNITS)),
+                         "the setpoint's per-axis modes (x, y: 0 position, 1 velocity, "
+                         "2 attitude; z: 0 position, 1 velocity; yaw: 0 angle, 1 rate) "
+                         "and their references, as the controller got them")
+
+
+def internals_topic(fields, description: str = "controller terms") -> Topic:
+    """/control/internals with a controller's own term names."""
+    return doubles_topic("/control/internals", fields, description, message="ControlInternals")
+
+
+def flight_frame_topics(internal_fields, description: str = "controller terms") -> list[Topic]:
+    """The frame's topics for a flight whose controller logs these terms (none: no
+    /control/internals)."""
+    out = [TOPICS[n] for n in FRAME_TOPICS if n in TOPICS] + [setpoint_modes_topic()]
+    if internal_fields:
+        out.append(internals_topic(internal_fields, description))
+    return out
+SOURCE_KINDS = ("reading", "output", "command", "truth", "world")
+
+
+def frame_sources(topics) -> list[tuple[str, str]]:
+    """(kind, name) of every value of a frame of these `Topic`s (FRAME's topics, in its order),
+    in the order `Frame.write` takes them."""
+    rules = dict(FRAME)
+    out = []
+    for t in topics:
+        if t.name not in rules:
+            raise LogError(f"frame topic {t.name}", "has no source in drone.log.topics.FRAME",
+                           "declare where its values come from there")
+        rule = rules[t.name]
+        for f in t.field_names:
+            src = rule[f] if isinstance(rule, dict) else rule + f
+            kind, _, name = src.partition(":")
+            out.append((kind, name))
+    return out

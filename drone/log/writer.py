@@ -74,12 +74,13 @@ class Frame:
     one append per cycle instead of one per topic; rows are split into the topics' channels at
     the next flush (or `arrays()`). A topic in a frame is written only through it."""
 
-    __slots__ = ("rec", "channels", "n", "buf")
+    __slots__ = ("rec", "channels", "n", "topics", "buf")
 
     def __init__(self, rec: "FlightRecorder", channels: list[_Channel]) -> None:
         self.rec = rec
         self.channels = channels
         self.n = sum(ch.n for ch in channels)
+        self.topics = tuple(ch.topic for ch in channels)  # in the order of the values
         self.buf = array("d")
 
     def write(self, t_s: float, values: tuple) -> None:
