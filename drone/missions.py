@@ -75,55 +75,42 @@ class Mission:
     def phase_at(self, t_s: float) -> int:
         return max(0, bisect.bisect_right(self.times, t_s) - 1)
 
-    def setpoint(self, t_s: float) -> Setpoint:
+    def _row(self, t_s: float) -> tuple:
+        """(phase, alt, roll, pitch, yaw, *SETPOINT_EXTRAS) at t_s: the one definition of the
+        mission's setpoint (`setpoint` and `setpoint_block` are views of it)."""
         i = self.phase_at(t_s)
         phase = self.phases[i] if t_s < self.duration_s else "idle"
-        alt, roll, pitch, yaw, *ext = self.values[i]
+        v = self.values[i]
         if phase in ("takeoff", "land"):
             t0 = self.times[i]
             t1 = self.times[i + 1] if i + 1 < len(self.times) else self.duration_s
             prev = self.values[i - 1][0] if phase == "land" else GROUND_ALT_M
-            alt = _smooth(prev, alt, (t_s - t0) / (t1 - t0))
-        armed = phase not in ("calibrate", "idle")
-        return Setpoint(alt, roll, pitch, yaw, armed, phase, *ext)
+            return (phase, _smooth(prev, v[0], (t_s - t0) / (t1 - t0)), *v[1:])
+        return (phase, *v)
 
+    def setpoint(self, t_s: float) -> Setpoint:
+        phase, alt, roll, pitch, yaw, *ext = self._row(t_s)
+        return Setpoint(alt, roll, pitch, yaw, phase not in ("calibrate", "idle"), phase, *ext)
 
     def setpoint_block(self, k0: int, n: int, dt_s: float):
         """`setpoint((k0 + j) * dt_s)` for j < n in one go (the C kernel's input): an
         (n, 6 + len(SETPOINT_EXTRAS)) array of alt, roll, pitch, yaw, armed (0/1), near ground
-        (0/1, takeoff or land), the modes and references, and the phase changes [(j, t_s, phase)] against the phase before cycle k0. Equal to the
-        per-cycle calls bit for bit (ramps use the same `_smooth`)."""
+        (0/1, takeoff or land), the modes and references, and the phase changes [(j, t_s,
+        phase)] against the phase before cycle k0. The same `_row` as `setpoint`, per cycle."""
         import numpy as np
 
-        t = np.arange(k0, k0 + n, dtype=np.float64) * dt_s
-        seg = np.maximum(np.searchsorted(np.asarray(self.times, dtype=np.float64), t,
-                                         side="right") - 1, 0)
-        out = np.empty((n, 6 + len(SETPOINT_EXTRAS)))
-        changes = []
-        prev = self.setpoint((k0 - 1) * dt_s).phase if k0 > 0 else None
-        starts = np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]]) if n else []
-        ends = list(starts[1:]) + [n]
-        for a, b in zip(starts, ends):
-            i = int(seg[a])
-            # within one segment the phase is constant except past the mission's end (idle)
-            idle_from = int(np.searchsorted(t[a:b], self.duration_s, side="left")) + a
-            for lo, hi, idle in ((a, idle_from, False), (idle_from, b, True)):
-                if lo >= hi:
-                    continue
-                phase = "idle" if idle else self.phases[i]
-                alt, roll, pitch, yaw, *ext = self.values[i]
-                out[lo:hi] = (alt, roll, pitch, yaw, 0.0 if phase in ("calibrate", "idle") else 1.0,
-                              1.0 if phase in ("takeoff", "land") else 0.0, *ext)
-                if phase in ("takeoff", "land"):  # the ramp, as `setpoint` computes it
-                    t0 = self.times[i]
-                    t1 = self.times[i + 1] if i + 1 < len(self.times) else self.duration_s
-                    a0 = self.values[i - 1][0] if phase == "land" else GROUND_ALT_M
-                    span = t1 - t0
-                    for j, tj in enumerate(t[lo:hi].tolist(), lo):
-                        out[j, 0] = _smooth(a0, alt, (tj - t0) / span)
-                if phase != prev:
-                    changes.append((int(lo), float(t[lo]), phase))
-                    prev = phase
+        rows, changes = [], []
+        prev = self._row((k0 - 1) * dt_s)[0] if k0 > 0 else None
+        row = self._row
+        for j in range(n):
+            t = (k0 + j) * dt_s
+            phase, *v = row(t)
+            rows.append((*v[:4], 0.0 if phase in ("calibrate", "idle") else 1.0,
+                         1.0 if phase in ("takeoff", "land") else 0.0, *v[4:]))
+            if phase != prev:
+                changes.append((j, t, phase))
+                prev = phase
+        out = np.array(rows, dtype=np.float64).reshape(n, 6 + len(SETPOINT_EXTRAS))
         return out, changes
 
 

@@ -132,35 +132,33 @@ class Sensors:
         self._prev: SensorReadings | None = None
         self._sonar_held: float | None = None  # last sonar reading before sonar_stuck_s, m
         self._stuck_s = float(self.p.sonar_stuck_s)  # s; < 0: never
-        self._rows: list[list[float]] = []
+        self._rows: list[list[float]] = []  # rows taken from noise_rows, not yet drawn
+        self._j = 0
         self._flow_next = 0.0  # sim time of the next optical-flow frame, s
         self._cache()
 
     # --- noise -----------------------------------------------------------------------------
     def _draw(self) -> list[float]:
-        """This cycle's noise row: 10 channels (acc xyz, gyro xyz, sonar, sonar junk, pressure:
-        standard normal; dropout: uniform [0, 1)), drawn BLOCK rows at a time."""
-        if self._i >= len(self._block):
-            self._refill(as_rows=True)
-        elif len(self._rows) != len(self._block):  # the block came from noise_rows
-            self._rows = self._block.tolist()
-        row = self._rows[self._i]
-        self._i += 1
+        """This cycle's noise row, read from `noise_rows` BLOCK rows at a time (as plain floats
+        for the 200 Hz path)."""
+        if self._j >= len(self._rows):
+            self._rows, self._j = self.noise_rows(BLOCK).tolist(), 0
+        row = self._rows[self._j]
+        self._j += 1
         return row
 
-    def _refill(self, as_rows: bool) -> None:
-        self._block = self.rng.standard_normal((BLOCK, _N))
-        self._block[:, 9] = self.rng.random(BLOCK)
-        self._rows = self._block.tolist() if as_rows else []
-        self._i = 0
-
     def noise_rows(self, n: int) -> np.ndarray:
-        """The next n rows `_draw` would return, as one (n, 12) array (the C kernel's noise:
-        the same generator, blocks and order, so both engines see the same numbers)."""
+        """The next n noise rows, one (n, 12) array: 12 channels (acc xyz, gyro xyz, sonar,
+        sonar junk, pressure: standard normal; dropout: uniform [0, 1); flow x y: standard
+        normal), drawn from the generator BLOCK rows at a time. The only source of sensor noise:
+        the C kernel takes it in chunks, the Python loop row by row (`_draw`), so both engines
+        see the same numbers."""
         parts = []
         while n > 0:
             if self._i >= len(self._block):
-                self._refill(as_rows=False)
+                self._block = self.rng.standard_normal((BLOCK, _N))
+                self._block[:, 9] = self.rng.random(BLOCK)
+                self._i = 0
             take = min(n, len(self._block) - self._i)
             parts.append(self._block[self._i:self._i + take])
             self._i += take

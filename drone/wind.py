@@ -117,6 +117,8 @@ class DrydenWind:
         self._xw = self._state0(ver[3], n0[3], n0[4])
         self._block = np.zeros((0, 5))
         self._i = 0
+        self._rows: list[list[float]] = []  # rows taken from noise_rows, not yet used by step
+        self._j = 0
         self.wind = self._output()
 
     @staticmethod
@@ -142,8 +144,8 @@ class DrydenWind:
         x[1] = k[2] * x0 + k[3] * x1 + k[5] * n1 + k[6] * n2
 
     def noise_rows(self, n: int) -> np.ndarray:
-        """The next n rows of normals `step` would use, as one (n, 5) array (the C kernel runs
-        the same filters on them: the same generator, blocks and order)."""
+        """The next n rows of normals, one (n, 5) array, drawn BLOCK rows at a time: the only
+        source of the gusts' noise (the C kernel takes it in chunks, `step` row by row)."""
         parts = []
         while n > 0:
             if self._i >= len(self._block):
@@ -157,11 +159,10 @@ class DrydenWind:
 
     def step(self) -> tuple[float, float, float]:
         """The gust for this period; advances the filters by one step."""
-        if self._i >= len(self._block):
-            self._block = self.rng.standard_normal((BLOCK, 5))
-            self._i = 0
-        n = self._block[self._i].tolist()
-        self._i += 1
+        if self._j >= len(self._rows):
+            self._rows, self._j = self.noise_rows(BLOCK).tolist(), 0
+        n = self._rows[self._j]
+        self._j += 1
         out = self.wind
         self._xu = self._ua * self._xu + self._ul * n[0]
         self._advance(self._xv, self._lat, n[1], n[2])
