@@ -27,6 +27,7 @@ Noise is drawn from the injected `numpy.random.Generator` in blocks of `BLOCK` s
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -177,6 +178,20 @@ class Sensors:
             sonar_std=p.sonar_noise_m * noisy, drop=p.sonar_dropout_prob,
             p0=p.ground_pressure_pa, grad=p.pressure_gradient_pa_m,
             p_std=p.pressure_noise_pa * noisy, p_dead=p.pressure_dead >= 0.5)
+
+    def engine_state(self) -> dict:
+        """Parameters and state by the C kernel's field names (drone.kernel.layout): the one
+        declared structure another engine loads. Only before the first noise row is drawn
+        row by row (the kernel takes its noise from `noise_rows`)."""
+        if self._j < len(self._rows):
+            raise RuntimeError("Sensors.engine_state: rows drawn by the Python loop are pending")
+        return {**{k: float(v) for k, v in self._k.items() if k != "p_dead"},
+                "p_dead": int(bool(self._k["p_dead"])), "noise": int(self.noise),
+                "bias": tuple(self.bias), "std": tuple(self._std), "stuck_s": self._stuck_s,
+                "flow_next": self._flow_next, "has_prev": int(self._prev is not None),
+                "prev": dataclasses.astuple(self._prev) if self._prev is not None else (),
+                "has_held": int(self._sonar_held is not None),
+                "held": self._sonar_held or 0.0}
 
     @staticmethod
     def _quant_sat(x: float, lsb: float, rng_: float) -> float:

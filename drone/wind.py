@@ -121,6 +121,15 @@ class DrydenWind:
         self._j = 0
         self.wind = self._output()
 
+    def engine_state(self) -> dict:
+        """Filter coefficients, states and the present output by the C kernel's field names
+        (drone.kernel.layout)."""
+        if self._j < len(self._rows):
+            raise RuntimeError("DrydenWind.engine_state: rows drawn by step() are pending")
+        return {"dryden": 1, "dr_ua": self._ua, "dr_ul": self._ul, "dr_uc": self._uc,
+                "dr_lat": self._lat, "dr_ver": self._ver, "dr_xu": self._xu,
+                "dr_xv": tuple(self._xv), "dr_xw": tuple(self._xw), "dr_out": tuple(self.wind)}
+
     @staticmethod
     def _coeffs(f) -> tuple[float, ...]:
         ad, lq, c, _ = f

@@ -78,3 +78,37 @@ def test_the_python_frame_getter_reads_what_the_sources_name():
                         ("world", "2")], ("k",))
     assert get(SensorReadings(sonar_m=0.7), Fsw(), (1, 2, 3, 4), w) == (
         0.7, 1.5, 1.0, 7.0, 3, -2.0, -2.0, 3.0)
+
+
+def test_the_kernel_loads_declared_engine_state_not_private_attributes():
+    import inspect
+    import re
+
+    import numpy as np
+
+    import drone.kernel as kernel
+    from drone.kernel import layout
+    from drone.model import DroneModel, Plant
+    from drone.sensors import Sensors
+    from drone.wind import DrydenConfig, DrydenWind
+
+    src = inspect.getsource(kernel)
+    assert not re.findall(r"\b(plant|sensors|wind|s|b|mot|bat)\._[a-z]", src)
+    plant = Plant(DroneModel.load())
+    states = {"plant": plant.engine_state(0.005),
+              "sensors": Sensors(np.random.default_rng(0)).engine_state(),
+              "wind": DrydenWind(DrydenConfig.low_altitude(0.3), np.random.default_rng(1)
+                                 ).engine_state()}
+    for where, st in states.items():
+        assert set(st) <= set(layout.FIELD_SIZES), (where, set(st) - set(layout.FIELD_SIZES))
+    assert len(states["plant"]["bat_soc"]) == layout.N_BAT
+
+
+def test_a_sensor_noise_row_is_the_same_number_in_either_path():
+    import numpy as np
+
+    from drone.sensors import Sensors
+
+    a, b = Sensors(np.random.default_rng(5)), Sensors(np.random.default_rng(5))
+    rows = [a._draw() for _ in range(1500)]  # across a block boundary
+    assert np.array_equal(np.array(rows), b.noise_rows(1500))

@@ -168,24 +168,16 @@ class Kernel:
         each kernel row is t, then those values."""
         self.lib = library()
         self.plant, self.sensors, self.fsw = plant, sensors, fsw
-        if plant._thrust != [0, 1, 2, 3] or plant._spin != [4, 5, 6, 7]:
-            raise KernelError("model actuators", "expected thrust1..4 then spin1..4",
-                              "rebuild the model with `drone model export`")
         self.k = k = layout.KernelStruct()
         mj = _libmujoco()
         k.mj_step = ctypes.cast(mj.mj_step, ctypes.c_void_p).value
         k.mj_ray = ctypes.cast(mj.mj_ray, ctypes.c_void_p).value
         k.fsw_step, k.fsw_state = fsw.step_address, fsw.state_address
-        self._load_plant(plant, dt_s)
-        self._load_sensors(sensors)
+        self._load("plant", plant.engine_state(dt_s))
+        self._load("sensors", sensors.engine_state())
         self.gust_noise = None
         if wind is not None:  # drone.wind.DrydenWind: its filters run in the kernel
-            k.dryden = 1
-            k.dr_ua, k.dr_ul, k.dr_uc = wind._ua, wind._ul, wind._uc
-            k.dr_lat[:], k.dr_ver[:] = wind._lat, wind._ver
-            k.dr_xu = wind._xu
-            k.dr_xv[:], k.dr_xw[:] = wind._xv, wind._xw
-            k.dr_out[:] = wind.wind
+            self._load("wind", wind.engine_state())
             self.gust_noise = Stream(wind.noise_rows, layout.GUST_NOISE_COLS)
         # flight-software wiring: inputs from the kernel's sources, outputs into the row
         src = {name: i for i, name in enumerate(layout.SOURCES)}
@@ -219,75 +211,22 @@ class Kernel:
         self.lib.kernel_truth(ctypes.byref(k), self._m, self._d)
         self.noise = Stream(sensors.noise_rows, layout.NOISE_COLS)
 
-    def _load_plant(self, plant, dt_s: float) -> None:
-        import math
-
-        from drone.frames import FRD_SIGNS
-
-        k, p, m = self.k, plant.model.params, plant.model
-        k.frd_sign[:] = FRD_SIGNS  # the kernel's only frame convention, from drone.frames
-        k.qadr, k.dadr, k.body = plant._qadr, plant._dadr, plant._body
-        k.acc_adr, k.sonar_adr = plant._acc, plant._sonar
-        for i in range(4):
-            k.prop_dof[i], k.rotor_site[i] = plant._prop_dof[i], plant._rotor_site[i]
-            k.spin[i] = m.spin_dirs[i]
-            k.motor_gain[i] = plant._motor_gain[i]
-            k.omega[i] = plant.motors.omega[i]
-        k.n_sub = int(round(dt_s / plant.physics_dt_s))
-        k.dt = dt_s
-        k.ground_effect, k.drag = int(plant.ground_effect), int(plant.drag)
-        k.prop_izz = plant._prop_izz
-        for i in range(3):
-            k.com_body[i], k.sub_off[i] = plant._com_body[i], plant._sub_off[i]
-        from drone.model.plant import GROUND_EFFECT_CEILING_M, WARNING_CHECK_EVERY
-
-        k.prop_radius, k.ge_max = p.prop_radius_m, p.ground_effect_max_gain
-        k.ge_ceiling = GROUND_EFFECT_CEILING_M
-        k.drag_xy, k.drag_z = p.drag_xy_n_s_m, p.drag_z_n_s_m
-        k.wind[:] = plant.wind_m_s
-        mot = plant.motors
-        k.table_v, k.cmd_min, k.cmd_max = mot.table_voltage_v, mot.command_min, mot.command_max
-        k.mot_a = math.exp(-dt_s / mot.tau_s)  # as MotorBank.advance caches them
-        k.mot_m = mot.tau_s / dt_s * (1.0 - k.mot_a)
-        k.two_pi = 2.0 * math.pi
-        t = m.table
-        if len(t.command) > layout.MAX_TABLE:
-            raise KernelError(str(t.source), f"{len(t.command)} rows > {layout.MAX_TABLE}",
-                              "thin the thrust table")
-        k.n_table = len(t.command)
-        for i in range(len(t.command)):
-            k.tab_cmd[i], k.tab_thrust[i], k.tab_hz[i] = t.command[i], t.thrust_n[i], t.rotor_hz[i]
-        b = plant.battery
-        from drone.model import battery as bat
-
-        k.soc, k.current, k.cap_ah = b.soc, b.current_a, b.capacity_ah
-        k.v_full, k.v_empty, k.r_ohm = b.v_full, b.v_empty, b.r_ohm
-        k.i_hover, k.i_elec, k.t_hover = b.hover_current_a, b.electronics_current_a, b.hover_thrust_n
-        for i in range(layout.N_BAT):
-            k.bat_soc[i], k.bat_shape[i] = bat._SOC[i], bat._SHAPE[i]
-        k.warn_every, k.health_calls = WARNING_CHECK_EVERY, plant._health_calls
-        for i, n0 in enumerate(plant._warn0):
-            k.warn0[i] = n0
-
-    def _load_sensors(self, s) -> None:
-        k, c = self.k, s._k
-        k.noise = int(s.noise)
-        for i in range(6):
-            k.bias[i], k.std[i] = s.bias[i], s._std[i]
-        k.alsb, k.glsb, k.ar, k.gr = c["alsb"], c["glsb"], c["ar"], c["gr"]
-        k.smin, k.smax, k.junk, k.junk_std = c["smin"], c["smax"], c["junk"], c["junk_std"]
-        k.flow_dt, k.flow_std, k.flow_min, k.flow_max = (c["flow_dt"], c["flow_std"],
-                                                         c["flow_min"], c["flow_max"])
-        k.sonar_std, k.drop, k.p0, k.grad, k.p_std = (c["sonar_std"], c["drop"], c["p0"],
-                                                      c["grad"], c["p_std"])
-        k.p_dead = int(bool(c["p_dead"]))
-        k.stuck_s = s._stuck_s
-        k.flow_next = s._flow_next
-        k.has_prev = 0 if s._prev is None else 1
-        if s._prev is not None:
-            k.prev[:] = tuple(s._prev)
-        k.has_held = 0 if s._sonar_held is None else 1
-        k.held = s._sonar_held or 0.0
+    def _load(self, where: str, values: dict) -> None:
+        """Set the struct's fields from an object's `engine_state()`: every name must be a
+        field, every array fit it (the kernel reads nothing else of the Python objects)."""
+        k = self.k
+        for name, v in values.items():
+            if name not in layout.FIELD_SIZES:
+                raise KernelError(f"{where}.engine_state", f"{name!r} is not a kernel field",
+                                  "declare it in drone/kernel/layout.py")
+            size = layout.FIELD_SIZES[name]
+            if size == 1:
+                setattr(k, name, v)
+            elif len(v) > size:
+                raise KernelError(f"{where}.engine_state", f"{name}: {len(v)} values > {size}",
+                                  "thin the table or raise the kernel's limit")
+            else:
+                getattr(k, name)[:len(v)] = tuple(v)
 
     def run(self, k0: int, setpoints: np.ndarray, rows: np.ndarray) -> tuple[int, int]:
         """Run len(setpoints) cycles from cycle k0 (or fewer: see the stop reason); the frame

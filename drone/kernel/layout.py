@@ -11,13 +11,14 @@ import ctypes
 
 import mujoco
 
+from drone.model.battery import CURVE_SOC
 from drone.signals import SETPOINT_EXTRAS, SensorReadings
 
 MAX_TABLE = 64  # thrust-stand rows
 MAX_IO = 160  # flight-software inputs / outputs
 MAX_ROW = 256  # values in one logged frame (row_map)
 N_WARNING = int(mujoco.mjtWarning.mjNWARNING)  # MuJoCo's own count (kernel.c asserts mujoco.h's)
-N_BAT = 12  # rows of the battery discharge curve (drone.model.battery)
+N_BAT = len(CURVE_SOC)  # rows of the battery discharge curve (drone.model.battery)
 
 # Truth vector layout (drone.signals.Truth, rotor speeds signed by spin)
 TRUTH = ("t_s", "x_m", "y_m", "alt_m", "vx_m_s", "vy_m_s", "vz_m_s", "roll_rad", "pitch_rad",
@@ -90,6 +91,8 @@ FIELDS = [
     # --- loop -------------------------------------------------------------------------------
     ("vals", D, N_VALS), ("fsw_in", D, MAX_IO),
 ]
+
+FIELD_SIZES = {name: n for name, _, n in FIELDS}
 
 _CTYPES = {I: ctypes.c_int32, D: ctypes.c_double, P: ctypes.c_void_p}
 

@@ -14,9 +14,11 @@ from __future__ import annotations
 import bisect
 from dataclasses import dataclass
 
-_SOC = (0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+# the discharge curve: state of charge and the typical cell's open-circuit voltage there
+CURVE_SOC = (0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
 _V_TYPICAL = (3.30, 3.55, 3.68, 3.73, 3.77, 3.79, 3.82, 3.87, 3.92, 3.98, 4.06, 4.20)
-_SHAPE = tuple((v - 3.30) / 0.90 for v in _V_TYPICAL)
+CURVE_SHAPE = tuple((v - 3.30) / 0.90 for v in _V_TYPICAL)  # normalised, 0 .. 1
+_SOC, _SHAPE = CURVE_SOC, CURVE_SHAPE
 
 
 @dataclass
@@ -30,6 +32,13 @@ class Battery:
     hover_thrust_n: float  # N per motor at hover
     soc: float = 1.0  # state of charge 0..1
     current_a: float = 0.0  # A, drawn over the last period
+
+    def engine_state(self) -> dict:
+        """Parameters and state by the C kernel's field names (drone.kernel.layout)."""
+        return {"soc": self.soc, "current": self.current_a, "cap_ah": self.capacity_ah,
+                "v_full": self.v_full, "v_empty": self.v_empty, "r_ohm": self.r_ohm,
+                "i_hover": self.hover_current_a, "i_elec": self.electronics_current_a,
+                "t_hover": self.hover_thrust_n, "bat_soc": CURVE_SOC, "bat_shape": CURVE_SHAPE}
 
     def ocv(self, soc: float | None = None) -> float:
         """Open-circuit voltage (V) at a state of charge (default: the present one)."""

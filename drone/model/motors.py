@@ -36,6 +36,21 @@ class MotorBank:
     _a: float = field(default=0.0, repr=False)  # exp(-h / tau)
     _m: float = field(default=0.0, repr=False)  # (tau / h) (1 - exp(-h / tau))
 
+    def decay(self, h_s: float) -> tuple[float, float]:
+        """(exp(-h / tau), (tau / h) (1 - exp(-h / tau))): the speed's decay over a period and
+        the mean of the decay (the mean-thrust factor)."""
+        a = math.exp(-h_s / self.tau_s)
+        return a, self.tau_s / h_s * (1.0 - a)
+
+    def engine_state(self, h_s: float) -> dict:
+        """Parameters and state by the C kernel's field names, for periods of h_s seconds."""
+        a, m = self.decay(h_s)
+        t = self.table
+        return {"omega": tuple(self.omega), "table_v": self.table_voltage_v,
+                "cmd_min": self.command_min, "cmd_max": self.command_max, "mot_a": a, "mot_m": m,
+                "two_pi": 2.0 * math.pi, "n_table": len(t.command), "tab_cmd": t.command,
+                "tab_thrust": t.thrust_n, "tab_hz": t.rotor_hz}
+
     def clamp(self, command: float, armed: bool) -> float:
         """Firmware rule: [command_min, command_max] when armed, 0 when disarmed."""
         if not armed:
@@ -56,8 +71,7 @@ class MotorBank:
         the four mean thrusts (N) over it."""
         if h_s != self._h:  # decay over the period and the mean of the decay, once per period length
             self._h = h_s
-            self._a = math.exp(-h_s / self.tau_s)
-            self._m = self.tau_s / h_s * (1.0 - self._a)
+            self._a, self._m = self.decay(h_s)
         a, m = self._a, self._m
         thrust_of = self.table.thrust_for_rotor_speed
         clamp, steady = self.clamp, self.steady_speed

@@ -137,6 +137,9 @@ class Plant:
         self._body = oid(obj.mjOBJ_BODY, "rolling_spider")
         self._thrust = [oid(obj.mjOBJ_ACTUATOR, f"thrust{i}") for i in range(1, 5)]
         self._spin = [oid(obj.mjOBJ_ACTUATOR, f"spin{i}") for i in range(1, 5)]
+        if self._thrust != [0, 1, 2, 3] or self._spin != [4, 5, 6, 7]:  # ctrl is set as one row
+            raise ConfigError("model actuators", "expected thrust1..4 then spin1..4",
+                              "rebuild the model with `drone model export`")
         self._prop_dof = [int(m.jnt_dofadr[oid(obj.mjOBJ_JOINT, f"prop{i}_spin")]) for i in range(1, 5)]
         self._rotor_site = [oid(obj.mjOBJ_SITE, f"rotor{i}") for i in range(1, 5)]
         sens = lambda n: int(m.sensor_adr[oid(obj.mjOBJ_SENSOR, n)])  # noqa: E731
@@ -269,6 +272,27 @@ class Plant:
         """The sum of MuJoCo's qpos and qvel is finite (the C kernel's `state_finite`)."""
         d = self.mj_data
         return math.isfinite(sum(d.qpos.tolist()) + sum(d.qvel.tolist()))
+
+    def engine_state(self, control_dt_s: float) -> dict:
+        """Everything another engine (the C kernel) needs of this plant, parameters and state,
+        by the kernel's field names (drone.kernel.layout): the one declared structure it loads,
+        so no engine reads the plant's private attributes."""
+        p = self.model.params
+        return {
+            "frd_sign": frames.FRD_SIGNS, "qadr": self._qadr, "dadr": self._dadr,
+            "body": self._body, "acc_adr": self._acc, "sonar_adr": self._sonar,
+            "prop_dof": tuple(self._prop_dof), "rotor_site": tuple(self._rotor_site),
+            "spin": tuple(float(s) for s in self.model.spin_dirs),
+            "motor_gain": tuple(self._motor_gain),
+            "n_sub": int(round(control_dt_s / self.physics_dt_s)), "dt": control_dt_s,
+            "ground_effect": int(self.ground_effect), "drag": int(self.drag),
+            "prop_izz": self._prop_izz, "com_body": tuple(self._com_body),
+            "sub_off": tuple(self._sub_off), "prop_radius": p.prop_radius_m,
+            "ge_max": p.ground_effect_max_gain, "ge_ceiling": GROUND_EFFECT_CEILING_M,
+            "drag_xy": p.drag_xy_n_s_m, "drag_z": p.drag_z_n_s_m, "wind": tuple(self.wind_m_s),
+            "warn_every": WARNING_CHECK_EVERY, "health_calls": self._health_calls,
+            "warn0": tuple(self._warn0),
+            **self.motors.engine_state(control_dt_s), **self.battery.engine_state()}
 
     # --- outputs -----------------------------------------------------------------------------
     def _kinematics(self):
