@@ -33,6 +33,7 @@ import math
 import numpy as np
 
 from drone.frames import GRAVITY_M_S2
+from drone.model.cycle import quant_sat
 from drone.paramset import Param, ParamSet
 from drone.signals import SensorReadings, Truth
 
@@ -193,11 +194,7 @@ class Sensors:
                 "has_held": int(self._sonar_held is not None),
                 "held": self._sonar_held or 0.0}
 
-    @staticmethod
-    def _quant_sat(x: float, lsb: float, rng_: float) -> float:
-        if lsb > 0.0:
-            x = math.floor(x / lsb + 0.5) * lsb
-        return rng_ if x > rng_ else -rng_ if x < -rng_ else x
+    _quant_sat = staticmethod(quant_sat)
 
     def measure(self, truth: Truth) -> SensorReadings:
         """The readings of this instant (no delay)."""

@@ -32,6 +32,7 @@ import numpy as np
 from drone.linalg import expm, solve_continuous_lyapunov
 
 from drone.errors import ConfigError
+from drone.model.cycle import dryden_advance
 
 FT_M = 0.3048  # m per ft
 MIN_ALT_FT = 10.0  # lower end of MIL-F-8785C's low-altitude model, ft
@@ -146,11 +147,7 @@ class DrydenWind:
                 lat[7] * self._xv[0] + lat[8] * self._xv[1],
                 ver[7] * self._xw[0] + ver[8] * self._xw[1])
 
-    @staticmethod
-    def _advance(x: list[float], k: tuple[float, ...], n1: float, n2: float) -> None:
-        x0, x1 = x
-        x[0] = k[0] * x0 + k[1] * x1 + k[4] * n1
-        x[1] = k[2] * x0 + k[3] * x1 + k[5] * n1 + k[6] * n2
+    _advance = staticmethod(dryden_advance)
 
     def noise_rows(self, n: int) -> np.ndarray:
         """The next n rows of normals, one (n, 5) array, drawn BLOCK rows at a time: the only

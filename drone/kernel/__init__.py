@@ -97,12 +97,14 @@ def library_path() -> Path:
     from firmware_gen import build, cache
 
     header = layout.c_header()
+    plant = plant_c()
     src = SOURCE.read_text()
     cc = build.host_cc()
-    key = cache.content_key([src, header, cc + FLAGS, mujoco.__version__], 16)
+    key = cache.content_key([src, header, plant, cc + FLAGS, mujoco.__version__], 16)
 
     def compile_into(tmp: Path) -> None:
         (tmp / "kernel_layout.h").write_text(header)
+        (tmp / "kernel_plant.h").write_text(plant)
         (tmp / "kernel.c").write_text(src)
         try:
             build.run(cc + FLAGS + [f"-I{_mujoco_dir() / 'include'}", f"-I{tmp}",
@@ -115,6 +117,15 @@ def library_path() -> Path:
 
     entry = cache.build_once(cache.cache_root() / "kernel" / key, compile_into)
     return entry / "libdrone_kernel.so"
+
+
+def plant_c() -> str:
+    """The plant's per-cycle functions (drone.model.cycle.KERNEL_FUNCTIONS) as C, generated from
+    their Python source by firmware_gen.pyc: the kernel's kernel_plant.h."""
+    from drone.model.cycle import KERNEL_FUNCTIONS
+    from firmware_gen.pyc import translate
+
+    return translate(list(KERNEL_FUNCTIONS))
 
 
 @dataclass

@@ -14,6 +14,7 @@
 #include <time.h>
 #include <mujoco/mujoco.h>
 #include "kernel_layout.h"
+#include "kernel_plant.h"  /* generated from drone/model/cycle.py (firmware_gen.pyc) */
 
 /* MuJoCo's entry points, typed from its installed header (no re-typed signatures) */
 typedef __typeof__(mj_step) *step_fn;
@@ -21,78 +22,11 @@ typedef __typeof__(mj_ray) *ray_fn;
 _Static_assert(N_WARNING == mjNWARNING, "kernel_layout.h's N_WARNING is not mujoco.h's mjNWARNING");
 typedef void (*fsw_fn)(const double *in, double *out, void *state);
 
-/* ThrustTable._interp / ops.interp: bisect_right, end segments extended */
-static int bisect_right(const double *xs, int n, double x)
-{
-    int lo = 0, hi = n;
-    while (lo < hi) {
-        int mid = (lo + hi) / 2;
-        if (x < xs[mid]) hi = mid; else lo = mid + 1;
-    }
-    return lo;
-}
-
-static double interp(const double *xs, const double *ys, int n, double x)
-{
-    int i = bisect_right(xs, n, x);
-    i = i < 1 ? 1 : (i > n - 1 ? n - 1 : i);
-    return ys[i - 1] + (ys[i] - ys[i - 1]) * (x - xs[i - 1]) / (xs[i] - xs[i - 1]);
-}
-
-/* --- battery ------------------------------------------------------------------------------ */
+/* --- battery and motors: drone.model.cycle's functions, generated (kernel_plant.h) ---------- */
 static double battery_voltage(const Kernel *K)
 {
-    double s = K->soc;
-    s = s < 0.0 ? 0.0 : (s > 1.0 ? 1.0 : s);
-    int i = bisect_right(K->bat_soc, N_BAT, s);
-    i = i < 1 ? 1 : (i > N_BAT - 1 ? N_BAT - 1 : i);
-    double f = K->bat_shape[i - 1] + (K->bat_shape[i] - K->bat_shape[i - 1]) *
-               (s - K->bat_soc[i - 1]) / (K->bat_soc[i] - K->bat_soc[i - 1]);
-    double ocv = K->v_empty + (K->v_full - K->v_empty) * f;
-    double v = ocv - K->current * K->r_ohm;
-    return v > 0.0 ? v : 0.0;
-}
-
-static void battery_discharge(Kernel *K, const double *thrust, double h)
-{
-    double per_motor = (K->i_hover - K->i_elec) / 4.0;
-    double inv = 1.0 / K->t_hover;
-    double i = K->i_elec;
-    for (int k = 0; k < 4; k++) {
-        if (thrust[k] > 0.0) {
-            double x = thrust[k] * inv;
-            i += per_motor * x * pow(x, 0.5);
-        }
-    }
-    K->current = i;
-    double soc = K->soc - K->current * h / (3600.0 * K->cap_ah);
-    K->soc = soc > 0.0 ? soc : 0.0;
-}
-
-/* --- motors and the thrust table ------------------------------------------------------------ */
-static double rotor_speed(const Kernel *K, double command)
-{
-    double hz;
-    if (command <= 0.0) return 0.0;
-    if (command < K->tab_cmd[0]) hz = K->tab_hz[0] * command / K->tab_cmd[0];
-    else hz = interp(K->tab_cmd, K->tab_hz, K->n_table, command);
-    return K->two_pi * hz;
-}
-
-static double thrust_for_rotor_speed(const Kernel *K, double omega)
-{
-    double hz = fabs(omega) / K->two_pi;
-    if (hz <= 0.0) return 0.0;
-    if (hz < K->tab_hz[0]) return K->tab_thrust[0] * pow(hz / K->tab_hz[0], 2.0);
-    double v = interp(K->tab_hz, K->tab_thrust, K->n_table, hz);
-    return v > 0.0 ? v : 0.0;
-}
-
-static double motor_clamp(const Kernel *K, double c, int armed)
-{
-    if (!armed) return 0.0;
-    if (c != c) return K->cmd_min;
-    return c < K->cmd_min ? K->cmd_min : (c > K->cmd_max ? K->cmd_max : c);
+    return py_battery_terminal(py_battery_ocv(K->soc, K->bat_soc, K->bat_shape, N_BAT, K->v_empty,
+                                              K->v_full), K->current, K->r_ohm);
 }
 
 /* --- kinematics and truth (Plant._kinematics, Plant.truth, drone.frames) ---------------------- */
@@ -160,12 +94,6 @@ void kernel_truth(Kernel *K, const mjModel *m, const mjData *d)
 }
 
 /* --- sensors (Sensors.measure / Sensors.step) ----------------------------------------------- */
-static double quant_sat(double x, double lsb, double r)
-{
-    if (lsb > 0.0) x = floor(x / lsb + 0.5) * lsb;
-    return x > r ? r : (x < -r ? -r : x);
-}
-
 static void measure(Kernel *K, const double *n, double *out)
 {
     const double *T = K->vals + V_TRUTH;
@@ -194,12 +122,12 @@ static void measure(Kernel *K, const double *n, double *out)
         }
     }
     const double *b = K->bias, *s = K->std;
-    out[0] = quant_sat(T[T_FX_M_S2] + b[0] + s[0] * n[0], K->alsb, K->ar);
-    out[1] = quant_sat(T[T_FY_M_S2] + b[1] + s[1] * n[1], K->alsb, K->ar);
-    out[2] = quant_sat(T[T_FZ_M_S2] + b[2] + s[2] * n[2], K->alsb, K->ar);
-    out[3] = quant_sat(T[T_P_RAD_S] + b[3] + s[3] * n[3], K->glsb, K->gr);
-    out[4] = quant_sat(T[T_Q_RAD_S] + b[4] + s[4] * n[4], K->glsb, K->gr);
-    out[5] = quant_sat(T[T_R_RAD_S] + b[5] + s[5] * n[5], K->glsb, K->gr);
+    out[0] = py_quant_sat(T[T_FX_M_S2] + b[0] + s[0] * n[0], K->alsb, K->ar);
+    out[1] = py_quant_sat(T[T_FY_M_S2] + b[1] + s[1] * n[1], K->alsb, K->ar);
+    out[2] = py_quant_sat(T[T_FZ_M_S2] + b[2] + s[2] * n[2], K->alsb, K->ar);
+    out[3] = py_quant_sat(T[T_P_RAD_S] + b[3] + s[3] * n[3], K->glsb, K->gr);
+    out[4] = py_quant_sat(T[T_Q_RAD_S] + b[4] + s[4] * n[4], K->glsb, K->gr);
+    out[5] = py_quant_sat(T[T_R_RAD_S] + b[5] + s[5] * n[5], K->glsb, K->gr);
     out[6] = sonar; out[7] = pressure; out[8] = T[T_BATTERY_V];
     out[9] = 100.0 * T[T_BATTERY_SOC];
     out[10] = fvx; out[11] = fvy; out[12] = fvalid;
@@ -216,13 +144,16 @@ static void set_commands(Kernel *K, const mjModel *m, mjData *d, const double *c
     double v = battery_voltage(K);
     double thrust[4], gains[4] = {1.0, 1.0, 1.0, 1.0};
     for (int i = 0; i < 4; i++) {
-        double c = motor_clamp(K, cmd[i], armed);
-        double w_ss = (c <= 0.0 || v <= 0.0) ? 0.0 : rotor_speed(K, c) * v / K->table_v;
+        double c = py_motor_clamp(cmd[i], armed, K->cmd_min, K->cmd_max);
+        double w_ss = (c <= 0.0 || v <= 0.0) ? 0.0
+            : py_rotor_speed(K->tab_cmd, K->tab_hz, K->n_table, c) * v / K->table_v;
         double dd = K->omega[i] - w_ss;
-        thrust[i] = thrust_for_rotor_speed(K, w_ss + dd * K->mot_m);
+        thrust[i] = py_thrust_for_rotor_speed(K->tab_hz, K->tab_thrust, K->n_table,
+                                              w_ss + dd * K->mot_m);
         K->omega[i] = w_ss + dd * K->mot_a;
     }
-    battery_discharge(K, thrust, period);
+    K->current = py_battery_current(thrust, K->i_hover, K->i_elec, K->t_hover);
+    K->soc = py_battery_soc_after(K->soc, K->current, period, K->cap_ah);
     if (K->ground_effect && K->alt_cog < K->ge_ceiling) {
         ray_fn ray = (ray_fn)K->mj_ray;
         mjtNum dir[3] = {0.0, 0.0, -1.0};
@@ -231,15 +162,7 @@ static void set_commands(Kernel *K, const mjModel *m, mjData *d, const double *c
             int geom = -1;
             memcpy(pnt, d->site_xpos + 3 * K->rotor_site[i], sizeof pnt);
             double h = ray(m, d, pnt, dir, NO_GROUND_GROUPS, 1, -1, &geom, NULL);
-            double g;
-            if (h < 0) g = 1.0;
-            else if (!(h > 0.0)) g = K->ge_max;
-            else {
-                double r = K->prop_radius / (4.0 * h), r2 = r * r;
-                if (r2 >= 1.0) g = K->ge_max;
-                else { g = 1.0 / (1.0 - r2); g = g > K->ge_max ? K->ge_max : g; }
-            }
-            gains[i] = g;
+            gains[i] = py_ray_gain(h, K->prop_radius, K->ge_max);
         }
     }
     double c = K->prop_izz / period;
@@ -259,20 +182,13 @@ static void set_commands(Kernel *K, const mjModel *m, mjData *d, const double *c
 }
 
 /* --- Dryden gusts (DrydenWind.step): this period's gust, then the filters advance -------- */
-static void dryden_advance(double *x, const double *k, double n1, double n2)
-{
-    double x0 = x[0], x1 = x[1];
-    x[0] = k[0] * x0 + k[1] * x1 + k[4] * n1;
-    x[1] = k[2] * x0 + k[3] * x1 + k[5] * n1 + k[6] * n2;
-}
-
 static void dryden_step(Kernel *K, const double *n)
 {
     const double *S = K->frd_sign;  /* the plant takes the air velocity in MuJoCo's axes */
     for (int i = 0; i < 3; i++) K->wind[i] = S[i] * K->dr_out[i];
     K->dr_xu = K->dr_ua * K->dr_xu + K->dr_ul * n[0];
-    dryden_advance(K->dr_xv, K->dr_lat, n[1], n[2]);
-    dryden_advance(K->dr_xw, K->dr_ver, n[3], n[4]);
+    py_dryden_advance(K->dr_xv, K->dr_lat, n[1], n[2]);
+    py_dryden_advance(K->dr_xw, K->dr_ver, n[3], n[4]);
     K->dr_out[0] = K->dr_uc * K->dr_xu;
     K->dr_out[1] = K->dr_lat[7] * K->dr_xv[0] + K->dr_lat[8] * K->dr_xv[1];
     K->dr_out[2] = K->dr_ver[7] * K->dr_xw[0] + K->dr_ver[8] * K->dr_xw[1];

@@ -14,16 +14,7 @@ vertical (N s/m; assumed values, see the parameters). Good at the low speeds of 
 from __future__ import annotations
 
 
-def ground_effect_gain(height_m: float, radius_m: float, max_gain: float) -> float:
-    """T / T_inf for a rotor `height_m` above the surface below it (inf: no surface)."""
-    if not height_m > 0.0:
-        return max_gain
-    r = radius_m / (4.0 * height_m)
-    r2 = r * r
-    if r2 >= 1.0:
-        return max_gain
-    g = 1.0 / (1.0 - r2)
-    return max_gain if g > max_gain else g
+from drone.model.cycle import ground_effect_gain  # noqa: F401  (written once, in cycle.py)
 
 
 def linear_drag(vx: float, vy: float, vz: float, c_xy: float, c_z: float) -> tuple[float, float, float]:

@@ -11,14 +11,14 @@ electronics' constant I_elec; I_hover is fixed by the published ~8 minutes of ho
 
 from __future__ import annotations
 
-import bisect
 from dataclasses import dataclass
+
+from drone.model import cycle
 
 # the discharge curve: state of charge and the typical cell's open-circuit voltage there
 CURVE_SOC = (0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
 _V_TYPICAL = (3.30, 3.55, 3.68, 3.73, 3.77, 3.79, 3.82, 3.87, 3.92, 3.98, 4.06, 4.20)
 CURVE_SHAPE = tuple((v - 3.30) / 0.90 for v in _V_TYPICAL)  # normalised, 0 .. 1
-_SOC, _SHAPE = CURVE_SOC, CURVE_SHAPE
 
 
 @dataclass
@@ -42,19 +42,15 @@ class Battery:
 
     def ocv(self, soc: float | None = None) -> float:
         """Open-circuit voltage (V) at a state of charge (default: the present one)."""
-        s = self.soc if soc is None else soc
-        s = 0.0 if s < 0.0 else 1.0 if s > 1.0 else s
-        i = min(max(bisect.bisect_right(_SOC, s), 1), len(_SOC) - 1)
-        f = _SHAPE[i - 1] + (_SHAPE[i] - _SHAPE[i - 1]) * (s - _SOC[i - 1]) / (_SOC[i] - _SOC[i - 1])
-        return self.v_empty + (self.v_full - self.v_empty) * f
+        return cycle.battery_ocv(self.soc if soc is None else soc, CURVE_SOC, CURVE_SHAPE,
+                                 len(CURVE_SOC), self.v_empty, self.v_full)
 
     @property
     def voltage_v(self) -> float:
         """Terminal voltage under the last period's current (cached per (soc, current))."""
         key = (self.soc, self.current_a)
         if key != self._v_key:
-            v = self.ocv() - self.current_a * self.r_ohm
-            self._v = v if v > 0.0 else 0.0
+            self._v = cycle.battery_terminal(self.ocv(), self.current_a, self.r_ohm)
             self._v_key = key
         return self._v
 
@@ -75,13 +71,6 @@ class Battery:
 
     def discharge(self, thrusts_n, h_s: float) -> None:
         """Draw the current of these four motor thrusts for h_s seconds."""
-        per_motor = (self.hover_current_a - self.electronics_current_a) / 4.0
-        inv = 1.0 / self.hover_thrust_n
-        i = self.electronics_current_a
-        for t in thrusts_n:
-            if t > 0.0:
-                x = t * inv
-                i += per_motor * x * x ** 0.5  # (T / T_hover)^1.5, as motor_current_a
-        self.current_a = i
-        soc = self.soc - self.current_a * h_s / (3600.0 * self.capacity_ah)
-        self.soc = soc if soc > 0.0 else 0.0
+        self.current_a = cycle.battery_current(thrusts_n, self.hover_current_a,
+                                               self.electronics_current_a, self.hover_thrust_n)
+        self.soc = cycle.battery_soc_after(self.soc, self.current_a, h_s, self.capacity_ah)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from drone.model import cycle
 from drone.model.thrust_table import ThrustTable
 
 
@@ -53,12 +54,8 @@ class MotorBank:
 
     def clamp(self, command: float, armed: bool) -> float:
         """Firmware rule: [command_min, command_max] when armed, 0 when disarmed."""
-        if not armed:
-            return 0.0
-        c = float(command)
-        if c != c:  # NaN from a broken controller: treat as the lowest command
-            return self.command_min
-        return self.command_min if c < self.command_min else self.command_max if c > self.command_max else c
+        return cycle.motor_clamp(float(command), 1 if armed else 0, self.command_min,
+                                 self.command_max)  # NaN (a broken controller): the lowest
 
     def steady_speed(self, command: float, voltage_v: float) -> float:
         """w_ss (rad/s) of a clamped command at a terminal voltage."""

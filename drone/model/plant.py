@@ -27,7 +27,8 @@ import numpy as np
 
 from drone import frames
 from drone.errors import ConfigError
-from drone.model.aero import ground_effect_gain, linear_drag
+from drone.model import cycle
+from drone.model.aero import linear_drag
 from drone.model.battery import Battery
 from drone.model.builder import rest_height_m
 from drone.model.drone_model import GRAVITY_M_S2, DroneModel
@@ -250,7 +251,7 @@ class Plant:
         for sid in self._rotor_site:
             self._ray_pnt[:] = d.site_xpos[sid]
             h = mujoco.mj_ray(m, d, self._ray_pnt, self._ray_dir, _NO_GROUND_GROUPS, 1, -1, self._ray_geom)
-            out.append(1.0 if h < 0 else ground_effect_gain(h, p.prop_radius_m, p.ground_effect_max_gain))
+            out.append(cycle.ray_gain(h, p.prop_radius_m, p.ground_effect_max_gain))
         return out
 
     def advance(self, n_substeps: int) -> None:

@@ -9,13 +9,13 @@ thrust is floored at 0.
 
 from __future__ import annotations
 
-import bisect
 import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 from drone.errors import ModelError
+from drone.model import cycle
 
 COLUMNS = ("command", "thrust_per_motor_n", "rotor_hz")
 COMMAND_MAX = 500.0
@@ -88,10 +88,7 @@ class ThrustTable:
     # --- evaluation (plain floats, hot path) -------------------------------------------------
     @staticmethod
     def _interp(xs: tuple[float, ...], ys: tuple[float, ...], x: float) -> float:
-        i = bisect.bisect_right(xs, x)
-        i = 1 if i < 1 else len(xs) - 1 if i > len(xs) - 1 else i
-        x0, x1, y0, y1 = xs[i - 1], xs[i], ys[i - 1], ys[i]
-        return y0 + (y1 - y0) * (x - x0) / (x1 - x0)
+        return cycle.table_interp(xs, ys, len(xs), x)
 
     def thrust(self, command: float) -> float:
         """Thrust per motor (N) at a command (0..500 units), at the table's voltage."""
@@ -110,23 +107,12 @@ class ThrustTable:
         """Steady rotor speed (rad/s, unsigned) at a command, at the table's voltage.
 
         Below the first row the speed falls linearly to 0 at command 0."""
-        if command <= 0.0:
-            return 0.0
-        if command < self.command[0]:
-            hz = self.rotor_hz[0] * command / self.command[0]
-        else:
-            hz = self._interp(self.command, self.rotor_hz, command)
-        return 2.0 * math.pi * hz
+        return cycle.rotor_speed(self.command, self.rotor_hz, len(self.command), command)
 
     def thrust_for_rotor_speed(self, omega_rad_s: float) -> float:
         """Thrust (N) of a rotor spinning at |omega| (rad/s), by the table's thrust-speed pairs."""
-        hz = abs(omega_rad_s) / (2.0 * math.pi)
-        if hz <= 0.0:
-            return 0.0
-        if hz < self.rotor_hz[0]:  # below the stand's first row: thrust ~ speed^2
-            return self.thrust_n[0] * (hz / self.rotor_hz[0]) ** 2
-        v = self._interp(self.rotor_hz, self.thrust_n, hz)
-        return v if v > 0.0 else 0.0
+        return cycle.thrust_for_rotor_speed(self.rotor_hz, self.thrust_n, len(self.rotor_hz),
+                                            omega_rad_s)
 
     # --- inverses used by the motor model and hover_command (added for the plant) ------------
     def rotor_speed_for_thrust(self, thrust_n: float) -> float:
