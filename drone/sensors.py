@@ -29,10 +29,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from operator import attrgetter
 
 import numpy as np
 
 from drone.frames import GRAVITY_M_S2
+from drone.model import cycle
 from drone.model.cycle import quant_sat
 from drone.paramset import Param, ParamSet
 from drone.signals import SensorReadings, Truth
@@ -98,15 +100,8 @@ _N = 12  # noise channels: acc xyz, gyro xyz, sonar, sonar junk, pressure, dropo
 _IDEAL = [0.0] * 9 + [1.0, 0.0, 0.0]  # the noise row of ideal sensors (no dropout)
 
 
-def _body_horizontal(t: Truth) -> tuple[float, float]:
-    """World (NED-like) ground velocity in the body's x and y axes: R(roll, pitch, yaw)^T v."""
-    cr, sr = math.cos(t.roll_rad), math.sin(t.roll_rad)
-    cp, sp = math.cos(t.pitch_rad), math.sin(t.pitch_rad)
-    cy, sy = math.cos(t.yaw_rad), math.sin(t.yaw_rad)
-    vx, vy, vz = t.vx_m_s, t.vy_m_s, t.vz_m_s
-    bx = cp * cy * vx + cp * sy * vy - sp * vz
-    by = (sr * sp * cy - cr * sy) * vx + (sr * sp * sy + cr * cy) * vy + sr * cp * vz
-    return bx, by
+# Truth's scalar fields before the rotor speeds, in cycle.TRUTH's order
+_TRUTH_HEAD = attrgetter(*cycle.TRUTH[:cycle.T_W1])
 
 
 class Sensors:
@@ -132,11 +127,10 @@ class Sensors:
         self._block = np.zeros((0, _N))
         self._i = 0
         self._prev: SensorReadings | None = None
-        self._sonar_held: float | None = None  # last sonar reading before sonar_stuck_s, m
         self._stuck_s = float(self.p.sonar_stuck_s)  # s; < 0: never
+        self._st = [0.0, 0.0, 0.0]  # cycle.SENS_STATE: sonar held (and whether), next flow frame
         self._rows: list[list[float]] = []  # rows taken from noise_rows, not yet drawn
         self._j = 0
-        self._flow_next = 0.0  # sim time of the next optical-flow frame, s
         self._cache()
 
     # --- noise -----------------------------------------------------------------------------
@@ -179,6 +173,9 @@ class Sensors:
             sonar_std=p.sonar_noise_m * noisy, drop=p.sonar_dropout_prob,
             p0=p.ground_pressure_pa, grad=p.pressure_gradient_pa_m,
             p_std=p.pressure_noise_pa * noisy, p_dead=p.pressure_dead >= 0.5)
+        self._c = tuple(float(self._k[name]) if name != "stuck_s" else self._stuck_s
+                        for name in cycle.SENS)  # cycle.measure's constants
+        self._out = [0.0] * len(SensorReadings.__dataclass_fields__)
 
     def engine_state(self) -> dict:
         """Parameters and state by the C kernel's field names (drone.kernel.layout): the one
@@ -186,52 +183,20 @@ class Sensors:
         row by row (the kernel takes its noise from `noise_rows`)."""
         if self._j < len(self._rows):
             raise RuntimeError("Sensors.engine_state: rows drawn by the Python loop are pending")
-        return {**{k: float(v) for k, v in self._k.items() if k != "p_dead"},
-                "p_dead": int(bool(self._k["p_dead"])), "noise": int(self.noise),
-                "bias": tuple(self.bias), "std": tuple(self._std), "stuck_s": self._stuck_s,
-                "flow_next": self._flow_next, "has_prev": int(self._prev is not None),
-                "prev": dataclasses.astuple(self._prev) if self._prev is not None else (),
-                "has_held": int(self._sonar_held is not None),
-                "held": self._sonar_held or 0.0}
+        return {"sens": self._c, "sens_state": tuple(self._st), "noise": int(self.noise),
+                "bias": tuple(self.bias), "std": tuple(self._std),
+                "has_prev": int(self._prev is not None),
+                "prev": dataclasses.astuple(self._prev) if self._prev is not None else ()}
 
     _quant_sat = staticmethod(quant_sat)
 
     def measure(self, truth: Truth) -> SensorReadings:
         """The readings of this instant (no delay)."""
-        k = self._k
         n = self._draw() if self.noise else _IDEAL
-        s, b = self._std, self.bias
-        alsb, glsb, ar, gr = k["alsb"], k["glsb"], k["ar"], k["gr"]
-        q = self._quant_sat
-        r = truth.sonar_range_m
-        if r < k["smin"]:
-            sonar = k["junk"] + k["junk_std"] * n[7]
-        elif r > k["smax"] or not math.isfinite(r):
-            sonar = 0.0
-        else:
-            sonar = r + k["sonar_std"] * n[6]
-        if n[9] < k["drop"]:
-            sonar = 0.0
-        if 0.0 <= self._stuck_s <= truth.t_s and self._sonar_held is not None:
-            sonar = self._sonar_held
-        else:
-            self._sonar_held = sonar
-        pressure = 0.0 if k["p_dead"] else k["p0"] - k["grad"] * truth.alt_m + k["p_std"] * n[8]
-        fvx = fvy = fvalid = 0.0
-        if truth.t_s + 1e-9 >= self._flow_next:  # a new camera frame
-            self._flow_next += k["flow_dt"]
-            height = truth.sonar_range_m * math.cos(truth.tilt_rad)
-            if k["flow_min"] <= height <= k["flow_max"]:
-                bx, by = _body_horizontal(truth)
-                fvx, fvy, fvalid = bx + k["flow_std"] * n[10], by + k["flow_std"] * n[11], 1.0
-        return SensorReadings(
-            q(truth.fx_m_s2 + b[0] + s[0] * n[0], alsb, ar),
-            q(truth.fy_m_s2 + b[1] + s[1] * n[1], alsb, ar),
-            q(truth.fz_m_s2 + b[2] + s[2] * n[2], alsb, ar),
-            q(truth.p_rad_s + b[3] + s[3] * n[3], glsb, gr),
-            q(truth.q_rad_s + b[4] + s[4] * n[4], glsb, gr),
-            q(truth.r_rad_s + b[5] + s[5] * n[5], glsb, gr),
-            sonar, pressure, truth.battery_v, 100.0 * truth.battery_soc, fvx, fvy, fvalid)
+        T = _TRUTH_HEAD(truth) + tuple(truth.rotor_speed_rad_s) + (truth.tilt_rad,)
+        out = self._out
+        cycle.measure(T, n, self.bias, self._std, self._c, self._st, out)
+        return SensorReadings(*out)
 
     def step(self, truth: Truth) -> SensorReadings:
         """Measure `truth` and return the previous cycle's readings (one sample of delay)."""

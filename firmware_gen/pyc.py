@@ -102,9 +102,12 @@ class _Fn(ast.NodeVisitor):
                 return lit(n.value), "double"
             self.err(n, f"constant {n.value!r}")
         if isinstance(n, ast.Name):
-            if n.id not in self.types:
-                self.err(n, f"unknown name {n.id}")
-            return n.id, self.types[n.id]
+            if n.id in self.types:
+                return n.id, self.types[n.id]
+            g = self.fn.__globals__.get(n.id)  # a module constant: its value, exactly
+            if isinstance(g, bool) or not isinstance(g, (int, float)):
+                self.err(n, f"unknown name {n.id} (locals, parameters, int/float constants)")
+            return (str(g), "int") if isinstance(g, int) else (lit(g), "double")
         if isinstance(n, ast.Attribute) and isinstance(n.value, ast.Name) and n.value.id == "math":
             if n.attr == "pi":
                 return lit(math.pi), "double"

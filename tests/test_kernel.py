@@ -226,7 +226,7 @@ def test_flight_setup_runs_blas_on_one_thread_and_restores_it(monkeypatch):
     assert after == before
 
 
-def test_the_kernel_takes_its_frame_convention_from_drone_frames(monkeypatch):
+def test_both_engines_take_their_frame_convention_from_drone_frames(monkeypatch):
     from drone import frames
 
     assert frames.vec_to_frd(1.0, 1.0, 1.0) == frames.FRD_SIGNS
@@ -235,4 +235,4 @@ def test_the_kernel_takes_its_frame_convention_from_drone_frames(monkeypatch):
     b = fly(engine="kernel", duration_s=0.0, mission="hover")
     a = fly(engine="python", duration_s=0.0, mission="hover")
     ya, yb = a.arrays["/sensors/imu"]["acc_z"], b.arrays["/sensors/imu"]["acc_z"]
-    assert ya[0] < -9.0 < 9.0 < yb[0]  # gravity's sign follows the kernel's convention
+    assert 9.0 < ya[0] and 9.0 < yb[0]  # gravity's sign follows the one convention, everywhere

@@ -29,108 +29,23 @@ static double battery_voltage(const Kernel *K)
                                               K->v_full), K->current, K->r_ohm);
 }
 
-/* --- kinematics and truth (Plant._kinematics, Plant.truth, drone.frames) ---------------------- */
-typedef struct { double rx, ry, rz, vx, vy, vz, wl0, wl1, wl2; } Kin;
-
-static Kin kinematics(Kernel *K, const mjData *d)
+/* --- kinematics, truth and sensors: drone.model.cycle's, generated ------------------------- */
+static void kinematics(Kernel *K, const mjData *d)
 {
-    const double *qp = d->qpos + K->qadr, *qv = d->qvel + K->dadr;
-    double w = qp[3], x = qp[4], y = qp[5], z = qp[6];
-    double r00 = 1 - 2 * (y * y + z * z), r01 = 2 * (x * y - w * z), r02 = 2 * (x * z + w * y);
-    double r10 = 2 * (x * y + w * z), r11 = 1 - 2 * (x * x + z * z), r12 = 2 * (y * z - w * x);
-    double r20 = 2 * (x * z - w * y), r21 = 2 * (y * z + w * x), r22 = 1 - 2 * (x * x + y * y);
-    double cx = K->com_body[0], cy = K->com_body[1], cz = K->com_body[2];
-    Kin k;
-    k.rx = r00 * cx + r01 * cy + r02 * cz;
-    k.ry = r10 * cx + r11 * cy + r12 * cz;
-    k.rz = r20 * cx + r21 * cy + r22 * cz;
-    double sx = K->sub_off[0], sy = K->sub_off[1], sz = K->sub_off[2];
-    K->r_sub[0] = r00 * sx + r01 * sy + r02 * sz;
-    K->r_sub[1] = r10 * sx + r11 * sy + r12 * sz;
-    K->r_sub[2] = r20 * sx + r21 * sy + r22 * sz;
-    k.wl0 = qv[3]; k.wl1 = qv[4]; k.wl2 = qv[5];
-    double ox = r00 * k.wl0 + r01 * k.wl1 + r02 * k.wl2;
-    double oy = r10 * k.wl0 + r11 * k.wl1 + r12 * k.wl2;
-    double oz = r20 * k.wl0 + r21 * k.wl1 + r22 * k.wl2;
-    k.vx = qv[0] + oy * k.rz - oz * k.ry;
-    k.vy = qv[1] + oz * k.rx - ox * k.rz;
-    k.vz = qv[2] + ox * k.ry - oy * k.rx;
-    K->alt_cog = qp[2] + k.rz;
-    return k;
+    py_kinematics(d->qpos + K->qadr, d->qvel + K->dadr, K->com_body, K->sub_off, K->kin);
 }
-
-static double clamp1(double s) { return s > 1.0 ? 1.0 : (s < -1.0 ? -1.0 : s); }
 
 void kernel_truth(Kernel *K, const mjModel *m, const mjData *d)
 {
     (void)m;
-    Kin k = kinematics(K, d);
-    const double *qp = d->qpos + K->qadr, *sd = d->sensordata;
-    double *T = K->vals + V_TRUTH;
-    double w = qp[3], x = qp[4], y = qp[5], z = qp[6];
-    const double *S = K->frd_sign;  /* drone.frames.FRD_SIGNS: MuJoCo axes -> firmware axes */
-    T[T_T_S] = d->time;
-    T[T_X_M] = S[0] * (qp[0] + k.rx);
-    T[T_Y_M] = S[1] * (qp[1] + k.ry);
-    T[T_ALT_M] = -(S[2] * (qp[2] + k.rz));  /* altitude: up, the NED z negated */
-    T[T_VX_M_S] = S[0] * k.vx; T[T_VY_M_S] = S[1] * k.vy; T[T_VZ_M_S] = S[2] * k.vz;
-    {   /* quat_to_euler_frd on quat_to_frd(w, x, y, z) */
-        double X = S[0] * x, Y = S[1] * y, Z = S[2] * z;
-        T[T_ROLL_RAD] = atan2(2.0 * (w * X + Y * Z), 1.0 - 2.0 * (X * X + Y * Y));
-        T[T_PITCH_RAD] = asin(clamp1(2.0 * (w * Y - Z * X)));
-        T[T_YAW_RAD] = atan2(2.0 * (w * Z + X * Y), 1.0 - 2.0 * (Y * Y + Z * Z));
-    }
-    T[T_QW] = w; T[T_QX] = x; T[T_QY] = y; T[T_QZ] = z;
-    T[T_P_RAD_S] = S[0] * k.wl0; T[T_Q_RAD_S] = S[1] * k.wl1; T[T_R_RAD_S] = S[2] * k.wl2;
-    int a = K->acc_adr;
-    T[T_FX_M_S2] = S[0] * sd[a]; T[T_FY_M_S2] = S[1] * sd[a + 1]; T[T_FZ_M_S2] = S[2] * sd[a + 2];
-    double sonar = sd[K->sonar_adr];
-    T[T_SONAR_RANGE_M] = sonar >= 0.0 ? sonar : INFINITY;
-    T[T_BATTERY_V] = battery_voltage(K);
-    T[T_BATTERY_SOC] = K->soc;
-    for (int i = 0; i < 4; i++) T[T_W1 + i] = K->spin[i] * K->omega[i];
-    T[T_TILT_RAD] = acos(clamp1(1.0 - 2.0 * (x * x + y * y)));
-    T[T_WORLD_X_M] = qp[0] + k.rx; T[T_WORLD_Y_M] = qp[1] + k.ry; T[T_WORLD_Z_M] = qp[2] + k.rz;
+    kinematics(K, d);
+    py_truth(d->time, d->qpos + K->qadr, K->kin, d->sensordata, K->acc_adr, K->sonar_adr,
+             K->frd_sign, battery_voltage(K), K->soc, K->spin, K->omega, K->vals + V_TRUTH);
 }
 
-/* --- sensors (Sensors.measure / Sensors.step) ----------------------------------------------- */
 static void measure(Kernel *K, const double *n, double *out)
 {
-    const double *T = K->vals + V_TRUTH;
-    double r = T[T_SONAR_RANGE_M], sonar, t = T[T_T_S];
-    if (r < K->smin) sonar = K->junk + K->junk_std * n[7];
-    else if (r > K->smax || !isfinite(r)) sonar = 0.0;
-    else sonar = r + K->sonar_std * n[6];
-    if (n[9] < K->drop) sonar = 0.0;
-    if (0.0 <= K->stuck_s && K->stuck_s <= t && K->has_held) sonar = K->held;
-    else { K->held = sonar; K->has_held = 1; }
-    double pressure = K->p_dead ? 0.0 : K->p0 - K->grad * T[T_ALT_M] + K->p_std * n[8];
-    double fvx = 0.0, fvy = 0.0, fvalid = 0.0;
-    if (t + 1e-9 >= K->flow_next) {
-        K->flow_next += K->flow_dt;
-        double height = T[T_SONAR_RANGE_M] * cos(T[T_TILT_RAD]);
-        if (K->flow_min <= height && height <= K->flow_max) {
-            double cr = cos(T[T_ROLL_RAD]), sr = sin(T[T_ROLL_RAD]);
-            double cp = cos(T[T_PITCH_RAD]), sp = sin(T[T_PITCH_RAD]);
-            double cy = cos(T[T_YAW_RAD]), sy = sin(T[T_YAW_RAD]);
-            double vx = T[T_VX_M_S], vy = T[T_VY_M_S], vz = T[T_VZ_M_S];
-            double bx = cp * cy * vx + cp * sy * vy - sp * vz;
-            double by = (sr * sp * cy - cr * sy) * vx + (sr * sp * sy + cr * cy) * vy + sr * cp * vz;
-            fvx = bx + K->flow_std * n[10];
-            fvy = by + K->flow_std * n[11];
-            fvalid = 1.0;
-        }
-    }
-    const double *b = K->bias, *s = K->std;
-    out[0] = py_quant_sat(T[T_FX_M_S2] + b[0] + s[0] * n[0], K->alsb, K->ar);
-    out[1] = py_quant_sat(T[T_FY_M_S2] + b[1] + s[1] * n[1], K->alsb, K->ar);
-    out[2] = py_quant_sat(T[T_FZ_M_S2] + b[2] + s[2] * n[2], K->alsb, K->ar);
-    out[3] = py_quant_sat(T[T_P_RAD_S] + b[3] + s[3] * n[3], K->glsb, K->gr);
-    out[4] = py_quant_sat(T[T_Q_RAD_S] + b[4] + s[4] * n[4], K->glsb, K->gr);
-    out[5] = py_quant_sat(T[T_R_RAD_S] + b[5] + s[5] * n[5], K->glsb, K->gr);
-    out[6] = sonar; out[7] = pressure; out[8] = T[T_BATTERY_V];
-    out[9] = 100.0 * T[T_BATTERY_SOC];
-    out[10] = fvx; out[11] = fvy; out[12] = fvalid;
+    py_measure(K->vals + V_TRUTH, n, K->bias, K->std, K->sens, K->sens_state, out);
 }
 
 static const double IDEAL[NOISE_COLS] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 1.0, 0, 0};
@@ -140,7 +55,8 @@ static const mjtByte NO_GROUND_GROUPS[6] = {1, 1, 0, 0, 0, 0};
 static void set_commands(Kernel *K, const mjModel *m, mjData *d, const double *cmd, int armed)
 {
     double period = K->dt;
-    Kin k = kinematics(K, d);
+    kinematics(K, d);
+    const double *k = K->kin;
     double v = battery_voltage(K);
     double thrust[4], gains[4] = {1.0, 1.0, 1.0, 1.0};
     for (int i = 0; i < 4; i++) {
@@ -154,7 +70,7 @@ static void set_commands(Kernel *K, const mjModel *m, mjData *d, const double *c
     }
     K->current = py_battery_current(thrust, K->i_hover, K->i_elec, K->t_hover);
     K->soc = py_battery_soc_after(K->soc, K->current, period, K->cap_ah);
-    if (K->ground_effect && K->alt_cog < K->ge_ceiling) {
+    if (K->ground_effect && k[K_ALT] < K->ge_ceiling) {
         ray_fn ray = (ray_fn)K->mj_ray;
         mjtNum dir[3] = {0.0, 0.0, -1.0};
         for (int i = 0; i < 4; i++) {
@@ -171,10 +87,10 @@ static void set_commands(Kernel *K, const mjModel *m, mjData *d, const double *c
         d->ctrl[4 + i] = c * (K->spin[i] * K->omega[i] - d->qvel[K->prop_dof[i]]);
     }
     if (K->drag) {
-        double fx = -K->drag_xy * (k.vx - K->wind[0]);
-        double fy = -K->drag_xy * (k.vy - K->wind[1]);
-        double fz = -K->drag_z * (k.vz - K->wind[2]);
-        double rx = K->r_sub[0], ry = K->r_sub[1], rz = K->r_sub[2];
+        double fx = -K->drag_xy * (k[K_VX] - K->wind[0]);
+        double fy = -K->drag_xy * (k[K_VY] - K->wind[1]);
+        double fz = -K->drag_z * (k[K_VZ] - K->wind[2]);
+        double rx = k[K_SUBX], ry = k[K_SUBY], rz = k[K_SUBZ];
         double *f = d->xfrc_applied + 6 * K->body;
         f[0] = fx; f[1] = fy; f[2] = fz;
         f[3] = ry * fz - rz * fy; f[4] = rz * fx - rx * fz; f[5] = rx * fy - ry * fx;

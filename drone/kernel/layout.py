@@ -11,6 +11,7 @@ import ctypes
 
 import mujoco
 
+from drone.model import cycle
 from drone.model.battery import CURVE_SOC
 from drone.signals import SETPOINT_EXTRAS, SensorReadings
 
@@ -20,12 +21,8 @@ MAX_ROW = 256  # values in one logged frame (row_map)
 N_WARNING = int(mujoco.mjtWarning.mjNWARNING)  # MuJoCo's own count (kernel.c asserts mujoco.h's)
 N_BAT = len(CURVE_SOC)  # rows of the battery discharge curve (drone.model.battery)
 
-# Truth vector layout (drone.signals.Truth, rotor speeds signed by spin)
-TRUTH = ("t_s", "x_m", "y_m", "alt_m", "vx_m_s", "vy_m_s", "vz_m_s", "roll_rad", "pitch_rad",
-         "yaw_rad", "qw", "qx", "qy", "qz", "p_rad_s", "q_rad_s", "r_rad_s", "fx_m_s2",
-         "fy_m_s2", "fz_m_s2", "sonar_range_m", "battery_v", "battery_soc", "w1", "w2", "w3",
-         "w4", "tilt_rad",
-         "world_x_m", "world_y_m", "world_z_m")  # the CoG in MuJoCo's world (frame kind "world")
+# Truth vector layout: drone.model.cycle's (drone.signals.Truth, rotor speeds signed by spin)
+TRUTH = cycle.TRUTH
 N_TRUTH = len(TRUTH)
 READINGS = tuple(SensorReadings.__dataclass_fields__)  # what the flight software gets
 N_READ = len(READINGS)
@@ -58,14 +55,14 @@ FIELDS = [
     ("qadr", I, 1), ("dadr", I, 1), ("body", I, 1), ("acc_adr", I, 1), ("sonar_adr", I, 1),
     ("prop_dof", I, 4), ("rotor_site", I, 4), ("n_sub", I, 1),
     # --- options ------------------------------------------------------------------------
-    ("ground_effect", I, 1), ("drag", I, 1), ("noise", I, 1), ("p_dead", I, 1),
+    ("ground_effect", I, 1), ("drag", I, 1), ("noise", I, 1),
     ("n_table", I, 1), ("warn_every", I, 1), ("health_calls", I, 1), ("warn0", I, N_WARNING),
     # --- flight-software wiring -----------------------------------------------------------
     ("n_in", I, 1), ("in_map", I, MAX_IO),
     ("n_row", I, 1), ("row_map", I, MAX_ROW),  # the frame's values: indices into vals
     ("o_armed", I, 1), ("o_cal", I, 1), ("o_land", I, 1),
     ("o_code", I, 1), ("o_motor", I, 4),
-    ("has_prev", I, 1), ("has_held", I, 1), ("flags", I, 4),  # calibrated, armed, land, code
+    ("has_prev", I, 1), ("flags", I, 4),  # calibrated, armed, land, code
     ("flags_changed", I, 1),
     # --- plant ------------------------------------------------------------------------------
     ("frd_sign", D, 3),  # drone.frames.FRD_SIGNS
@@ -81,13 +78,10 @@ FIELDS = [
     ("soc", D, 1), ("current", D, 1), ("cap_ah", D, 1), ("v_full", D, 1), ("v_empty", D, 1),
     ("r_ohm", D, 1), ("i_hover", D, 1), ("i_elec", D, 1), ("t_hover", D, 1),
     ("bat_soc", D, N_BAT), ("bat_shape", D, N_BAT),
-    ("r_sub", D, 3), ("alt_cog", D, 1),
+    ("kin", D, len(cycle.KIN)),  # drone.model.cycle.kinematics of the present state
     # --- sensors ------------------------------------------------------------------------------
-    ("bias", D, 6), ("std", D, 6), ("alsb", D, 1), ("glsb", D, 1), ("ar", D, 1), ("gr", D, 1),
-    ("smin", D, 1), ("smax", D, 1), ("junk", D, 1), ("junk_std", D, 1), ("flow_dt", D, 1),
-    ("flow_std", D, 1), ("flow_min", D, 1), ("flow_max", D, 1), ("sonar_std", D, 1),
-    ("drop", D, 1), ("p0", D, 1), ("grad", D, 1), ("p_std", D, 1), ("stuck_s", D, 1),
-    ("prev", D, N_READ), ("held", D, 1), ("flow_next", D, 1),
+    ("bias", D, 6), ("std", D, 6), ("sens", D, len(cycle.SENS)),  # cycle.measure's constants
+    ("sens_state", D, len(cycle.SENS_STATE)), ("prev", D, N_READ),
     # --- loop -------------------------------------------------------------------------------
     ("vals", D, N_VALS), ("fsw_in", D, MAX_IO),
 ]
@@ -105,6 +99,8 @@ def c_header() -> str:
     lines.append("} Kernel;")
     for k, name in enumerate(TRUTH):
         lines.append(f"#define T_{name.upper()} {k}")
+    for k, name in enumerate(cycle.KIN):
+        lines.append(f"#define K_{name.upper()} {k}")
     lines += [f"#define N_READ {N_READ}", f"#define N_BAT {N_BAT}", f"#define N_TRUTH {N_TRUTH}",
               f"#define V_READ {V_READ}", f"#define V_CMD {V_CMD}", f"#define V_TRUTH {V_TRUTH}",
               f"#define V_OUT {V_OUT}", f"#define N_WARNING {N_WARNING}",

@@ -131,6 +131,166 @@ def quant_sat(x: float, lsb: float, r: float) -> float:
     return r if x > r else (-r if x < -r else x)
 
 
+# --- kinematics and truth ----------------------------------------------------------------------
+# kinematics() output: CoG offset r and CoG velocity in the world, body rates (FLU), the drag
+# moment arm (body CoM -> whole-drone CoM, world), the CoG height
+KIN = ("rx", "ry", "rz", "vx", "vy", "vz", "wl0", "wl1", "wl2", "subx", "suby", "subz", "alt")
+(K_RX, K_RY, K_RZ, K_VX, K_VY, K_VZ, K_WL0, K_WL1, K_WL2, K_SUBX, K_SUBY, K_SUBZ,
+ K_ALT) = range(len(KIN))
+
+# The truth vector (drone.signals.Truth's fields, rotor speeds w1..w4 signed by spin) and the
+# CoG in MuJoCo's world (the log's /truth/pose)
+TRUTH = ("t_s", "x_m", "y_m", "alt_m", "vx_m_s", "vy_m_s", "vz_m_s", "roll_rad", "pitch_rad",
+         "yaw_rad", "qw", "qx", "qy", "qz", "p_rad_s", "q_rad_s", "r_rad_s", "fx_m_s2",
+         "fy_m_s2", "fz_m_s2", "sonar_range_m", "battery_v", "battery_soc", "w1", "w2", "w3",
+         "w4", "tilt_rad", "world_x_m", "world_y_m", "world_z_m")
+(T_T_S, T_X_M, T_Y_M, T_ALT_M, T_VX_M_S, T_VY_M_S, T_VZ_M_S, T_ROLL_RAD, T_PITCH_RAD,
+ T_YAW_RAD, T_QW, T_QX, T_QY, T_QZ, T_P_RAD_S, T_Q_RAD_S, T_R_RAD_S, T_FX_M_S2, T_FY_M_S2,
+ T_FZ_M_S2, T_SONAR_RANGE_M, T_BATTERY_V, T_BATTERY_SOC, T_W1, T_W2, T_W3, T_W4, T_TILT_RAD,
+ T_WORLD_X_M, T_WORLD_Y_M, T_WORLD_Z_M) = range(len(TRUTH))
+assert all(globals()[f"T_{n.upper()}"] == i for i, n in enumerate(TRUTH))
+
+
+def kinematics(qp: Vec, qv: Vec, com: Vec, sub: Vec, k: Out) -> None:
+    """Root pose qp (x y z w x y z) and twist qv (world linear, body angular) -> KIN."""
+    w, x, y, z = qp[3], qp[4], qp[5], qp[6]
+    r00 = 1 - 2 * (y * y + z * z)  # R(q): body in the world
+    r01 = 2 * (x * y - w * z)
+    r02 = 2 * (x * z + w * y)
+    r10 = 2 * (x * y + w * z)
+    r11 = 1 - 2 * (x * x + z * z)
+    r12 = 2 * (y * z - w * x)
+    r20 = 2 * (x * z - w * y)
+    r21 = 2 * (y * z + w * x)
+    r22 = 1 - 2 * (x * x + y * y)
+    cx, cy, cz = com[0], com[1], com[2]  # CoG in the body frame
+    rx = r00 * cx + r01 * cy + r02 * cz
+    ry = r10 * cx + r11 * cy + r12 * cz
+    rz = r20 * cx + r21 * cy + r22 * cz
+    sx, sy, sz = sub[0], sub[1], sub[2]  # body CoM -> subtree CoM, body frame
+    k[K_SUBX] = r00 * sx + r01 * sy + r02 * sz
+    k[K_SUBY] = r10 * sx + r11 * sy + r12 * sz
+    k[K_SUBZ] = r20 * sx + r21 * sy + r22 * sz
+    wl0, wl1, wl2 = qv[3], qv[4], qv[5]  # body-frame angular velocity
+    ox = r00 * wl0 + r01 * wl1 + r02 * wl2  # in the world, for v_cog = v_origin + omega x r
+    oy = r10 * wl0 + r11 * wl1 + r12 * wl2
+    oz = r20 * wl0 + r21 * wl1 + r22 * wl2
+    k[K_RX] = rx
+    k[K_RY] = ry
+    k[K_RZ] = rz
+    k[K_VX] = qv[0] + oy * rz - oz * ry
+    k[K_VY] = qv[1] + oz * rx - ox * rz
+    k[K_VZ] = qv[2] + ox * ry - oy * rx
+    k[K_WL0] = wl0
+    k[K_WL1] = wl1
+    k[K_WL2] = wl2
+    k[K_ALT] = qp[2] + rz
+
+
+def clamp1(s: float) -> float:
+    return 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
+
+
+def truth(t: float, qp: Vec, k: Vec, sd: Vec, acc: int, sonar: int, s: Vec, battery_v: float,
+          soc: float, spin: Vec, omega: Vec, T: Out) -> None:
+    """The truth vector TRUTH in firmware axes: s = drone.frames.FRD_SIGNS, the sign each MuJoCo
+    axis takes (quaternion (w, x, y, z) -> (w, s0 x, s1 y, s2 z)); sd: MuJoCo's sensordata."""
+    w, x, y, z = qp[3], qp[4], qp[5], qp[6]
+    T[T_T_S] = t
+    T[T_X_M] = s[0] * (qp[0] + k[K_RX])
+    T[T_Y_M] = s[1] * (qp[1] + k[K_RY])
+    T[T_ALT_M] = -(s[2] * (qp[2] + k[K_RZ]))  # altitude: up, the NED z negated
+    T[T_VX_M_S] = s[0] * k[K_VX]
+    T[T_VY_M_S] = s[1] * k[K_VY]
+    T[T_VZ_M_S] = s[2] * k[K_VZ]
+    fx, fy, fz = s[0] * x, s[1] * y, s[2] * z  # the FRD quaternion's vector part, ZYX angles
+    T[T_ROLL_RAD] = math.atan2(2.0 * (w * fx + fy * fz), 1.0 - 2.0 * (fx * fx + fy * fy))
+    T[T_PITCH_RAD] = math.asin(clamp1(2.0 * (w * fy - fz * fx)))
+    T[T_YAW_RAD] = math.atan2(2.0 * (w * fz + fx * fy), 1.0 - 2.0 * (fy * fy + fz * fz))
+    T[T_QW] = w
+    T[T_QX] = x
+    T[T_QY] = y
+    T[T_QZ] = z
+    T[T_P_RAD_S] = s[0] * k[K_WL0]
+    T[T_Q_RAD_S] = s[1] * k[K_WL1]
+    T[T_R_RAD_S] = s[2] * k[K_WL2]
+    T[T_FX_M_S2] = s[0] * sd[acc]
+    T[T_FY_M_S2] = s[1] * sd[acc + 1]
+    T[T_FZ_M_S2] = s[2] * sd[acc + 2]
+    r = sd[sonar]
+    T[T_SONAR_RANGE_M] = r if r >= 0.0 else math.inf
+    T[T_BATTERY_V] = battery_v
+    T[T_BATTERY_SOC] = soc
+    for i in range(4):
+        T[T_W1 + i] = spin[i] * omega[i]
+    T[T_TILT_RAD] = math.acos(clamp1(1.0 - 2.0 * (x * x + y * y)))
+    T[T_WORLD_X_M] = qp[0] + k[K_RX]
+    T[T_WORLD_Y_M] = qp[1] + k[K_RY]
+    T[T_WORLD_Z_M] = qp[2] + k[K_RZ]
+
+
+# --- sensors ---------------------------------------------------------------------------------
+# sensor constants (Sensors.engine_state "sens", in this order) and state
+SENS = ("alsb", "glsb", "ar", "gr", "smin", "smax", "junk", "junk_std", "flow_dt", "flow_std",
+        "flow_min", "flow_max", "sonar_std", "drop", "p0", "grad", "p_std", "p_dead", "stuck_s")
+(S_ALSB, S_GLSB, S_AR, S_GR, S_SMIN, S_SMAX, S_JUNK, S_JUNK_STD, S_FLOW_DT, S_FLOW_STD,
+ S_FLOW_MIN, S_FLOW_MAX, S_SONAR_STD, S_DROP, S_P0, S_GRAD, S_P_STD, S_P_DEAD,
+ S_STUCK_S) = range(len(SENS))
+SENS_STATE = ("held", "has_held", "flow_next")  # sonar's last reading (and whether one was
+#   taken), sim time of the next optical-flow frame
+(ST_HELD, ST_HAS_HELD, ST_FLOW_NEXT) = range(len(SENS_STATE))
+
+
+def measure(T: Vec, n: Vec, bias: Vec, std: Vec, c: Vec, st: Out, out: Out) -> None:
+    """The readings (SensorReadings order) of the truth T at this instant, with noise row n
+    (drone.sensors: acc xyz, gyro xyz, sonar, junk, pressure, dropout (uniform), flow x y)."""
+    r = T[T_SONAR_RANGE_M]
+    t = T[T_T_S]
+    if r < c[S_SMIN]:
+        sonar = c[S_JUNK] + c[S_JUNK_STD] * n[7]
+    elif r > c[S_SMAX] or not math.isfinite(r):
+        sonar = 0.0
+    else:
+        sonar = r + c[S_SONAR_STD] * n[6]
+    if n[9] < c[S_DROP]:
+        sonar = 0.0
+    if 0.0 <= c[S_STUCK_S] <= t and st[ST_HAS_HELD] > 0.5:
+        sonar = st[ST_HELD]
+    else:
+        st[ST_HELD] = sonar
+        st[ST_HAS_HELD] = 1.0
+    pressure = 0.0 if c[S_P_DEAD] > 0.5 else c[S_P0] - c[S_GRAD] * T[T_ALT_M] + c[S_P_STD] * n[8]
+    fvx = 0.0
+    fvy = 0.0
+    fvalid = 0.0
+    if t + 1e-9 >= st[ST_FLOW_NEXT]:  # a new camera frame
+        st[ST_FLOW_NEXT] += c[S_FLOW_DT]
+        height = T[T_SONAR_RANGE_M] * math.cos(T[T_TILT_RAD])
+        if c[S_FLOW_MIN] <= height <= c[S_FLOW_MAX]:
+            cr, sr = math.cos(T[T_ROLL_RAD]), math.sin(T[T_ROLL_RAD])
+            cp, sp = math.cos(T[T_PITCH_RAD]), math.sin(T[T_PITCH_RAD])
+            cy, sy = math.cos(T[T_YAW_RAD]), math.sin(T[T_YAW_RAD])
+            vx, vy, vz = T[T_VX_M_S], T[T_VY_M_S], T[T_VZ_M_S]
+            bx = cp * cy * vx + cp * sy * vy - sp * vz  # world velocity in body x, y
+            by = (sr * sp * cy - cr * sy) * vx + (sr * sp * sy + cr * cy) * vy + sr * cp * vz
+            fvx = bx + c[S_FLOW_STD] * n[10]
+            fvy = by + c[S_FLOW_STD] * n[11]
+            fvalid = 1.0
+    out[0] = quant_sat(T[T_FX_M_S2] + bias[0] + std[0] * n[0], c[S_ALSB], c[S_AR])
+    out[1] = quant_sat(T[T_FY_M_S2] + bias[1] + std[1] * n[1], c[S_ALSB], c[S_AR])
+    out[2] = quant_sat(T[T_FZ_M_S2] + bias[2] + std[2] * n[2], c[S_ALSB], c[S_AR])
+    out[3] = quant_sat(T[T_P_RAD_S] + bias[3] + std[3] * n[3], c[S_GLSB], c[S_GR])
+    out[4] = quant_sat(T[T_Q_RAD_S] + bias[4] + std[4] * n[4], c[S_GLSB], c[S_GR])
+    out[5] = quant_sat(T[T_R_RAD_S] + bias[5] + std[5] * n[5], c[S_GLSB], c[S_GR])
+    out[6] = sonar
+    out[7] = pressure
+    out[8] = T[T_BATTERY_V]
+    out[9] = 100.0 * T[T_BATTERY_SOC]
+    out[10] = fvx
+    out[11] = fvy
+    out[12] = fvalid
+
+
 KERNEL_FUNCTIONS = (table_interp, rotor_speed, thrust_for_rotor_speed, motor_clamp, battery_ocv,
                     battery_terminal, battery_current, battery_soc_after, ground_effect_gain,
-                    ray_gain, dryden_advance, quant_sat)
+                    ray_gain, dryden_advance, quant_sat, kinematics, clamp1, truth, measure)

@@ -149,6 +149,8 @@ class Plant:
         pz = self.model.prop_props.inertia_kgm2
         self._prop_izz = float(pz[2][2])  # about the hinge axis (the prop's CoM is on it)
         self._com_body = self.model.total_props.com_m  # CoG in the body frame (FLU)
+        self._kin = [0.0] * len(cycle.KIN)
+        self._truth = [0.0] * len(cycle.TRUTH)
         self._ray_pnt = np.zeros(3)
         self._ray_dir = np.array([0.0, 0.0, -1.0])
         self._ray_geom = np.zeros(1, dtype=np.int32)
@@ -218,10 +220,10 @@ class Plant:
                                   f"the physics step {self.physics_dt_s} s", "choose matching rates")
             self._period = period_s
         d = self.mj_data
-        vx, vy, vz = self._kinematics()[3]  # fresh CoG height, velocity and drag arm
+        kin = self._kinematics()  # fresh CoG height, velocity and drag arm
         thrust = self.motors.advance(commands, armed, self.battery.voltage_v, period_s)
         self.battery.discharge(thrust, period_s)
-        if self.ground_effect and self._alt < GROUND_EFFECT_CEILING_M:
+        if self.ground_effect and kin[cycle.K_ALT] < GROUND_EFFECT_CEILING_M:
             gains = self._ground_gains()
         else:
             gains = (1.0, 1.0, 1.0, 1.0)
@@ -238,10 +240,11 @@ class Plant:
         if self.drag:
             p = self.model.params
             wx, wy, wz = self.wind_m_s  # drag acts on the air-relative velocity
-            fx, fy, fz = linear_drag(vx - wx, vy - wy, vz - wz, p.drag_xy_n_s_m, p.drag_z_n_s_m)
+            fx, fy, fz = linear_drag(kin[cycle.K_VX] - wx, kin[cycle.K_VY] - wy,
+                                     kin[cycle.K_VZ] - wz, p.drag_xy_n_s_m, p.drag_z_n_s_m)
             # xfrc acts at the body's own CoM; add the moment that moves it to the drone's CoG
             # (propellers included), so drag alone never pitches the drone
-            rx, ry, rz = self._r_sub
+            rx, ry, rz = kin[cycle.K_SUBX], kin[cycle.K_SUBY], kin[cycle.K_SUBZ]
             d.xfrc_applied[self._body] = (fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz,
                                           rx * fy - ry * fx)
 
@@ -296,58 +299,28 @@ class Plant:
             **self.motors.engine_state(control_dt_s), **self.battery.engine_state()}
 
     # --- outputs -----------------------------------------------------------------------------
-    def _kinematics(self):
-        """Root pose and twist as lists, the CoG offset r and CoG velocity in the world, the
-        body-frame angular velocity; also the CoG height and the drag moment arm (plain floats)."""
+    def _kinematics(self) -> list[float]:
+        """drone.model.cycle.kinematics of the present state (cycle.KIN: CoG offset and
+        velocity in the world, body rates, drag moment arm, CoG height); also keeps qpos."""
         d = self.mj_data
         q, a = self._qadr, self._dadr
-        qp = d.qpos[q:q + 7].tolist()
-        qv = d.qvel[a:a + 6].tolist()
-        w, x, y, z = qp[3], qp[4], qp[5], qp[6]
-        # rotation matrix R(q) of the body in the world
-        r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
-        r10, r11, r12 = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
-        r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
-        cx, cy, cz = self._com_body  # CoG in the body frame
-        rx, ry, rz = r00 * cx + r01 * cy + r02 * cz, r10 * cx + r11 * cy + r12 * cz, r20 * cx + r21 * cy + r22 * cz
-        sx, sy, sz = self._sub_off  # body CoM -> subtree CoM, body frame (drag moment arm)
-        self._r_sub = (r00 * sx + r01 * sy + r02 * sz, r10 * sx + r11 * sy + r12 * sz,
-                       r20 * sx + r21 * sy + r22 * sz)
-        wl0, wl1, wl2 = qv[3], qv[4], qv[5]  # body-frame angular velocity
-        ox = r00 * wl0 + r01 * wl1 + r02 * wl2  # in the world, for v_cog = v_origin + omega x r
-        oy = r10 * wl0 + r11 * wl1 + r12 * wl2
-        oz = r20 * wl0 + r21 * wl1 + r22 * wl2
-        v = (qv[0] + oy * rz - oz * ry, qv[1] + oz * rx - ox * rz, qv[2] + ox * ry - oy * rx)
-        self._alt = qp[2] + rz
-        return qp, qv, (rx, ry, rz), v, wl0, wl1, wl2
+        self._qp = qp = d.qpos[q:q + 7].tolist()
+        cycle.kinematics(qp, d.qvel[a:a + 6].tolist(), self._com_body, self._sub_off, self._kin)
+        return self._kin
 
     def truth(self) -> Truth:
-        """Ground truth in firmware axes (via drone.frames). Pose and velocities are exact at
-        the present time; the accelerometer and sonar come from MuJoCo's sensors, evaluated at
-        the start of the last physics step. Plain floats: one list copy per MuJoCo array."""
+        """Ground truth in firmware axes (drone.model.cycle.truth, with drone.frames' signs).
+        Pose and velocities are exact at the present time; the accelerometer and sonar come
+        from MuJoCo's sensors, evaluated at the start of the last physics step."""
         d = self.mj_data
-        qp, qv, (rx, ry, rz), (vwx, vwy, vwz), wl0, wl1, wl2 = self._kinematics()
-        sd = d.sensordata.tolist()
-        w, x, y, z = qp[3], qp[4], qp[5], qp[6]
-        px, py, pz = frames.vec_to_frd(qp[0] + rx, qp[1] + ry, qp[2] + rz)
-        vx, vy, vz = frames.vec_to_frd(vwx, vwy, vwz)
-        roll, pitch, yaw = frames.quat_to_euler_frd(w, x, y, z)
-        p_, q_, r_ = frames.vec_to_frd(wl0, wl1, wl2)
-        i = self._acc
-        fx, fy, fz = frames.vec_to_frd(sd[i], sd[i + 1], sd[i + 2])
-        sonar = sd[self._sonar]
-        spin = self.model.spin_dirs
-        om = self.motors.omega
+        k = self._kinematics()
         bat = self.battery
-        return Truth(
-            t_s=d.time, x_m=px, y_m=py, alt_m=-pz, vx_m_s=vx, vy_m_s=vy, vz_m_s=vz,
-            roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw, qw=w, qx=x, qy=y, qz=z,
-            p_rad_s=p_, q_rad_s=q_, r_rad_s=r_, fx_m_s2=fx, fy_m_s2=fy, fz_m_s2=fz,
-            sonar_range_m=sonar if sonar >= 0.0 else math.inf,
-            battery_v=bat.voltage_v, battery_soc=bat.soc,
-            rotor_speed_rad_s=(spin[0] * om[0], spin[1] * om[1], spin[2] * om[2], spin[3] * om[3]),
-            tilt_rad=frames.tilt_from_quat(w, x, y, z),
-        )
+        T = self._truth
+        cycle.truth(d.time, self._qp, k, d.sensordata.tolist(), self._acc, self._sonar,
+                    frames.FRD_SIGNS, bat.voltage_v, bat.soc, self.model.spin_dirs,
+                    self.motors.omega, T)
+        return Truth(*T[:cycle.T_W1], rotor_speed_rad_s=tuple(T[cycle.T_W1:cycle.T_W4 + 1]),
+                     tilt_rad=T[cycle.T_TILT_RAD])
 
     def health(self) -> str | None:
         """None while the simulation is sound; otherwise why it diverged. The state is checked
