@@ -58,16 +58,9 @@ static void set_commands(Kernel *K, const mjModel *m, mjData *d, const double *c
     kinematics(K, d);
     const double *k = K->kin;
     double v = battery_voltage(K);
-    double thrust[4], gains[4] = {1.0, 1.0, 1.0, 1.0};
-    for (int i = 0; i < 4; i++) {
-        double c = py_motor_clamp(cmd[i], armed, K->cmd_min, K->cmd_max);
-        double w_ss = (c <= 0.0 || v <= 0.0) ? 0.0
-            : py_rotor_speed(K->tab_cmd, K->tab_hz, K->n_table, c) * v / K->table_v;
-        double dd = K->omega[i] - w_ss;
-        thrust[i] = py_thrust_for_rotor_speed(K->tab_hz, K->tab_thrust, K->n_table,
-                                              w_ss + dd * K->mot_m);
-        K->omega[i] = w_ss + dd * K->mot_a;
-    }
+    double thrust[4], gains[4] = {1.0, 1.0, 1.0, 1.0}, prop_w[4];
+    py_motors_advance(cmd, armed, v, K->tab_cmd, K->tab_hz, K->tab_thrust, K->n_table, K->cmd_min,
+                      K->cmd_max, K->table_v, K->mot_a, K->mot_m, K->omega, thrust);
     K->current = py_battery_current(thrust, K->i_hover, K->i_elec, K->t_hover);
     K->soc = py_battery_soc_after(K->soc, K->current, period, K->cap_ah);
     if (K->ground_effect && k[K_ALT] < K->ge_ceiling) {
@@ -81,20 +74,10 @@ static void set_commands(Kernel *K, const mjModel *m, mjData *d, const double *c
             gains[i] = py_ray_gain(h, K->prop_radius, K->ge_max);
         }
     }
-    double c = K->prop_izz / period;
-    for (int i = 0; i < 4; i++) {
-        d->ctrl[i] = thrust[i] * K->motor_gain[i] * gains[i];
-        d->ctrl[4 + i] = c * (K->spin[i] * K->omega[i] - d->qvel[K->prop_dof[i]]);
-    }
-    if (K->drag) {
-        double fx = -K->drag_xy * (k[K_VX] - K->wind[0]);
-        double fy = -K->drag_xy * (k[K_VY] - K->wind[1]);
-        double fz = -K->drag_z * (k[K_VZ] - K->wind[2]);
-        double rx = k[K_SUBX], ry = k[K_SUBY], rz = k[K_SUBZ];
-        double *f = d->xfrc_applied + 6 * K->body;
-        f[0] = fx; f[1] = fy; f[2] = fz;
-        f[3] = ry * fz - rz * fy; f[4] = rz * fx - rx * fz; f[5] = rx * fy - ry * fx;
-    }
+    for (int i = 0; i < 4; i++) prop_w[i] = d->qvel[K->prop_dof[i]];
+    py_controls(thrust, K->motor_gain, gains, K->spin, K->omega, prop_w, K->prop_izz / period,
+                d->ctrl);
+    if (K->drag) py_drag_wrench(k, K->wind, K->drag_xy, K->drag_z, d->xfrc_applied + 6 * K->body);
 }
 
 /* --- Dryden gusts (DrydenWind.step): this period's gust, then the filters advance -------- */

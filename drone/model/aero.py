@@ -13,10 +13,5 @@ vertical (N s/m; assumed values, see the parameters). Good at the low speeds of 
 
 from __future__ import annotations
 
+from drone.model.cycle import drag_wrench, ground_effect_gain  # noqa: F401  (written once there)
 
-from drone.model.cycle import ground_effect_gain  # noqa: F401  (written once, in cycle.py)
-
-
-def linear_drag(vx: float, vy: float, vz: float, c_xy: float, c_z: float) -> tuple[float, float, float]:
-    """Drag force (N) in the frame the velocity is given in (z vertical)."""
-    return -c_xy * vx, -c_xy * vy, -c_z * vz

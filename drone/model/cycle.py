@@ -60,6 +60,20 @@ def motor_clamp(command: float, armed: int, lo: float, hi: float) -> float:
     return lo if command < lo else (hi if command > hi else command)
 
 
+def motors_advance(cmd: Vec, armed: int, v: float, tab_cmd: Vec, tab_hz: Vec, tab_thrust: Vec,
+                   n: int, lo: float, hi: float, table_v: float, a: float, m: float,
+                   omega: Out, thrust: Out) -> None:
+    """Hold four commands for one period at terminal voltage v: omega (rad/s, unsigned) to the
+    period's end, thrust the mean thrusts (N) over it (drone.model.motors: a = exp(-h/tau),
+    m = (tau/h)(1 - a); steady speed ~ v / table_v)."""
+    for i in range(4):
+        c = motor_clamp(cmd[i], armed, lo, hi)
+        w_ss = 0.0 if (c <= 0.0 or v <= 0.0) else rotor_speed(tab_cmd, tab_hz, n, c) * v / table_v
+        d = omega[i] - w_ss
+        thrust[i] = thrust_for_rotor_speed(tab_hz, tab_thrust, n, w_ss + d * m)
+        omega[i] = w_ss + d * a
+
+
 # --- battery ---------------------------------------------------------------------------------
 def battery_ocv(soc: float, curve_soc: Vec, curve_shape: Vec, n: int, v_empty: float,
                 v_full: float) -> float:
@@ -113,6 +127,33 @@ def ground_effect_gain(height_m: float, radius_m: float, max_gain: float) -> flo
 def ray_gain(h: float, radius_m: float, max_gain: float) -> float:
     """Ground-effect gain of a rotor whose downward ray hit at distance h (< 0: nothing)."""
     return 1.0 if h < 0 else ground_effect_gain(h, radius_m, max_gain)
+
+
+def controls(thrust: Vec, gain: Vec, ge: Vec, spin: Vec, omega: Vec, prop_w: Vec,
+             izz_over_h: float, ctrl: Out) -> None:
+    """MuJoCo's eight controls: thrust_i (mean thrust x motor gain x ground effect) and spin_i,
+    the torque I_p (w_end - w_now) / h that brings propeller i (now at prop_w[i]) to the motor
+    model's end-of-period speed (drone.model.plant's docstring: nothing counted twice)."""
+    for i in range(4):
+        ctrl[i] = thrust[i] * gain[i] * ge[i]
+    for i in range(4):
+        ctrl[4 + i] = izz_over_h * (spin[i] * omega[i] - prop_w[i])
+
+
+def drag_wrench(kin: Vec, wind: Vec, c_xy: float, c_z: float, f: Out) -> None:
+    """Linear drag on the air-relative CoG velocity (wind: the air's velocity, MuJoCo world),
+    as the wrench at the body's CoM (with the moment that moves it to the drone's CoG, so drag
+    alone never pitches the drone): MuJoCo's xfrc_applied row."""
+    fx = -c_xy * (kin[K_VX] - wind[0])
+    fy = -c_xy * (kin[K_VY] - wind[1])
+    fz = -c_z * (kin[K_VZ] - wind[2])
+    rx, ry, rz = kin[K_SUBX], kin[K_SUBY], kin[K_SUBZ]
+    f[0] = fx
+    f[1] = fy
+    f[2] = fz
+    f[3] = ry * fz - rz * fy
+    f[4] = rz * fx - rx * fz
+    f[5] = rx * fy - ry * fx
 
 
 # --- Dryden gusts ----------------------------------------------------------------------------
@@ -293,4 +334,5 @@ def measure(T: Vec, n: Vec, bias: Vec, std: Vec, c: Vec, st: Out, out: Out) -> N
 
 KERNEL_FUNCTIONS = (table_interp, rotor_speed, thrust_for_rotor_speed, motor_clamp, battery_ocv,
                     battery_terminal, battery_current, battery_soc_after, ground_effect_gain,
-                    ray_gain, dryden_advance, quant_sat, kinematics, clamp1, truth, measure)
+                    ray_gain, dryden_advance, quant_sat, kinematics, clamp1, truth, measure,
+                    motors_advance, controls, drag_wrench)

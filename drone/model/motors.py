@@ -69,16 +69,12 @@ class MotorBank:
         if h_s != self._h:  # decay over the period and the mean of the decay, once per period length
             self._h = h_s
             self._a, self._m = self.decay(h_s)
-        a, m = self._a, self._m
-        thrust_of = self.table.thrust_for_rotor_speed
-        clamp, steady = self.clamp, self.steady_speed
-        omega = self.omega
+        t = self.table
         means = [0.0, 0.0, 0.0, 0.0]
-        for i in range(4):
-            w_ss = steady(clamp(commands[i], armed), voltage_v)
-            d = omega[i] - w_ss
-            means[i] = thrust_of(w_ss + d * m)
-            omega[i] = w_ss + d * a
+        cycle.motors_advance([float(c) for c in commands], 1 if armed else 0, voltage_v,
+                             t.command, t.rotor_hz, t.thrust_n, len(t.command), self.command_min,
+                             self.command_max, self.table_voltage_v, self._a, self._m,
+                             self.omega, means)
         return means
 
     def settle(self, command: float, voltage_v: float) -> None:

@@ -28,7 +28,6 @@ import numpy as np
 from drone import frames
 from drone.errors import ConfigError
 from drone.model import cycle
-from drone.model.aero import linear_drag
 from drone.model.battery import Battery
 from drone.model.builder import rest_height_m
 from drone.model.drone_model import GRAVITY_M_S2, DroneModel
@@ -150,6 +149,8 @@ class Plant:
         self._prop_izz = float(pz[2][2])  # about the hinge axis (the prop's CoM is on it)
         self._com_body = self.model.total_props.com_m  # CoG in the body frame (FLU)
         self._kin = [0.0] * len(cycle.KIN)
+        self._ctrl = [0.0] * 8
+        self._wrench = [0.0] * 6
         self._truth = [0.0] * len(cycle.TRUTH)
         self._ray_pnt = np.zeros(3)
         self._ray_dir = np.array([0.0, 0.0, -1.0])
@@ -227,26 +228,17 @@ class Plant:
             gains = self._ground_gains()
         else:
             gains = (1.0, 1.0, 1.0, 1.0)
-        k = self._motor_gain  # thrust_scale * motor_scale_i
-        applied = [thrust[0] * k[0] * gains[0], thrust[1] * k[1] * gains[1],
-                   thrust[2] * k[2] * gains[2], thrust[3] * k[3] * gains[3]]
-        self.thrust_n = applied
-        # prop spin torques: accelerate each propeller to the motor model's end-of-period speed
-        om, spin, qv = self.motors.omega, self.model.spin_dirs, d.qvel
-        c = self._prop_izz / period_s
-        dof = self._prop_dof
-        d.ctrl[:] = applied + [c * (spin[0] * om[0] - qv[dof[0]]), c * (spin[1] * om[1] - qv[dof[1]]),
-                               c * (spin[2] * om[2] - qv[dof[2]]), c * (spin[3] * om[3] - qv[dof[3]])]
+        qv = d.qvel
+        ctrl = self._ctrl
+        cycle.controls(thrust, self._motor_gain, gains, self.model.spin_dirs, self.motors.omega,
+                       [qv[i] for i in self._prop_dof], self._prop_izz / period_s, ctrl)
+        self.thrust_n = ctrl[:4]  # mean thrust applied over the period, N
+        d.ctrl[:] = ctrl
         if self.drag:
             p = self.model.params
-            wx, wy, wz = self.wind_m_s  # drag acts on the air-relative velocity
-            fx, fy, fz = linear_drag(kin[cycle.K_VX] - wx, kin[cycle.K_VY] - wy,
-                                     kin[cycle.K_VZ] - wz, p.drag_xy_n_s_m, p.drag_z_n_s_m)
-            # xfrc acts at the body's own CoM; add the moment that moves it to the drone's CoG
-            # (propellers included), so drag alone never pitches the drone
-            rx, ry, rz = kin[cycle.K_SUBX], kin[cycle.K_SUBY], kin[cycle.K_SUBZ]
-            d.xfrc_applied[self._body] = (fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz,
-                                          rx * fy - ry * fx)
+            f = self._wrench
+            cycle.drag_wrench(kin, self.wind_m_s, p.drag_xy_n_s_m, p.drag_z_n_s_m, f)
+            d.xfrc_applied[self._body] = f
 
     def _ground_gains(self) -> list[float]:
         m, d, p = self.mj_model, self.mj_data, self.model.params
