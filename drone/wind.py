@@ -32,7 +32,7 @@ import numpy as np
 from drone.linalg import expm, solve_continuous_lyapunov
 
 from drone.errors import ConfigError
-from drone.model.cycle import dryden_advance
+from drone.model import cycle
 
 FT_M = 0.3048  # m per ft
 MIN_ALT_FT = 10.0  # lower end of MIL-F-8785C's low-altitude model, ft
@@ -107,29 +107,27 @@ class DrydenWind:
         lat = _filter(2, config.length_v_m / v, config.sigma_v_m_s, config.dt_s)
         ver = _filter(2, config.length_w_m / v, config.sigma_w_m_s, config.dt_s)
         # plain-float coefficients for the loop
-        self._ua = float(u[0][0, 0])
-        self._ul = float(u[1][0, 0])
-        self._uc = float(u[2][0])
+        self._u = (float(u[0][0, 0]), float(u[1][0, 0]), float(u[2][0]))  # a, l, c
         self._lat = self._coeffs(lat)
         self._ver = self._coeffs(ver)
         n0 = rng.standard_normal(5)
-        self._xu = float(u[3][0, 0] * n0[0])
-        self._xv = self._state0(lat[3], n0[1], n0[2])
-        self._xw = self._state0(ver[3], n0[3], n0[4])
+        self._x = [float(u[3][0, 0] * n0[0]), *self._state0(lat[3], n0[1], n0[2]),
+                   *self._state0(ver[3], n0[3], n0[4])]  # xu, xv (2), xw (2)
+        self._out = [0.0, 0.0, 0.0]
         self._block = np.zeros((0, 5))
         self._i = 0
         self._rows: list[list[float]] = []  # rows taken from noise_rows, not yet used by step
         self._j = 0
-        self.wind = self._output()
+        cycle.dryden_output(self._u, self._lat, self._ver, self._x, self._out)
+        self.wind = tuple(self._out)
 
     def engine_state(self) -> dict:
         """Filter coefficients, states and the present output by the C kernel's field names
         (drone.kernel.layout)."""
         if self._j < len(self._rows):
             raise RuntimeError("DrydenWind.engine_state: rows drawn by step() are pending")
-        return {"dryden": 1, "dr_ua": self._ua, "dr_ul": self._ul, "dr_uc": self._uc,
-                "dr_lat": self._lat, "dr_ver": self._ver, "dr_xu": self._xu,
-                "dr_xv": tuple(self._xv), "dr_xw": tuple(self._xw), "dr_out": tuple(self.wind)}
+        return {"dryden": 1, "dr_u": self._u, "dr_lat": self._lat, "dr_ver": self._ver,
+                "dr_x": tuple(self._x), "dr_out": tuple(self.wind)}
 
     @staticmethod
     def _coeffs(f) -> tuple[float, ...]:
@@ -140,14 +138,6 @@ class DrydenWind:
     @staticmethod
     def _state0(chol, n1: float, n2: float) -> list[float]:
         return [float(chol[0, 0] * n1), float(chol[1, 0] * n1 + chol[1, 1] * n2)]
-
-    def _output(self) -> tuple[float, float, float]:
-        lat, ver = self._lat, self._ver
-        return (self._uc * self._xu,
-                lat[7] * self._xv[0] + lat[8] * self._xv[1],
-                ver[7] * self._xw[0] + ver[8] * self._xw[1])
-
-    _advance = staticmethod(dryden_advance)
 
     def noise_rows(self, n: int) -> np.ndarray:
         """The next n rows of normals, one (n, 5) array, drawn BLOCK rows at a time: the only
@@ -170,8 +160,6 @@ class DrydenWind:
         n = self._rows[self._j]
         self._j += 1
         out = self.wind
-        self._xu = self._ua * self._xu + self._ul * n[0]
-        self._advance(self._xv, self._lat, n[1], n[2])
-        self._advance(self._xw, self._ver, n[3], n[4])
-        self.wind = self._output()
+        cycle.dryden_step(self._u, self._lat, self._ver, self._x, n, self._out)
+        self.wind = tuple(self._out)
         return out

@@ -10,7 +10,7 @@ Python bit for bit:
     or `Out` (a writable one: `double *`), by name (the module declares Vec and Out itself); locals typed by their first assignment (int for int
     expressions, else double); the return annotated `float`, `int` or None;
   * statements: assignment (also tuple unpacking, evaluated before any target is written, as in
-    Python), `+= -= *=`, `if/elif/else`, `for i in range(...)`, `while`, `return`, `out[i] = x`;
+    Python), `+= -= *=`, calls for their Out arguments, `if/elif/else`, `for i in range(...)`, `while`, `return`, `out[i] = x`;
   * expressions: + - * / (a true division, also of ints), // of ints, ** (libm pow, as
     CPython's float power), unary -, `not`, `and`/`or` on conditions, comparisons (chained ones
     too), `a if c else b`, `abs`, `float`, `math.sqrt exp cos sin atan2 asin acos floor isfinite`,
@@ -212,6 +212,9 @@ class _Fn(ast.NodeVisitor):
     def stmt(self, s, depth: int) -> None:
         if isinstance(s, ast.Expr) and isinstance(s.value, ast.Constant):
             return  # docstring
+        if isinstance(s, ast.Expr) and isinstance(s.value, ast.Call):
+            self.emit(self.call(s.value)[0] + ";", depth)  # a call for its Out arguments
+            return
         if isinstance(s, ast.Assign):
             if len(s.targets) != 1:
                 self.err(s, "one target per assignment")

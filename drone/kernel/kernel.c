@@ -85,12 +85,7 @@ static void dryden_step(Kernel *K, const double *n)
 {
     const double *S = K->frd_sign;  /* the plant takes the air velocity in MuJoCo's axes */
     for (int i = 0; i < 3; i++) K->wind[i] = S[i] * K->dr_out[i];
-    K->dr_xu = K->dr_ua * K->dr_xu + K->dr_ul * n[0];
-    py_dryden_advance(K->dr_xv, K->dr_lat, n[1], n[2]);
-    py_dryden_advance(K->dr_xw, K->dr_ver, n[3], n[4]);
-    K->dr_out[0] = K->dr_uc * K->dr_xu;
-    K->dr_out[1] = K->dr_lat[7] * K->dr_xv[0] + K->dr_lat[8] * K->dr_xv[1];
-    K->dr_out[2] = K->dr_ver[7] * K->dr_xw[0] + K->dr_ver[8] * K->dr_xw[1];
+    py_dryden_step(K->dr_u, K->dr_lat, K->dr_ver, K->dr_x, n, K->dr_out);
 }
 
 /* Plant.state_finite: the sum of qpos and qvel is finite */

@@ -70,8 +70,8 @@ FIELDS = [
     ("motor_gain", D, 4), ("prop_radius", D, 1), ("ge_max", D, 1), ("ge_ceiling", D, 1),
     ("drag_xy", D, 1), ("drag_z", D, 1), ("wind", D, 3),
     # Dryden gusts (drone.wind.DrydenWind): coefficients, filter states, present output (FRD)
-    ("dryden", I, 1), ("dr_ua", D, 1), ("dr_ul", D, 1), ("dr_uc", D, 1), ("dr_lat", D, 9),
-    ("dr_ver", D, 9), ("dr_xu", D, 1), ("dr_xv", D, 2), ("dr_xw", D, 2), ("dr_out", D, 3),
+    ("dryden", I, 1), ("dr_u", D, 3), ("dr_lat", D, 9), ("dr_ver", D, 9), ("dr_x", D, 5),
+    ("dr_out", D, 3),
     ("omega", D, 4), ("table_v", D, 1), ("cmd_min", D, 1), ("cmd_max", D, 1),
     ("mot_a", D, 1), ("mot_m", D, 1), ("two_pi", D, 1),
     ("tab_cmd", D, MAX_TABLE), ("tab_thrust", D, MAX_TABLE), ("tab_hz", D, MAX_TABLE),

@@ -157,11 +157,25 @@ def drag_wrench(kin: Vec, wind: Vec, c_xy: float, c_z: float, f: Out) -> None:
 
 
 # --- Dryden gusts ----------------------------------------------------------------------------
-def dryden_advance(x: Out, k: Vec, n1: float, n2: float) -> None:
-    """One step of a second-order Dryden filter: x+ = Ad x + L n (k: Ad, L, C coefficients)."""
-    x0, x1 = x[0], x[1]
-    x[0] = k[0] * x0 + k[1] * x1 + k[4] * n1
-    x[1] = k[2] * x0 + k[3] * x1 + k[5] * n1 + k[6] * n2
+# u: the longitudinal filter (a, l, c); lat, ver: the second-order ones (Ad 2x2 row-major,
+# L lower-triangular l00 l10 l11, C c0 c1); x: xu, xv0, xv1, xw0, xw1 (drone.wind)
+def dryden_output(u: Vec, lat: Vec, ver: Vec, x: Vec, out: Out) -> None:
+    """The gust (m/s, world FRD axes) of the filters' state x."""
+    out[0] = u[2] * x[0]
+    out[1] = lat[7] * x[1] + lat[8] * x[2]
+    out[2] = ver[7] * x[3] + ver[8] * x[4]
+
+
+def dryden_step(u: Vec, lat: Vec, ver: Vec, x: Out, n: Vec, out: Out) -> None:
+    """Advance the three filters by one step on the normals n (5) and give the new gust."""
+    x[0] = u[0] * x[0] + u[1] * n[0]
+    v0, v1 = x[1], x[2]
+    x[1] = lat[0] * v0 + lat[1] * v1 + lat[4] * n[1]
+    x[2] = lat[2] * v0 + lat[3] * v1 + lat[5] * n[1] + lat[6] * n[2]
+    w0, w1 = x[3], x[4]
+    x[3] = ver[0] * w0 + ver[1] * w1 + ver[4] * n[3]
+    x[4] = ver[2] * w0 + ver[3] * w1 + ver[5] * n[3] + ver[6] * n[4]
+    dryden_output(u, lat, ver, x, out)
 
 
 # --- sensors ---------------------------------------------------------------------------------
@@ -334,5 +348,5 @@ def measure(T: Vec, n: Vec, bias: Vec, std: Vec, c: Vec, st: Out, out: Out) -> N
 
 KERNEL_FUNCTIONS = (table_interp, rotor_speed, thrust_for_rotor_speed, motor_clamp, battery_ocv,
                     battery_terminal, battery_current, battery_soc_after, ground_effect_gain,
-                    ray_gain, dryden_advance, quant_sat, kinematics, clamp1, truth, measure,
+                    ray_gain, dryden_output, dryden_step, quant_sat, kinematics, clamp1, truth, measure,
                     motors_advance, controls, drag_wrench)
