@@ -70,3 +70,35 @@ def test_numpy_pd_hovers_through_the_callback_with_the_notice():
     assert s["fsw_runs_in"] == "python callback" and "traceable style" in s["notice"]
     assert s["exit_status"] == "completed"
     assert s["altitude_rms_error_m"] < 0.01 and s["max_tilt_hover_rad"] < 0.05
+
+
+def _plant_effect_module():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("plant_effect", ROOT / "examples" / "plant_effect.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_a_plant_effect_written_once_flies_equal_in_both_engines():
+    from test_kernel import assert_same_flight
+
+    m = _plant_effect_module()
+    opts = {"effects": [m.side_push_effect(start_s=1.0, force_n=0.05)]}
+    k = fly(duration_s=4.0, seed=2, plant_options=opts)
+    p = fly(duration_s=4.0, seed=2, engine="python", plant_options=opts)
+    assert k.summary["engine"] == "kernel" and k.summary["fsw_runs_in"] == "c"
+    assert_same_flight(p, k)
+    nominal = fly(duration_s=4.0, seed=2)
+    # pushed along MuJoCo's +y (left): the firmware's y (right) goes negative
+    y_push, y_nom = k.arrays["/truth/twist"]["y_m"], nominal.arrays["/truth/twist"]["y_m"]
+    assert y_push[-1] < y_nom[-1] - 0.05
+
+
+def test_a_plant_effect_parameter_out_of_its_declared_range_is_refused():
+    from drone.errors import ModelError
+
+    m = _plant_effect_module()
+    with pytest.raises(ModelError, match="force_n"):
+        fly(duration_s=1.0, plant_options={"effects": [m.side_push_effect(force_n=5.0)]})

@@ -64,17 +64,25 @@ def _libmujoco() -> ctypes.CDLL:
     return ctypes.CDLL(str(libs[0]))  # already loaded by mujoco: the same instance
 
 
-_LIB: ctypes.CDLL | None = None
+_LIB: ctypes.CDLL | None = None  # the nominal plant's
+_VARIANTS: dict[str, ctypes.CDLL] = {}  # plants with effects (drone.model.effects), by their C
 
 
-def library() -> ctypes.CDLL:
-    """The kernel's shared library, built on first use per content and compiler."""
+def library(effects=()) -> ctypes.CDLL:
+    """The kernel's shared library for a plant with these effects, built on first use per
+    content and compiler."""
     global _LIB
-    if _LIB is not None:
+    if not effects and _LIB is not None:
         return _LIB
     from firmware_gen import cache
 
-    out = library_path()
+    if effects:
+        from drone.model.effects import effects_c
+
+        text = effects_c(effects)
+        if text in _VARIANTS:
+            return _VARIANTS[text]
+    out = library_path(effects)
     lib = cache.load_library(out, KernelError)
     if lib.kernel_sizeof() != ctypes.sizeof(layout.KernelStruct):
         raise KernelError(str(out), "struct layout differs between C and ctypes",
@@ -86,18 +94,25 @@ def library() -> ctypes.CDLL:
     lib.kernel_truth.argtypes = [vp, vp, vp]
     lib.kernel_time_step.argtypes = [vp, vp, vp, vp, ctypes.c_int]
     lib.kernel_time_step.restype = ctypes.c_double
-    _LIB = lib
+    if effects:
+        if len(_VARIANTS) >= 16:
+            _VARIANTS.clear()
+        _VARIANTS[text] = lib
+    else:
+        _LIB = lib
     return lib
 
 
-def library_path() -> Path:
+def library_path(effects=()) -> Path:
     """libdrone_kernel.so in the build cache, (re)built when absent or damaged; not loaded."""
     import mujoco
 
     from firmware_gen import build, cache
 
+    from drone.model.effects import effects_c
+
     header = layout.c_header()
-    plant = plant_c()
+    plant = plant_c() + "\n" + effects_c(effects)
     src = SOURCE.read_text()
     cc = build.host_cc()
     key = cache.content_key([src, header, plant, cc + FLAGS, mujoco.__version__], 16)
@@ -177,7 +192,7 @@ class Kernel:
                  wind=None) -> None:
         """`sources`: the frame's (kind, name) per value (drone.log.topics.frame_sources):
         each kernel row is t, then those values."""
-        self.lib = library()
+        self.lib = library(plant.effects)
         self.plant, self.sensors, self.fsw = plant, sensors, fsw
         self.k = k = layout.KernelStruct()
         mj = _libmujoco()

@@ -77,7 +77,12 @@ static void set_commands(Kernel *K, const mjModel *m, mjData *d, const double *c
     for (int i = 0; i < 4; i++) prop_w[i] = d->qvel[K->prop_dof[i]];
     py_controls(thrust, K->motor_gain, gains, K->spin, K->omega, prop_w, K->prop_izz / period,
                 d->ctrl);
-    if (K->drag) py_drag_wrench(k, K->wind, K->drag_xy, K->drag_z, d->xfrc_applied + 6 * K->body);
+    double *f = d->xfrc_applied + 6 * K->body;
+    if (K->drag) py_drag_wrench(k, K->wind, K->drag_xy, K->drag_z, f);
+    if (K->effects) {  /* drone.model.effects: the user's plant effects, generated */
+        if (!K->drag) memset(f, 0, 6 * sizeof(double));
+        plant_effects(k, d->time, K->effect_p, d->ctrl, f);
+    }
 }
 
 /* --- Dryden gusts (DrydenWind.step): this period's gust, then the filters advance -------- */

@@ -18,6 +18,7 @@ from drone.signals import SETPOINT_EXTRAS, SensorReadings
 MAX_TABLE = 64  # thrust-stand rows
 MAX_IO = 160  # flight-software inputs / outputs
 MAX_ROW = 256  # values in one logged frame (row_map)
+MAX_EFFECT_P = 64  # parameters of a plant's effects
 N_WARNING = int(mujoco.mjtWarning.mjNWARNING)  # MuJoCo's own count (kernel.c asserts mujoco.h's)
 N_BAT = len(CURVE_SOC)  # rows of the battery discharge curve (drone.model.battery)
 
@@ -55,7 +56,7 @@ FIELDS = [
     ("qadr", I, 1), ("dadr", I, 1), ("body", I, 1), ("acc_adr", I, 1), ("sonar_adr", I, 1),
     ("prop_dof", I, 4), ("rotor_site", I, 4), ("n_sub", I, 1),
     # --- options ------------------------------------------------------------------------
-    ("ground_effect", I, 1), ("drag", I, 1), ("noise", I, 1),
+    ("ground_effect", I, 1), ("drag", I, 1), ("noise", I, 1), ("effects", I, 1),
     ("n_table", I, 1), ("warn_every", I, 1), ("health_calls", I, 1), ("warn0", I, N_WARNING),
     # --- flight-software wiring -----------------------------------------------------------
     ("n_in", I, 1), ("in_map", I, MAX_IO),
@@ -69,6 +70,7 @@ FIELDS = [
     ("dt", D, 1), ("prop_izz", D, 1), ("com_body", D, 3), ("sub_off", D, 3), ("spin", D, 4),
     ("motor_gain", D, 4), ("prop_radius", D, 1), ("ge_max", D, 1), ("ge_ceiling", D, 1),
     ("drag_xy", D, 1), ("drag_z", D, 1), ("wind", D, 3),
+    ("effect_p", D, MAX_EFFECT_P),  # the plant effects' parameters (drone.model.effects)
     # Dryden gusts (drone.wind.DrydenWind): coefficients, filter states, present output (FRD)
     ("dryden", I, 1), ("dr_u", D, 3), ("dr_lat", D, 9), ("dr_ver", D, 9), ("dr_x", D, 5),
     ("dr_out", D, 3),

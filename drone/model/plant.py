@@ -30,6 +30,7 @@ from drone.errors import ConfigError
 from drone.model import cycle
 from drone.model.battery import Battery
 from drone.model.builder import rest_height_m
+from drone.model.effects import check_effects
 from drone.model.drone_model import GRAVITY_M_S2, DroneModel
 from drone.model.motors import MotorBank
 from drone.signals import Truth
@@ -55,7 +56,7 @@ class Plant:
     def __init__(self, model: DroneModel, *, physics_dt_s: float = 0.001, ground_effect: bool = True,
                  drag: bool = True, battery_soc: float = 1.0, thrust_scale: float = 1.0,
                  motor_scale=(1.0, 1.0, 1.0, 1.0), start: str = "platform",
-                 mass_scale: float = 1.0, inertia_scale: float = 1.0) -> None:
+                 mass_scale: float = 1.0, inertia_scale: float = 1.0, effects=()) -> None:
         if not (isinstance(physics_dt_s, (int, float)) and 1e-5 <= physics_dt_s <= 0.01):
             raise ConfigError("plant.physics_dt_s", f"{physics_dt_s!r} s is outside [1e-5, 0.01]",
                               "use e.g. 0.001")
@@ -66,6 +67,8 @@ class Plant:
         if len(motor_scale) != 4 or not all(math.isfinite(s) and s >= 0 for s in motor_scale):
             raise ConfigError("plant.motor_scale", f"{motor_scale!r} must be 4 values >= 0",
                               "e.g. (1, 1, 1, 1)")
+        self.effects = check_effects(effects)  # user plant effects (drone.model.effects)
+        self._effect_p = tuple(v for e in self.effects for v in e.vector())
         mujoco.set_mju_user_warning(_collect_warning)
         self.model = model
         self.physics_dt_s = float(physics_dt_s)
@@ -232,12 +235,21 @@ class Plant:
         ctrl = self._ctrl
         cycle.controls(thrust, self._motor_gain, gains, self.model.spin_dirs, self.motors.omega,
                        [qv[i] for i in self._prop_dof], self._prop_izz / period_s, ctrl)
-        self.thrust_n = ctrl[:4]  # mean thrust applied over the period, N
-        d.ctrl[:] = ctrl
+        f = self._wrench
         if self.drag:
             p = self.model.params
-            f = self._wrench
             cycle.drag_wrench(kin, self.wind_m_s, p.drag_xy_n_s_m, p.drag_z_n_s_m, f)
+        if self.effects:  # the user's plant effects, after the nominal plant
+            if not self.drag:
+                f[:] = [0.0] * 6
+            pv, off = self._effect_p, 0
+            for e in self.effects:
+                n = len(e.params.params)
+                e.apply(kin, d.time, pv[off:off + n], ctrl, f)
+                off += n
+        self.thrust_n = ctrl[:4]  # thrust applied over the period, N
+        d.ctrl[:] = ctrl
+        if self.drag or self.effects:
             d.xfrc_applied[self._body] = f
 
     def _ground_gains(self) -> list[float]:
@@ -287,7 +299,8 @@ class Plant:
             "ge_max": p.ground_effect_max_gain, "ge_ceiling": GROUND_EFFECT_CEILING_M,
             "drag_xy": p.drag_xy_n_s_m, "drag_z": p.drag_z_n_s_m, "wind": tuple(self.wind_m_s),
             "warn_every": WARNING_CHECK_EVERY, "health_calls": self._health_calls,
-            "warn0": tuple(self._warn0),
+            "warn0": tuple(self._warn0), "effects": int(bool(self.effects)),
+            "effect_p": self._effect_p,
             **self.motors.engine_state(control_dt_s), **self.battery.engine_state()}
 
     # --- outputs -----------------------------------------------------------------------------
