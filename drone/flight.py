@@ -7,7 +7,8 @@
 `--json` object) and the recorded arrays. Deterministic for a given seed.
 
 Two engines run that loop: `_python_loop` below, the reference, and `drone.kernel` (the same
-cycle transcribed into C, fed and read once per simulated second by `_kernel_loop`), the
+cycle in C: a fixed skeleton around the plant's functions generated from drone/model/cycle.py,
+fed and read once per simulated second by `_kernel_loop`), the
 default wherever the flight software has a C form (`float`: the traced FlightSoftware as
 IEEE-double C; `sil`: the fixed-point firmware). They give the same flight bit for bit
 (tests/test_kernel.py); `fixed` and `pil` run in the Python loop.
@@ -29,7 +30,8 @@ import numpy as np
 from drone.errors import ConfigError
 from drone.fieldspec import (ANY, BOOL, DICT, INT, PATH, PYTHON, STR, Naming, check_fields,
                              spec, spec_of)
-from drone.frames import vec_from_frd
+from drone.frames import FRD_SIGNS
+from drone.model import cycle
 from drone.fsw.controllers import controller_label
 from drone.metrics import rms, stepinfo
 from drone.frame_values import frame_getter
@@ -290,7 +292,9 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
         c = cmds.as_tuple()
         armed = fsw.armed
         if wind is not None:
-            plant.set_wind(*vec_from_frd(*wind.step()))
+            w = [0.0, 0.0, 0.0]
+            cycle.frd_to_world(FRD_SIGNS, wind.step(), w)  # as the kernel converts it
+            plant.set_wind(*w)
         plant.set_commands(c, armed, dt)
         plant.advance(n_sub)
         # --- log what this cycle saw and did (time = the cycle's start): one frame ----------

@@ -2,9 +2,10 @@
 
 `drone.flight.fly` has two engines with one behaviour:
   * `python`: the reference loop in `drone.flight` (plant, sensors and flight software in Python);
-  * `kernel`: `kernel.c`, the same loop transcribed expression by expression into C (plant,
-    motors, battery, ground effect, drag, Dryden gusts, sensors, MuJoCo stepping, frame
-    logging), with the
+  * `kernel`: the same loop in C: `kernel.c`, the fixed skeleton (chunking, MuJoCo calls and
+    arrays, frame rows), around the plant's per-cycle functions (motors, battery, ground
+    effect, drag, Dryden gusts, kinematics, sensors, user effects) generated from their one
+    Python source, drone/model/cycle.py, by firmware_gen.pyc (`plant_c`), with the
     flight software as a generated C function: the traced `FlightSoftware` in IEEE double
     (`firmware_gen.f64`, equal to Python bit for bit) for `--controller-impl float`, or the
     fixed-point firmware through its SI adapter for `sil`.

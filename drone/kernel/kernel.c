@@ -1,12 +1,12 @@
-/* The flight loop in C: plant (motors, battery, ground effect, drag, Dryden gusts) + MuJoCo
-   stepping + sensors + the flight software (a generated function) + the frame logged each cycle.
+/* The flight loop's fixed skeleton in C: chunking, calling MuJoCo (mj_step, mj_ray), reading
+   and writing its arrays, the flight software (a generated function), the frame's rows.
 
-   This is a transcription of the Python reference loop (drone/flight.py with drone/model/plant.py,
-   drone/model/motors.py, drone/model/battery.py, drone/model/aero.py,
-   drone/model/thrust_table.py, drone/wind.py, drone/sensors.py and drone/frames.py, whose axis
-   signs it takes from the Kernel struct): every expression keeps
-   Python's operation order, so with the same inputs it computes the same doubles
-   (tests/test_kernel.py checks whole flights bit for bit). Change both together.
+   No plant formula is written here: every per-cycle plant, actuator, battery, aero, wind and
+   sensor computation is a function of drone/model/cycle.py (plus the user's effects,
+   drone/model/effects.py), which the Python engine runs and firmware_gen/pyc.py translates into
+   kernel_plant.h (py_*), in Python's operation order; the struct and its layouts come from
+   drone/kernel/layout.py (kernel_layout.h). So with the same inputs both engines compute the same
+   doubles (tests/test_kernel.py checks whole flights bit for bit).
    Compiled without -ffast-math and with -ffp-contract=off (no fused multiply-adds). */
 #define _POSIX_C_SOURCE 199309L
 #include <math.h>
@@ -22,11 +22,10 @@ typedef __typeof__(mj_ray) *ray_fn;
 _Static_assert(N_WARNING == mjNWARNING, "kernel_layout.h's N_WARNING is not mujoco.h's mjNWARNING");
 typedef void (*fsw_fn)(const double *in, double *out, void *state);
 
-/* --- battery and motors: drone.model.cycle's functions, generated (kernel_plant.h) ---------- */
 static double battery_voltage(const Kernel *K)
 {
-    return py_battery_terminal(py_battery_ocv(K->soc, K->bat_soc, K->bat_shape, N_BAT, K->v_empty,
-                                              K->v_full), K->current, K->r_ohm);
+    return py_battery_voltage(K->soc, K->current, K->bat_soc, K->bat_shape, N_BAT, K->v_empty,
+                              K->v_full, K->r_ohm);
 }
 
 /* --- kinematics, truth and sensors: drone.model.cycle's, generated ------------------------- */
@@ -51,7 +50,7 @@ static void measure(Kernel *K, const double *n, double *out)
 static const double IDEAL[NOISE_COLS] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 1.0, 0, 0};
 static const mjtByte NO_GROUND_GROUPS[6] = {1, 1, 0, 0, 0, 0};
 
-/* --- plant: one control period (Plant.set_commands) ---------------------------------------- */
+/* --- plant: one control period (Plant.set_commands, the same calls in the same order) ------ */
 static void set_commands(Kernel *K, const mjModel *m, mjData *d, const double *cmd, int armed)
 {
     double period = K->dt;
@@ -63,7 +62,7 @@ static void set_commands(Kernel *K, const mjModel *m, mjData *d, const double *c
                       K->cmd_max, K->table_v, K->mot_a, K->mot_m, K->omega, thrust);
     K->current = py_battery_current(thrust, K->i_hover, K->i_elec, K->t_hover);
     K->soc = py_battery_soc_after(K->soc, K->current, period, K->cap_ah);
-    if (K->ground_effect && k[K_ALT] < K->ge_ceiling) {
+    if (py_ground_effect_on(k, K->ground_effect, K->ge_ceiling)) {
         ray_fn ray = (ray_fn)K->mj_ray;
         mjtNum dir[3] = {0.0, 0.0, -1.0};
         for (int i = 0; i < 4; i++) {
@@ -75,7 +74,7 @@ static void set_commands(Kernel *K, const mjModel *m, mjData *d, const double *c
         }
     }
     for (int i = 0; i < 4; i++) prop_w[i] = d->qvel[K->prop_dof[i]];
-    py_controls(thrust, K->motor_gain, gains, K->spin, K->omega, prop_w, K->prop_izz / period,
+    py_controls(thrust, K->motor_gain, gains, K->spin, K->omega, prop_w, K->prop_izz, period,
                 d->ctrl);
     double *f = d->xfrc_applied + 6 * K->body;
     if (K->drag) py_drag_wrench(k, K->wind, K->drag_xy, K->drag_z, f);
@@ -88,8 +87,7 @@ static void set_commands(Kernel *K, const mjModel *m, mjData *d, const double *c
 /* --- Dryden gusts (DrydenWind.step): this period's gust, then the filters advance -------- */
 static void dryden_step(Kernel *K, const double *n)
 {
-    const double *S = K->frd_sign;  /* the plant takes the air velocity in MuJoCo's axes */
-    for (int i = 0; i < 3; i++) K->wind[i] = S[i] * K->dr_out[i];
+    py_frd_to_world(K->frd_sign, K->dr_out, K->wind);  /* the drag's air velocity: MuJoCo axes */
     py_dryden_step(K->dr_u, K->dr_lat, K->dr_ver, K->dr_x, n, K->dr_out);
 }
 

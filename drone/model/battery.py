@@ -50,7 +50,9 @@ class Battery:
         """Terminal voltage under the last period's current (cached per (soc, current))."""
         key = (self.soc, self.current_a)
         if key != self._v_key:
-            self._v = cycle.battery_terminal(self.ocv(), self.current_a, self.r_ohm)
+            self._v = cycle.battery_voltage(self.soc, self.current_a, CURVE_SOC, CURVE_SHAPE,
+                                            len(CURVE_SOC), self.v_empty, self.v_full,
+                                            self.r_ohm)
             self._v_key = key
         return self._v
 

@@ -92,6 +92,13 @@ def battery_terminal(ocv: float, current: float, r_ohm: float) -> float:
     return v if v > 0.0 else 0.0
 
 
+def battery_voltage(soc: float, current: float, curve_soc: Vec, curve_shape: Vec, n: int,
+                    v_empty: float, v_full: float, r_ohm: float) -> float:
+    """Terminal voltage (V) at a state of charge under a current."""
+    return battery_terminal(battery_ocv(soc, curve_soc, curve_shape, n, v_empty, v_full),
+                            current, r_ohm)
+
+
 def battery_current(thrusts: Vec, i_hover: float, i_elec: float, t_hover: float) -> float:
     """Current (A) of four motor thrusts: momentum-theory power ~ T^1.5 per motor plus the
     electronics."""
@@ -129,15 +136,29 @@ def ray_gain(h: float, radius_m: float, max_gain: float) -> float:
     return 1.0 if h < 0 else ground_effect_gain(h, radius_m, max_gain)
 
 
+def ground_effect_on(kin: Vec, enabled: int, ceiling_m: float) -> int:
+    """Whether ground effect is evaluated this period (the rays cast): on, and the CoG below
+    the height where its gain is < 1e-4."""
+    return 1 if (enabled and kin[K_ALT] < ceiling_m) else 0
+
+
 def controls(thrust: Vec, gain: Vec, ge: Vec, spin: Vec, omega: Vec, prop_w: Vec,
-             izz_over_h: float, ctrl: Out) -> None:
+             prop_izz: float, h: float, ctrl: Out) -> None:
     """MuJoCo's eight controls: thrust_i (mean thrust x motor gain x ground effect) and spin_i,
     the torque I_p (w_end - w_now) / h that brings propeller i (now at prop_w[i]) to the motor
     model's end-of-period speed (drone.model.plant's docstring: nothing counted twice)."""
+    c = prop_izz / h
     for i in range(4):
         ctrl[i] = thrust[i] * gain[i] * ge[i]
     for i in range(4):
-        ctrl[4 + i] = izz_over_h * (spin[i] * omega[i] - prop_w[i])
+        ctrl[4 + i] = c * (spin[i] * omega[i] - prop_w[i])
+
+
+def frd_to_world(s: Vec, v: Vec, out: Out) -> None:
+    """A firmware-axes vector in MuJoCo's axes (s: drone.frames.FRD_SIGNS; T is its own
+    inverse): the gusts' air velocity for the drag."""
+    for i in range(3):
+        out[i] = s[i] * v[i]
 
 
 def drag_wrench(kin: Vec, wind: Vec, c_xy: float, c_z: float, f: Out) -> None:
@@ -349,4 +370,5 @@ def measure(T: Vec, n: Vec, bias: Vec, std: Vec, c: Vec, st: Out, out: Out) -> N
 KERNEL_FUNCTIONS = (table_interp, rotor_speed, thrust_for_rotor_speed, motor_clamp, battery_ocv,
                     battery_terminal, battery_current, battery_soc_after, ground_effect_gain,
                     ray_gain, dryden_output, dryden_step, quant_sat, kinematics, clamp1, truth, measure,
-                    motors_advance, controls, drag_wrench)
+                    motors_advance, battery_voltage, ground_effect_on, controls, drag_wrench,
+                    frd_to_world)

@@ -227,14 +227,14 @@ class Plant:
         kin = self._kinematics()  # fresh CoG height, velocity and drag arm
         thrust = self.motors.advance(commands, armed, self.battery.voltage_v, period_s)
         self.battery.discharge(thrust, period_s)
-        if self.ground_effect and kin[cycle.K_ALT] < GROUND_EFFECT_CEILING_M:
+        if cycle.ground_effect_on(kin, 1 if self.ground_effect else 0, GROUND_EFFECT_CEILING_M):
             gains = self._ground_gains()
         else:
             gains = (1.0, 1.0, 1.0, 1.0)
         qv = d.qvel
         ctrl = self._ctrl
         cycle.controls(thrust, self._motor_gain, gains, self.model.spin_dirs, self.motors.omega,
-                       [qv[i] for i in self._prop_dof], self._prop_izz / period_s, ctrl)
+                       [qv[i] for i in self._prop_dof], self._prop_izz, period_s, ctrl)
         f = self._wrench
         if self.drag:
             p = self.model.params
