@@ -112,3 +112,57 @@ def test_a_sensor_noise_row_is_the_same_number_in_either_path():
     a, b = Sensors(np.random.default_rng(5)), Sensors(np.random.default_rng(5))
     rows = [a._draw() for _ in range(1500)]  # across a block boundary
     assert np.array_equal(np.array(rows), b.noise_rows(1500))
+
+
+def test_the_plant_translator_refuses_what_it_cannot_keep_bit_exact():
+    from drone.errors import FirmwareError
+    from firmware_gen.pyc import translate
+
+    def uses_a_list(x: float) -> float:
+        return [x][0]
+
+    def untyped(x) -> float:
+        return x
+
+    for fn in (uses_a_list, untyped):
+        with pytest.raises(FirmwareError, match=r"test_one_source\.py:\d+"):
+            translate([fn])
+
+
+def test_translated_plant_functions_equal_python_on_edge_inputs(tmp_path):
+    """The generated C of drone.model.cycle's leaf functions against Python on NaN, infinities,
+    zeros and ordinary values (the whole-flight tests cover the rest)."""
+    import ctypes
+    import itertools
+    import math
+    import subprocess
+
+    from drone.model import cycle
+    from firmware_gen import build
+    from firmware_gen.pyc import translate
+
+    src = translate(list(cycle.KERNEL_FUNCTIONS)) + """
+double t_gain(double h, double r, double g) { return py_ray_gain(h, r, g); }
+double t_clamp(double c, int a) { return py_motor_clamp(c, a, 10.0, 500.0); }
+double t_quant(double x, double l, double r) { return py_quant_sat(x, l, r); }
+"""
+    (tmp_path / "t.c").write_text("#include <math.h>\n" + src)
+    so = tmp_path / "t.so"
+    subprocess.run(build.host_cc() + ["-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off",
+                                      str(tmp_path / "t.c"), "-o", str(so), "-lm"], check=True)
+    lib = ctypes.CDLL(str(so))
+    for name in ("t_gain", "t_quant"):
+        getattr(lib, name).restype = ctypes.c_double
+        getattr(lib, name).argtypes = [ctypes.c_double] * 3
+    lib.t_clamp.restype = ctypes.c_double
+    lib.t_clamp.argtypes = [ctypes.c_double, ctypes.c_int]
+    vals = [math.nan, math.inf, -math.inf, 0.0, -0.0, -1.0, 1e-300, 0.0085, 0.2, 3.7, 1e6]
+    same = lambda a, b: (a == b and math.copysign(1, a) == math.copysign(1, b)) or (  # noqa: E731
+        math.isnan(a) and math.isnan(b))
+    for h in vals:
+        assert same(lib.t_gain(h, 0.033, 1.6), cycle.ray_gain(h, 0.033, 1.6)), h
+    for c, a in itertools.product(vals, (0, 1)):
+        assert same(lib.t_clamp(c, a), cycle.motor_clamp(c, a, 10.0, 500.0)), (c, a)
+    for x in vals:
+        if math.isfinite(x):  # (Python's floor of inf/nan raises: the quantizer never sees one)
+            assert same(lib.t_quant(x, 0.0012, 39.2), cycle.quant_sat(x, 0.0012, 39.2)), x
