@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drone.fsw import ops
+from drone.model.cycle import table_interp
 from drone.model.parameters import MODEL_PARAMS
 from drone.model.thrust_table import ThrustTable
 
@@ -75,9 +76,10 @@ class Mixer:
                       [-s * c.k_over_b_m for s in c.spin]])
         self.inverse = tuple(tuple(float(v) for v in row) for row in np.linalg.inv(a))  # 4x4
         self.xs, self.ys = tuple(c.thrust_table_n), tuple(c.command_table)
-        # thrust limits: what the table gives at the command limits (commands are the truth)
-        self.t_max = float(ops.interp(self.ys, self.xs, c.command_max))
-        self.t_min = max(0.0, float(ops.interp(self.ys, self.xs, c.command_min)))
+        # thrust limits: what the table gives at the command limits (commands are the truth);
+        # plain floats at construction: ops.interp's own function, never a traced op
+        self.t_max = table_interp(self.ys, self.xs, len(self.ys), c.command_max)
+        self.t_min = max(0.0, table_interp(self.ys, self.xs, len(self.ys), c.command_min))
         self.thrusts = (0.0, 0.0, 0.0, 0.0)  # last per-motor thrusts, N (for logging)
 
     def reset(self) -> None:

@@ -15,8 +15,9 @@ the code is traced. Keep every primitive here total (defined for every input, no
 
 from __future__ import annotations
 
-import bisect
 import math
+
+from drone.model.cycle import table_interp as _table_interp
 
 
 def select(cond, if_true, if_false):
@@ -56,10 +57,7 @@ def logical_not(a):
 def interp(xs: tuple[float, ...], ys: tuple[float, ...], x):
     """Piecewise-linear y(x) through constant, strictly increasing `xs`; the end segments extend
     linearly. `xs`, `ys` are configuration (Python tuples), not signals."""
-    i = bisect.bisect_right(xs, x)
-    i = 1 if i < 1 else len(xs) - 1 if i > len(xs) - 1 else i
-    x0, x1, y0, y1 = xs[i - 1], xs[i], ys[i - 1], ys[i]
-    return y0 + (y1 - y0) * (x - x0) / (x1 - x0)
+    return _table_interp(xs, ys, len(xs), x)  # the plant's own interpolation, written once
 
 
 def atan2(y, x):
