@@ -22,12 +22,6 @@ typedef __typeof__(mj_ray) *ray_fn;
 _Static_assert(N_WARNING == mjNWARNING, "kernel_layout.h's N_WARNING is not mujoco.h's mjNWARNING");
 typedef void (*fsw_fn)(const double *in, double *out, void *state);
 
-static double battery_voltage(const Kernel *K)
-{
-    return py_battery_voltage(K->soc, K->current, K->bat_soc, K->bat_shape, N_BAT, K->v_empty,
-                              K->v_full, K->r_ohm);
-}
-
 /* --- kinematics, truth and sensors: drone.model.cycle's, generated ------------------------- */
 static void kinematics(Kernel *K, const mjData *d)
 {
@@ -39,7 +33,8 @@ void kernel_truth(Kernel *K, const mjModel *m, const mjData *d)
     (void)m;
     kinematics(K, d);
     py_truth(d->time, d->qpos + K->qadr, K->kin, d->sensordata, K->acc_adr, K->sonar_adr,
-             K->frd_sign, battery_voltage(K), K->soc, K->spin, K->omega, K->vals + V_TRUTH);
+             K->frd_sign, py_pack_voltage(K->bat_state, K->bat, K->bat_soc, K->bat_shape, N_BAT),
+             K->bat_state[0], K->spin, K->omega, K->vals + V_TRUTH);
 }
 
 static void measure(Kernel *K, const double *n, double *out)
@@ -53,15 +48,9 @@ static const mjtByte NO_GROUND_GROUPS[6] = {1, 1, 0, 0, 0, 0};
 /* --- plant: one control period (Plant.set_commands, the same calls in the same order) ------ */
 static void set_commands(Kernel *K, const mjModel *m, mjData *d, const double *cmd, int armed)
 {
-    double period = K->dt;
     kinematics(K, d);
     const double *k = K->kin;
-    double v = battery_voltage(K);
     double thrust[4], gains[4] = {1.0, 1.0, 1.0, 1.0}, prop_w[4];
-    py_motors_advance(cmd, armed, v, K->tab_cmd, K->tab_hz, K->tab_thrust, K->n_table, K->cmd_min,
-                      K->cmd_max, K->table_v, K->mot_a, K->mot_m, K->omega, thrust);
-    K->current = py_battery_current(thrust, K->i_hover, K->i_elec, K->t_hover);
-    K->soc = py_battery_soc_after(K->soc, K->current, period, K->cap_ah);
     if (py_ground_effect_on(k, K->ground_effect, K->ge_ceiling)) {
         ray_fn ray = (ray_fn)K->mj_ray;
         mjtNum dir[3] = {0.0, 0.0, -1.0};
@@ -74,10 +63,11 @@ static void set_commands(Kernel *K, const mjModel *m, mjData *d, const double *c
         }
     }
     for (int i = 0; i < 4; i++) prop_w[i] = d->qvel[K->prop_dof[i]];
-    py_controls(thrust, K->motor_gain, gains, K->spin, K->omega, prop_w, K->prop_izz, period,
-                d->ctrl);
     double *f = d->xfrc_applied + 6 * K->body;
-    if (K->drag) py_drag_wrench(k, K->wind, K->drag_xy, K->drag_z, f);
+    py_plant_period(cmd, armed, K->dt, k, gains, prop_w, K->wind, K->mot, K->tab_cmd, K->tab_hz,
+                    K->tab_thrust, K->n_table, K->bat, K->bat_soc, K->bat_shape, N_BAT,
+                    K->motor_gain, K->spin, K->prop_izz, K->drag, K->drag_xy, K->drag_z, K->omega,
+                    K->bat_state, thrust, d->ctrl, f);
     if (K->effects) {  /* drone.model.effects: the user's plant effects, generated */
         if (!K->drag) memset(f, 0, 6 * sizeof(double));
         plant_effects(k, d->time, K->effect_p, d->ctrl, f);

@@ -74,11 +74,9 @@ FIELDS = [
     # Dryden gusts (drone.wind.DrydenWind): coefficients, filter states, present output (FRD)
     ("dryden", I, 1), ("dr_u", D, 3), ("dr_lat", D, 9), ("dr_ver", D, 9), ("dr_x", D, 5),
     ("dr_out", D, 3),
-    ("omega", D, 4), ("table_v", D, 1), ("cmd_min", D, 1), ("cmd_max", D, 1),
-    ("mot_a", D, 1), ("mot_m", D, 1), ("two_pi", D, 1),
+    ("omega", D, 4), ("mot", D, len(cycle.MOT)),
     ("tab_cmd", D, MAX_TABLE), ("tab_thrust", D, MAX_TABLE), ("tab_hz", D, MAX_TABLE),
-    ("soc", D, 1), ("current", D, 1), ("cap_ah", D, 1), ("v_full", D, 1), ("v_empty", D, 1),
-    ("r_ohm", D, 1), ("i_hover", D, 1), ("i_elec", D, 1), ("t_hover", D, 1),
+    ("bat_state", D, len(cycle.BAT_STATE)), ("bat", D, len(cycle.BAT)),
     ("bat_soc", D, N_BAT), ("bat_shape", D, N_BAT),
     ("kin", D, len(cycle.KIN)),  # drone.model.cycle.kinematics of the present state
     # --- sensors ------------------------------------------------------------------------------

@@ -35,10 +35,13 @@ class Battery:
 
     def engine_state(self) -> dict:
         """Parameters and state by the C kernel's field names (drone.kernel.layout)."""
-        return {"soc": self.soc, "current": self.current_a, "cap_ah": self.capacity_ah,
-                "v_full": self.v_full, "v_empty": self.v_empty, "r_ohm": self.r_ohm,
-                "i_hover": self.hover_current_a, "i_elec": self.electronics_current_a,
-                "t_hover": self.hover_thrust_n, "bat_soc": CURVE_SOC, "bat_shape": CURVE_SHAPE}
+        return {"bat_state": (self.soc, self.current_a), "bat": self.constants(),
+                "bat_soc": CURVE_SOC, "bat_shape": CURVE_SHAPE}
+
+    def constants(self) -> tuple[float, ...]:
+        """drone.model.cycle.BAT."""
+        return (self.capacity_ah, self.v_full, self.v_empty, self.r_ohm, self.hover_current_a,
+                self.electronics_current_a, self.hover_thrust_n)
 
     def ocv(self, soc: float | None = None) -> float:
         """Open-circuit voltage (V) at a state of charge (default: the present one)."""

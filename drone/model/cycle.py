@@ -177,6 +177,43 @@ def drag_wrench(kin: Vec, wind: Vec, c_xy: float, c_z: float, f: Out) -> None:
     f[5] = rx * fy - ry * fx
 
 
+# --- one control period ----------------------------------------------------------------------
+# the motors' constants (MotorBank.engine_state "mot") and the battery's ("bat"), in this order
+MOT = ("table_v", "cmd_min", "cmd_max", "mot_a", "mot_m")
+(M_TABLE_V, M_CMD_MIN, M_CMD_MAX, M_A, M_M) = range(len(MOT))
+BAT = ("cap_ah", "v_full", "v_empty", "r_ohm", "i_hover", "i_elec", "t_hover")
+(B_CAP_AH, B_V_FULL, B_V_EMPTY, B_R_OHM, B_I_HOVER, B_I_ELEC, B_T_HOVER) = range(len(BAT))
+BAT_STATE = ("soc", "current")  # state of charge 0..1, current of the last period A
+(BS_SOC, BS_CURRENT) = range(len(BAT_STATE))
+
+
+def pack_voltage(bat_state: Vec, bat: Vec, curve_soc: Vec, curve_shape: Vec, n: int) -> float:
+    """The battery's terminal voltage (V) in its present state (BAT_STATE) under its constants."""
+    return battery_voltage(bat_state[BS_SOC], bat_state[BS_CURRENT], curve_soc, curve_shape, n,
+                           bat[B_V_EMPTY], bat[B_V_FULL], bat[B_R_OHM])
+
+
+def plant_period(cmd: Vec, armed: int, h: float, kin: Vec, ge: Vec, prop_w: Vec, wind: Vec,
+                 mot: Vec, tab_cmd: Vec, tab_hz: Vec, tab_thrust: Vec, n_tab: int, bat: Vec,
+                 curve_soc: Vec, curve_shape: Vec, n_curve: int, gain: Vec, spin: Vec,
+                 prop_izz: float, drag: int, c_xy: float, c_z: float, omega: Out,
+                 bat_state: Out, thrust: Out, ctrl: Out, xfrc: Out) -> None:
+    """The plant over one control period of h seconds, in this order: the motors at the
+    battery's terminal voltage (before this period's draw), the battery's discharge, MuJoCo's
+    controls (with the ground-effect gains ge of the rays cast down from the rotors), the drag
+    wrench. kin: kinematics() of the period's start; prop_w: the propellers' hinge speeds."""
+    v = pack_voltage(bat_state, bat, curve_soc, curve_shape, n_curve)
+    motors_advance(cmd, armed, v, tab_cmd, tab_hz, tab_thrust, n_tab, mot[M_CMD_MIN],
+                   mot[M_CMD_MAX], mot[M_TABLE_V], mot[M_A], mot[M_M], omega, thrust)
+    bat_state[BS_CURRENT] = battery_current(thrust, bat[B_I_HOVER], bat[B_I_ELEC],
+                                            bat[B_T_HOVER])
+    bat_state[BS_SOC] = battery_soc_after(bat_state[BS_SOC], bat_state[BS_CURRENT], h,
+                                          bat[B_CAP_AH])
+    controls(thrust, gain, ge, spin, omega, prop_w, prop_izz, h, ctrl)
+    if drag:
+        drag_wrench(kin, wind, c_xy, c_z, xfrc)
+
+
 # --- Dryden gusts ----------------------------------------------------------------------------
 # u: the longitudinal filter (a, l, c); lat, ver: the second-order ones (Ad 2x2 row-major,
 # L lower-triangular l00 l10 l11, C c0 c1); x: xu, xv0, xv1, xw0, xw1 (drone.wind)
@@ -371,4 +408,4 @@ KERNEL_FUNCTIONS = (table_interp, rotor_speed, thrust_for_rotor_speed, motor_cla
                     battery_terminal, battery_current, battery_soc_after, ground_effect_gain,
                     ray_gain, dryden_output, dryden_step, quant_sat, kinematics, clamp1, truth, measure,
                     motors_advance, battery_voltage, ground_effect_on, controls, drag_wrench,
-                    frd_to_world)
+                    frd_to_world, pack_voltage, plant_period)

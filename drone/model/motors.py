@@ -45,12 +45,15 @@ class MotorBank:
 
     def engine_state(self, h_s: float) -> dict:
         """Parameters and state by the C kernel's field names, for periods of h_s seconds."""
-        a, m = self.decay(h_s)
         t = self.table
-        return {"omega": tuple(self.omega), "table_v": self.table_voltage_v,
-                "cmd_min": self.command_min, "cmd_max": self.command_max, "mot_a": a, "mot_m": m,
-                "two_pi": 2.0 * math.pi, "n_table": len(t.command), "tab_cmd": t.command,
-                "tab_thrust": t.thrust_n, "tab_hz": t.rotor_hz}
+        return {"omega": tuple(self.omega), "mot": self.constants(h_s),
+                "n_table": len(t.command), "tab_cmd": t.command, "tab_thrust": t.thrust_n,
+                "tab_hz": t.rotor_hz}
+
+    def constants(self, h_s: float) -> tuple[float, ...]:
+        """drone.model.cycle.MOT for periods of h_s seconds."""
+        a, m = self.decay(h_s)
+        return (self.table_voltage_v, self.command_min, self.command_max, a, m)
 
     def clamp(self, command: float, armed: bool) -> float:
         """Firmware rule: [command_min, command_max] when armed, 0 when disarmed."""

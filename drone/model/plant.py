@@ -28,7 +28,7 @@ import numpy as np
 from drone import frames
 from drone.errors import ConfigError
 from drone.model import cycle
-from drone.model.battery import Battery
+from drone.model.battery import CURVE_SHAPE, CURVE_SOC, Battery
 from drone.model.builder import rest_height_m
 from drone.model.effects import check_effects
 from drone.model.drone_model import GRAVITY_M_S2, DroneModel
@@ -223,22 +223,22 @@ class Plant:
                 raise ConfigError("plant.period_s", f"{period_s!r} s is not a whole multiple of "
                                   f"the physics step {self.physics_dt_s} s", "choose matching rates")
             self._period = period_s
+            self._mot = self.motors.constants(period_s)
         d = self.mj_data
         kin = self._kinematics()  # fresh CoG height, velocity and drag arm
-        thrust = self.motors.advance(commands, armed, self.battery.voltage_v, period_s)
-        self.battery.discharge(thrust, period_s)
         if cycle.ground_effect_on(kin, 1 if self.ground_effect else 0, GROUND_EFFECT_CEILING_M):
-            gains = self._ground_gains()
+            gains = self._ground_gains()  # (the state's: the same before or after the motors)
         else:
             gains = (1.0, 1.0, 1.0, 1.0)
-        qv = d.qvel
-        ctrl = self._ctrl
-        cycle.controls(thrust, self._motor_gain, gains, self.model.spin_dirs, self.motors.omega,
-                       [qv[i] for i in self._prop_dof], self._prop_izz, period_s, ctrl)
-        f = self._wrench
-        if self.drag:
-            p = self.model.params
-            cycle.drag_wrench(kin, self.wind_m_s, p.drag_xy_n_s_m, p.drag_z_n_s_m, f)
+        qv, t, p, bat = d.qvel, self.model.table, self.model.params, self.battery
+        ctrl, f, thrust, bs = self._ctrl, self._wrench, [0.0] * 4, [bat.soc, bat.current_a]
+        cycle.plant_period([float(c) for c in commands], 1 if armed else 0, period_s, kin, gains,
+                           [qv[i] for i in self._prop_dof], self.wind_m_s, self._mot, t.command,
+                           t.rotor_hz, t.thrust_n, len(t.command), bat.constants(), CURVE_SOC,
+                           CURVE_SHAPE, len(CURVE_SOC), self._motor_gain, self.model.spin_dirs,
+                           self._prop_izz, 1 if self.drag else 0, p.drag_xy_n_s_m, p.drag_z_n_s_m,
+                           self.motors.omega, bs, thrust, ctrl, f)
+        bat.soc, bat.current_a = bs
         if self.effects:  # the user's plant effects, after the nominal plant
             if not self.drag:
                 f[:] = [0.0] * 6
