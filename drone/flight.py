@@ -27,6 +27,7 @@ from typing import Callable
 
 import numpy as np
 
+from drone.camera import GL_BACKENDS
 from drone.errors import ConfigError
 from drone.fieldspec import (ANY, BOOL, DICT, INT, PATH, PYTHON, STR, Naming, check_fields,
                              spec, spec_of)
@@ -42,6 +43,7 @@ MODEL_DIR = Path(__file__).resolve().parent.parent / "models" / "rolling_spider"
 CONTROLLER_IMPLS = ("float", "fixed", "sil", "pil")
 ENGINES = ("auto", "kernel", "python")  # auto: the C kernel where the implementation has one
 KERNEL_IMPLS = ("float", "sil")
+CAMERA_MODES = ("auto", "off", "fast", "mujoco")
 MAX_DURATION_S = 1e6  # s, the longest --duration (11 days; the battery lasts minutes)
 
 
@@ -50,10 +52,10 @@ class FlightConfig:
     """One flight. Every field is declared with its type, physical range and unit (and the
     `drone fly` option that sets it); `validate` checks them all before anything is built."""
 
-    # a name (open_loop | p | pid | registered | installed), "file.py:Class",
+    # a name (open_loop | p | pid | rse | registered | installed), "file.py:Class",
     # "package.module:Class", a controller class or instance (drone.fsw.controllers)
     controller: object = spec("pid", kind=ANY, option="--controller")
-    # hover | step | a setpoint CSV path
+    # hover | step | square | figure8 | a setpoint or waypoint CSV path
     mission: str | os.PathLike = spec("hover", kind=PATH, option="--mission")
     duration_s: float | None = spec(None, lo=0.0, hi=MAX_DURATION_S, unit="s", optional=True,
                                     option="--duration")  # None: the mission's own duration
@@ -87,9 +89,22 @@ class FlightConfig:
     engine: str = spec("auto", kind=STR, choices=ENGINES, option="--engine")
     # fly at this multiple of real time (1: real time); None: flat out
     pace: float | None = spec(None, lo=0.0, hi=1e6, lo_open=True, optional=True, option="--pace")
+    # HOST:PORT of an RSE reference-value server whose live references the hover phases fly
+    # (drone.reference; `drone reference-server`); None: the mission alone
+    reference: str | None = spec(None, kind=STR, optional=True, option="--reference")
+    # the downward camera (drone.camera): fast (the floor's plane projection, no GL) | mujoco
+    # (MuJoCo's renderer, EGL/OSMesa) | off | auto (fast when the mission or a hook needs it)
+    camera: str = spec("auto", kind=STR, choices=CAMERA_MODES, option="--camera")
+    # called with (t_s, rgb (120, 160, 3) uint8) at every 60 Hz frame; for `line`, replaces
+    # the follower's image processing (return drone.course.LineFeatures)
+    camera_hook: object = spec(None, kind=ANY, optional=True)
+    # the course file (TOML, drone.course) of `line` and of the camera's floor; None: default
+    course: str | os.PathLike | None = spec(None, kind=PATH, optional=True, option="--course")
+    # camera frames written to the log (/camera/image, PNG), per second; 0: none
+    image_log_hz: float = spec(10.0, lo=0.0, hi=60.0, unit="Hz", option="--image-rate")
 
     def __post_init__(self) -> None:  # a pathlib.Path is as good as a str
-        for name in ("mission", "log_path", "model_dir"):
+        for name in ("mission", "log_path", "model_dir", "course"):
             value = getattr(self, name)
             if isinstance(value, os.PathLike):
                 object.__setattr__(self, name, os.fspath(value))
@@ -118,7 +133,21 @@ class FlightConfig:
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError(f"control period {self.control_dt_s} s must be a whole multiple of "
                              f"the physics step {self.physics_dt_s} s")
-        make_mission(self.mission, self.duration_s, where=where("mission"))
+        make_mission(self.mission, self.duration_s, where=where("mission"), course=self.course)
+        if self.reference is not None:
+            from drone.reference import split_address
+
+            split_address(self.reference, where("reference"))
+        if self.camera_hook is not None and not callable(self.camera_hook):
+            raise ConfigError(where("camera_hook"), f"{self.camera_hook!r} is not callable",
+                              "give a function of (t_s, rgb image)")
+        if self.camera == "mujoco" and os.environ.get("MUJOCO_GL") not in GL_BACKENDS:
+            raise ConfigError(where("camera"), "MuJoCo's renderer needs a headless OpenGL",
+                              "set MUJOCO_GL=egl (or osmesa) before starting, or use the fast "
+                              "camera")
+        if self.mission == "line" and self.camera == "off":
+            raise ConfigError(where("camera"), "the line mission flies by its camera",
+                              "use --camera fast, mujoco or auto")
         if self.log_path is not None:
             output_file(self.log_path, where("log_path"))
 
@@ -143,12 +172,13 @@ class FlightResult:
 
 
 def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float], None] | None = None,
-        **kwargs) -> FlightResult:
+        watch: Callable | None = None, **kwargs) -> FlightResult:
     """Fly one flight: `fly(controller="p", duration_s=10)` or `fly(FlightConfig(...))`.
 
     The keywords are FlightConfig's fields (see `help(drone.flight.FlightConfig)`); keywords
     given with a config replace its fields. `progress(sim_s, total_s)` is called once per
-    simulated second. Bad values raise a ConfigError naming the keyword before anything is
+    simulated second; `watch(plant)` after each paced chunk (a viewer). Bad values raise a
+    ConfigError naming the keyword before anything is
     built or written."""
     unknown = [k for k in kwargs if k not in _FIELDS]
     if unknown:
@@ -162,7 +192,9 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
     from drone.flight_setup import build_flight  # imports mujoco; kept out of `import drone`
 
     rig = build_flight(cfg)
-    st = _LoopState()
+    st = _LoopState(watch=watch)
+    if hasattr(rig.mission, "events"):  # a live reference notes its changes with the loop's
+        rig.mission.events = st.events
     try:
         kern = _prepare_kernel(cfg, rig) if cfg.use_kernel else None  # setup, before the clock
     except BaseException:
@@ -181,6 +213,8 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
     finally:
         dt = cfg.control_dt_s
         sim_time = st.k * dt if st.status is ExitStatus.COMPLETED else st.t + dt
+        if hasattr(rig.mission, "close"):  # a live reference: disconnect
+            rig.mission.close()
         st.log_events(rig.recorder)  # the last ones (the loop logs the others as they happen)
         events = st.events + st.fsw_events
         events.sort(key=lambda ev: ev[0])
@@ -192,6 +226,13 @@ def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float]
     summary = _summary(cfg, rig, st.status, sim_time, wall, arrays, st.phases, log_path)
     if rig.notice:
         summary["notice"] = rig.notice
+    if rig.camera is not None:
+        summary["camera"] = rig.camera_mode
+        summary["camera_frames"] = rig.camera.frames
+        summary["camera_ms_per_frame"] = (1e3 * rig.camera.render_s / rig.camera.frames
+                                          if rig.camera.frames else math.nan)
+    if hasattr(rig.mission, "summary"):
+        summary.update(rig.mission.summary(arrays))
     return FlightResult(summary=summary, arrays=arrays, events=events)
 
 
@@ -201,7 +242,8 @@ def _signature() -> inspect.Signature:
     P = inspect.Parameter
     params = [P("config", P.POSITIONAL_OR_KEYWORD, default=None, annotation="FlightConfig | None"),
               P("progress", P.KEYWORD_ONLY, default=None,
-                annotation="Callable[[float, float], None] | None")]
+                annotation="Callable[[float, float], None] | None"),
+              P("watch", P.KEYWORD_ONLY, default=None, annotation="Callable | None")]
     for f in fields(FlightConfig):
         default = f.default if f.default_factory is dataclasses.MISSING else f.default_factory()
         params.append(P(f.name, P.KEYWORD_ONLY, default=default, annotation=f.type))
@@ -251,6 +293,7 @@ class _LoopState:
     fsw_events: list = field(default_factory=list)  # (t_s, text) of the flight software
     phases: list = field(default_factory=list)  # (start time, mission phase)
     logged: list = field(default_factory=lambda: [0, 0])  # events of each list already logged
+    watch: Callable | None = None  # called with the plant after each paced chunk (a viewer)
 
     def log_events(self, rec) -> None:
         """Hand the events not yet logged to the recorder, so its next flush writes them with
@@ -278,9 +321,17 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
     phase = None
     phases = st.phases
     pace = _Pacer(cfg.pace) if cfg.pace else None
+    cam = rig.camera
+    if cam is not None:
+        cam.pose_col = pose_col(frame_obj)
     for k in range(n_steps):
+        if k >= int(round(mission.duration_s / dt)):  # a closed-loop mission ended early
+            n_steps = k
+            break
         if pace is not None and k % PACED_CHUNK == 0:
             pace(k * dt)
+            if st.watch is not None:
+                st.watch(plant)
         st.k = k
         st.t = t = k * dt
         readings = sensors.step(truth)
@@ -298,9 +349,13 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
         plant.set_commands(c, armed, dt)
         plant.advance(n_sub)
         # --- log what this cycle saw and did (time = the cycle's start): one frame ----------
-        if len(fsw.events) > st.logged[1]:
+        if len(fsw.events) > st.logged[1] or len(st.events) > st.logged[0]:
             st.log_events(rec)  # before the frame, whose write may flush
-        frame(t, values(readings, fsw, c, truth))  # drone.log.topics.FRAME's sources
+        vals = values(readings, fsw, c, truth)  # drone.log.topics.FRAME's sources
+        frame(t, vals)
+        if cam is not None and cam.due(k):  # the frame of this cycle's pose (60 Hz)
+            pc = cam.pose_col - 1  # (the values have no time column)
+            cam.shoot(t, vals[pc:pc + 3], vals[pc + 3:pc + 7])
         rig.after_step(t)
         # --- next state, health, supervisor ------------------------------------------------
         truth = plant.truth()
@@ -351,10 +406,20 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
     if frame.n + 1 != kern.row_len:
         raise AssertionError(f"kernel rows have {kern.row_len} values, the frame {frame.n + 1}")
     rows = np.empty((CHUNK, kern.row_len))
+    cam = rig.camera
+    if cam is not None:
+        cam.pose_col = pose_col(frame)
     k = 0
     while k < n_steps:
+        n_steps = min(n_steps, int(round(mission.duration_s / dt)))  # a closed-loop mission
+        if k >= n_steps:  # ... may end early
+            break
         n = min(CHUNK, n_steps - k)
+        if cam is not None:  # end the chunk at the next frame: its setpoint from the next cycle
+            n = min(n, cam.next_due(k) - k + 1)
         pace(k * dt)
+        if st.watch is not None:
+            st.watch(rig.plant)
         sp, chunk_phases = mission.setpoint_block(k, n, dt)
         kern.k.flags_changed = 0
         done, stop = kern.run(k, sp, rows[:n])
@@ -365,6 +430,8 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
             entry.note_events(st.t, kern.readings, kern.outputs)
         st.log_events(rec)  # before the block, whose write may flush
         frame.write_block(rows[:done])
+        if cam is not None:
+            cam.shoot_rows(k, rows[:done])
         if stop == layout.STOP_NONFINITE:
             st.status = ExitStatus.SIM_DIVERGED
             st.events.append((st.t + dt, Event("simulator diverged: non-finite MuJoCo state at "
@@ -385,6 +452,12 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
     st.k = n_steps
 
 
+def pose_col(frame) -> int:
+    """The column of /truth/pose's x_m in a frame's rows (t_s first)."""
+    names = [t.name for t in frame.topics]
+    return 1 + sum(len(t.fields) for t in frame.topics[:names.index("/truth/pose")])
+
+
 def frame_topics(fsw) -> tuple[str, ...]:
     """FRAME_TOPICS, without /control/internals for a controller that logs no terms."""
     return FRAME_TOPICS if fsw.internal_fields else FRAME_TOPICS[:-1]
@@ -400,6 +473,33 @@ def phase_windows(phases: list[tuple[float, str]], end_s: float, name: str):
         if ph == name:
             out.append((t0, phases[i + 1][0] if i + 1 < len(phases) else end_s))
     return out
+
+
+def _xy_figures(arrays, phases, sim_time) -> dict:
+    """Horizontal figures (m), the truth taken from the takeoff point as the estimate is:
+    xy_estimate_error_max_m, the largest |estimate - truth| while armed; over the hover phases
+    (from HOVER_SETTLE_S after each begins, as the other hover figures: not the takeoff or
+    landing) flown in position mode on both x and y, xy_tracking_rms_m and xy_tracking_max_m,
+    the RMS and the largest |truth - reference|, and xy_final_drift_m, that distance at the
+    last such sample (NaN without any)."""
+    tw, e, m = arrays["/truth/twist"], arrays["/estimate"], arrays["/setpoint/modes"]
+    t = tw["t_s"]
+    if not len(t):
+        return {"xy_estimate_error_max_m": math.nan, "xy_tracking_rms_m": math.nan,
+                "xy_tracking_max_m": math.nan, "xy_final_drift_m": math.nan}
+    x, y = tw["x_m"] - tw["x_m"][0], tw["y_m"] - tw["y_m"][0]
+    armed = arrays["/setpoint"]["armed"] > 0.5
+    err = np.hypot(e["x_m"] - x, e["y_m"] - y)[armed]
+    rows = np.zeros(len(t), dtype=bool)
+    for t0, t1 in phase_windows(phases, sim_time, "hover"):
+        rows |= (t >= t0 + HOVER_SETTLE_S) & (t < t1)
+    rows &= (m["mode_x"] < 0.5) & (m["mode_y"] < 0.5)
+    track = np.hypot(x - m["x_m"], y - m["y_m"])[rows]
+    return {"xy_estimate_error_max_m": float(err.max()) if len(err) else math.nan,
+            "xy_tracking_rms_m": rms(track),
+            "xy_tracking_max_m": float(track.max()) if len(track) else math.nan,
+            "xy_final_drift_m":
+            float(track[-1]) if len(track) else math.nan}
 
 
 def _summary(cfg, rig, status, sim_time, wall, arrays, phases, log_path) -> dict:
@@ -439,6 +539,7 @@ def _summary(cfg, rig, status, sim_time, wall, arrays, phases, log_path) -> dict
         "max_drift_m": float(np.max(np.hypot(tw["x_m"] - tw["x_m"][0], tw["y_m"] - tw["y_m"][0])))
         if len(t) else nan,  # horizontal distance from the takeoff point
         "hover_window_s": float(np.count_nonzero(sel) * cfg.control_dt_s),
+        **_xy_figures(arrays, phases, sim_time),
         "log_path": str(log_path) if log_path else None,
     }
     if cfg.controller_impl != "float":  # the traced firmware's IR: `drone firmware` prints it
