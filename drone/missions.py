@@ -130,21 +130,37 @@ class Mission:
         """`setpoint((k0 + j) * dt_s)` for j < n in one go (the C kernel's input): an
         (n, 6 + len(SETPOINT_EXTRAS)) array of alt, roll, pitch, yaw, armed (0/1), near ground
         (0/1, takeoff or land), the modes and references, and the phase changes [(j, t_s,
-        phase)] against the phase before cycle k0. The same `_row` as `setpoint`, per cycle."""
+        phase)] against the phase before cycle k0. The same `_row` as `setpoint`: per cycle in
+        the ramps, once per stretch where it is constant (a segment, up to the mission's end)."""
         import numpy as np
 
-        rows, changes = [], []
+        out = np.empty((n, 6 + len(SETPOINT_EXTRAS)))
+        changes = []
         prev = self._row((k0 - 1) * dt_s)[0] if k0 > 0 else None
-        row = self._row
-        for j in range(n):
+        j = 0
+        while j < n:
             t = (k0 + j) * dt_s
-            phase, *v = row(t)
-            rows.append((*v[:4], 0.0 if phase in ("calibrate", "idle") else 1.0,
-                         1.0 if phase in ("takeoff", "land") else 0.0, *v[4:]))
+            phase, *v = self._row(t)
+            end = j + 1
+            if phase not in ("takeoff", "land"):  # constant until the next segment or the end
+                i = self.phase_at(t)
+                t_next = self.times[i + 1] if i + 1 < len(self.times) else math.inf
+                if t < self.duration_s:
+                    t_next = min(t_next, self.duration_s)
+                if t_next == math.inf:
+                    end = n
+                else:  # the first cycle at or after t_next, exactly as (k0 + j) * dt_s
+                    end = min(n, max(j + 1, math.ceil(t_next / dt_s) - k0))
+                    while end > j + 1 and (k0 + end - 1) * dt_s >= t_next:
+                        end -= 1
+                    while end < n and (k0 + end) * dt_s < t_next:
+                        end += 1
+            out[j:end] = (*v[:4], 0.0 if phase in ("calibrate", "idle") else 1.0,
+                          1.0 if phase in ("takeoff", "land") else 0.0, *v[4:])
             if phase != prev:
                 changes.append((j, t, phase))
                 prev = phase
-        out = np.array(rows, dtype=np.float64).reshape(n, 6 + len(SETPOINT_EXTRAS))
+            j = end
         return out, changes
 
 
