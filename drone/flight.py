@@ -7,7 +7,8 @@
 `--json` object) and the recorded arrays. Deterministic for a given seed.
 
 Two engines run that loop: `_python_loop` below, the reference, and `drone.kernel` (the same
-cycle transcribed into C, fed and read once per simulated second by `_kernel_loop`), the
+cycle in C: a fixed skeleton around the plant's functions generated from drone/model/cycle.py,
+fed and read once per simulated second by `_kernel_loop`), the
 default wherever the flight software has a C form (`float`: the traced FlightSoftware as
 IEEE-double C; `sil`: the fixed-point firmware). They give the same flight bit for bit
 (tests/test_kernel.py); `fixed` and `pil` run in the Python loop.
@@ -16,12 +17,9 @@ IEEE-double C; `sil`: the fixed-point firmware). They give the same flight bit f
 from __future__ import annotations
 
 import dataclasses
-import functools
 import inspect
 import math
 import os
-from operator import attrgetter
-import subprocess
 import time
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -33,10 +31,13 @@ from drone.camera import GL_BACKENDS
 from drone.errors import ConfigError
 from drone.fieldspec import (ANY, BOOL, DICT, INT, PATH, PYTHON, STR, Naming, check_fields,
                              spec, spec_of)
-from drone.frames import vec_from_frd
+from drone.frames import FRD_SIGNS
+from drone.model import cycle
 from drone.fsw.controllers import controller_label
 from drone.metrics import rms, stepinfo
-from drone.signals import SETPOINT_EXTRAS, ExitStatus
+from drone.frame_values import frame_getter
+from drone.log.topics import FRAME_TOPICS, frame_sources
+from drone.signals import Event, ExitStatus, event_level
 
 MODEL_DIR = Path(__file__).resolve().parent.parent / "models" / "rolling_spider"
 CONTROLLER_IMPLS = ("float", "fixed", "sil", "pil")
@@ -168,17 +169,6 @@ class FlightResult:
     @property
     def exit_status(self) -> ExitStatus:
         return ExitStatus(self.summary["exit_status"])
-
-
-@functools.lru_cache(maxsize=1)
-def git_revision() -> str:
-    """The source tree's commit (once per process: flights of a campaign share it)."""
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                             text=True, cwd=Path(__file__).parent, timeout=5)
-        return out.stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
 
 
 def fly(config: FlightConfig | None = None, *, progress: Callable[[float, float], None] | None = None,
@@ -314,11 +304,6 @@ class _LoopState:
             self.logged[i] = len(evs)
 
 
-def event_level(text: str) -> str:
-    """What stopped the flight is an error, the rest information."""
-    return "error" if ("motors cut" in text or "diverged" in text) else "info"
-
-
 def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
     """The reference loop: every cycle in Python."""
     plant, sensors, fsw, mission, rec = rig.plant, rig.sensors, rig.fsw, rig.mission, rig.recorder
@@ -327,8 +312,9 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
     n_sub = int(round(dt / cfg.physics_dt_s))
     duration = mission.duration_s  # the mission fits its phases to cfg.duration_s
     n_steps = int(round(duration / dt))
-    frame = rec.frame(frame_topics(fsw)).write  # the order of the values written below
-    sp_extras = attrgetter(*SETPOINT_EXTRAS)
+    frame_obj = rec.frame(frame_topics(fsw))
+    frame = frame_obj.write
+    values = frame_getter(frame_sources(frame_obj.topics), fsw.internal_fields)
     truth = plant.truth()
     wind = rig.wind
     next_progress = 0
@@ -336,6 +322,8 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
     phases = st.phases
     pace = _Pacer(cfg.pace) if cfg.pace else None
     cam = rig.camera
+    if cam is not None:
+        cam.pose_col = pose_col(frame_obj)
     for k in range(n_steps):
         if k >= int(round(mission.duration_s / dt)):  # a closed-loop mission ended early
             n_steps = k
@@ -355,37 +343,26 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
         c = cmds.as_tuple()
         armed = fsw.armed
         if wind is not None:
-            plant.set_wind(*vec_from_frd(*wind.step()))
+            w = [0.0, 0.0, 0.0]
+            cycle.frd_to_world(FRD_SIGNS, wind.step(), w)  # as the kernel converts it
+            plant.set_wind(*w)
         plant.set_commands(c, armed, dt)
         plant.advance(n_sub)
         # --- log what this cycle saw and did (time = the cycle's start): one frame ----------
-        r, e, sp_eff, u, w = readings, fsw.estimate, fsw.setpoint, fsw.control, truth
-        px, py, pz = vec_from_frd(w.x_m, w.y_m, -w.alt_m)  # MuJoCo world, for Foxglove/Rerun
-        om = w.rotor_speed_rad_s
         if len(fsw.events) > st.logged[1] or len(st.events) > st.logged[0]:
             st.log_events(rec)  # before the frame, whose write may flush
-        frame(t, (r.acc_x, r.acc_y, r.acc_z, r.gyro_x, r.gyro_y, r.gyro_z, r.sonar_m,
-                  r.pressure_pa, r.battery_v, r.battery_pct,
-                  r.flow_vx_m_s, r.flow_vy_m_s, r.flow_valid,
-                  e.roll_rad, e.pitch_rad, e.yaw_rad, e.p_rad_s, e.q_rad_s, e.r_rad_s,
-                  e.alt_m, e.vz_up_m_s, e.vx_m_s, e.vy_m_s, e.x_m, e.y_m,
-                  sp_eff.alt_m, sp_eff.roll_rad, sp_eff.pitch_rad, sp_eff.yaw_rad,
-                  1.0 if sp_eff.armed else 0.0,
-                  u.thrust_n, u.tau_x_nm, u.tau_y_nm, u.tau_z_nm,
-                  c[0], c[1], c[2], c[3], om[0], om[1], om[2], om[3],
-                  px, py, pz, w.qw, w.qx, w.qy, w.qz,
-                  w.x_m, w.y_m, w.alt_m, w.vx_m_s, w.vy_m_s, w.vz_m_s, w.roll_rad,
-                  w.pitch_rad, w.yaw_rad, w.p_rad_s, w.q_rad_s, w.r_rad_s)
-              + sp_extras(sp_eff) + fsw.internals())
+        vals = values(readings, fsw, c, truth)  # drone.log.topics.FRAME's sources
+        frame(t, vals)
         if cam is not None and cam.due(k):  # the frame of this cycle's pose (60 Hz)
-            cam.shoot(t, (px, py, pz), (w.qw, w.qx, w.qy, w.qz))
+            pc = cam.pose_col - 1  # (the values have no time column)
+            cam.shoot(t, vals[pc:pc + 3], vals[pc + 3:pc + 7])
         rig.after_step(t)
         # --- next state, health, supervisor ------------------------------------------------
         truth = plant.truth()
         why = plant.health()
         if why is not None:
             st.status = ExitStatus.SIM_DIVERGED
-            st.events.append((t + dt, f"simulator diverged: {why}"))
+            st.events.append((t + dt, Event(f"simulator diverged: {why}", "error")))
             return
         if fsw.status is not None:
             st.status = fsw.status
@@ -405,7 +382,9 @@ def _prepare_kernel(cfg, rig):
     entry = fsw_entry(cfg, rig)
     rig.fsw_runs_in = "python callback" if entry.notice else "c"
     rig.notice = entry.notice
-    return entry, Kernel(rig.plant, rig.sensors, entry, rig.fsw.internal_fields,
+    topics = rig.recorder.topics
+    sources = frame_sources([topics[n] for n in frame_topics(rig.fsw)])
+    return entry, Kernel(rig.plant, rig.sensors, entry, sources,
                          cfg.control_dt_s, wind=rig.wind)
 
 
@@ -429,8 +408,7 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
     rows = np.empty((CHUNK, kern.row_len))
     cam = rig.camera
     if cam is not None:
-        cam.pose_col = 1 + sum(ch.n for ch in frame.channels[:frame_topics(rig.fsw).index(
-            "/truth/pose")])
+        cam.pose_col = pose_col(frame)
     k = 0
     while k < n_steps:
         n_steps = min(n_steps, int(round(mission.duration_s / dt)))  # a closed-loop mission
@@ -448,21 +426,21 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
         st.phases.extend((t, p) for j, t, p in chunk_phases if j < done)
         st.k = k + done - 1
         st.t = st.k * dt
-        last = rows[done - 1]
         if kern.k.flags_changed:
-            entry.note_events(st.t, tuple(last[1:1 + layout.N_READ]), kern.outputs)
+            entry.note_events(st.t, kern.readings, kern.outputs)
         st.log_events(rec)  # before the block, whose write may flush
         frame.write_block(rows[:done])
         if cam is not None:
             cam.shoot_rows(k, rows[:done])
         if stop == layout.STOP_NONFINITE:
             st.status = ExitStatus.SIM_DIVERGED
-            st.events.append((st.t + dt, "simulator diverged: non-finite MuJoCo state at "
-                                         f"t = {rig.plant.mj_data.time:.3f} s"))
+            st.events.append((st.t + dt, Event("simulator diverged: non-finite MuJoCo state at "
+                                               f"t = {rig.plant.mj_data.time:.3f} s", "error")))
             return
         if stop == layout.STOP_WARNING:
             st.status = ExitStatus.SIM_DIVERGED
-            st.events.append((st.t + dt, f"simulator diverged: {rig.plant.warnings()}"))
+            st.events.append((st.t + dt, Event(f"simulator diverged: {rig.plant.warnings()}",
+                                               "error")))
             return
         code = kern.k.flags[3]
         if code:
@@ -474,10 +452,10 @@ def _kernel_loop(cfg, rig, st: _LoopState, progress, entry, kern) -> None:
     st.k = n_steps
 
 
-# Topics logged every cycle, in the order of the frame's values in `fly`.
-FRAME_TOPICS = ("/sensors/imu", "/sensors/sonar", "/sensors/pressure", "/sensors/battery",
-                "/sensors/flow", "/estimate", "/setpoint", "/control", "/motors", "/truth/pose",
-                "/truth/twist", "/setpoint/modes", "/control/internals")
+def pose_col(frame) -> int:
+    """The column of /truth/pose's x_m in a frame's rows (t_s first)."""
+    names = [t.name for t in frame.topics]
+    return 1 + sum(len(t.fields) for t in frame.topics[:names.index("/truth/pose")])
 
 
 def frame_topics(fsw) -> tuple[str, ...]:

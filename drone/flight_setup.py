@@ -4,6 +4,8 @@ mission, recorder. Kept apart from the loop so `drone.flight` stays the loop alo
 from __future__ import annotations
 
 import dataclasses
+import functools
+import subprocess
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,11 +18,10 @@ from drone.fsw.controllers import controller_label
 from drone.fsw.flight_software import FlightSoftware, FswConfig
 from drone.log import FlightRecorder
 from drone.log.meta import model_attachments
-from drone.log.topics import doubles_topic, image_topic
+from drone.log.topics import TOPICS, doubles_topic, flight_frame_topics, image_topic
 from drone.missions import make_mission
 from drone.model import DroneModel, Plant
 from drone.sensors import Sensors
-from drone.signals import SETPOINT_EXTRA_UNITS, SETPOINT_EXTRAS
 
 
 IMAGE_TOPIC = "/camera/image"
@@ -41,6 +42,17 @@ class FlightRig:
     notice: str | None = None  # one line for the user (e.g. why the controller is not in C)
     camera: object = None  # drone.camera.FlightCamera, or None without a camera
     camera_mode: str = "off"  # fast | mujoco | off
+
+
+@functools.lru_cache(maxsize=1)
+def git_revision() -> str:
+    """The source tree's commit (once per process: flights of a campaign share it)."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, cwd=Path(__file__).parent, timeout=5)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
 
 
 def model_hash(folder: str | Path) -> str:
@@ -70,7 +82,6 @@ def build_flight(cfg) -> FlightRig:
 
 
 def _build_flight(cfg) -> FlightRig:
-    from drone.flight import git_revision
 
     seeds = np.random.SeedSequence(cfg.seed).spawn(2)
     sensor_rng = np.random.default_rng(seeds[0])
@@ -99,13 +110,10 @@ def _build_flight(cfg) -> FlightRig:
     if cfg.controller_impl != "float":
         metadata["firmware_ir_hash"] = fsw.graph.hash()
     attachments = model_attachments(cfg.model_dir) if cfg.log_path else ()
-    topics = [doubles_topic("/setpoint/modes", list(zip(SETPOINT_EXTRAS, SETPOINT_EXTRA_UNITS)),
-                            "the setpoint's per-axis modes (x, y: 0 position, 1 velocity, "
-                            "2 attitude; z: 0 position, 1 velocity; yaw: 0 angle, 1 rate) "
-                            "and their references, as the controller got them")]
-    if fsw.internal_fields:  # (a controller may log no terms)
-        topics.append(doubles_topic("/control/internals", fsw.internal_fields,
-                                    f"{controller_label(cfg.controller)} controller terms"))
+    # the frame's run-time topics (a controller may log no terms: no /control/internals)
+    topics = [t for t in flight_frame_topics(
+        fsw.internal_fields, f"{controller_label(cfg.controller)} controller terms")
+        if t.name not in TOPICS]
     if cfg.controller_impl == "pil":
         topics.append(doubles_topic("/firmware/pil", [("instr_count", "1")],
                                     "instructions the emulated ARM926 executed in each step"))

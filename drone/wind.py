@@ -32,6 +32,7 @@ import numpy as np
 from drone.linalg import expm, solve_continuous_lyapunov
 
 from drone.errors import ConfigError
+from drone.model import cycle
 
 FT_M = 0.3048  # m per ft
 MIN_ALT_FT = 10.0  # lower end of MIL-F-8785C's low-altitude model, ft
@@ -106,18 +107,27 @@ class DrydenWind:
         lat = _filter(2, config.length_v_m / v, config.sigma_v_m_s, config.dt_s)
         ver = _filter(2, config.length_w_m / v, config.sigma_w_m_s, config.dt_s)
         # plain-float coefficients for the loop
-        self._ua = float(u[0][0, 0])
-        self._ul = float(u[1][0, 0])
-        self._uc = float(u[2][0])
+        self._u = (float(u[0][0, 0]), float(u[1][0, 0]), float(u[2][0]))  # a, l, c
         self._lat = self._coeffs(lat)
         self._ver = self._coeffs(ver)
         n0 = rng.standard_normal(5)
-        self._xu = float(u[3][0, 0] * n0[0])
-        self._xv = self._state0(lat[3], n0[1], n0[2])
-        self._xw = self._state0(ver[3], n0[3], n0[4])
+        self._x = [float(u[3][0, 0] * n0[0]), *self._state0(lat[3], n0[1], n0[2]),
+                   *self._state0(ver[3], n0[3], n0[4])]  # xu, xv (2), xw (2)
+        self._out = [0.0, 0.0, 0.0]
         self._block = np.zeros((0, 5))
         self._i = 0
-        self.wind = self._output()
+        self._rows: list[list[float]] = []  # rows taken from noise_rows, not yet used by step
+        self._j = 0
+        cycle.dryden_output(self._u, self._lat, self._ver, self._x, self._out)
+        self.wind = tuple(self._out)
+
+    def engine_state(self) -> dict:
+        """Filter coefficients, states and the present output by the C kernel's field names
+        (drone.kernel.layout)."""
+        if self._j < len(self._rows):
+            raise RuntimeError("DrydenWind.engine_state: rows drawn by step() are pending")
+        return {"dryden": 1, "dr_u": self._u, "dr_lat": self._lat, "dr_ver": self._ver,
+                "dr_x": tuple(self._x), "dr_out": tuple(self.wind)}
 
     @staticmethod
     def _coeffs(f) -> tuple[float, ...]:
@@ -129,21 +139,9 @@ class DrydenWind:
     def _state0(chol, n1: float, n2: float) -> list[float]:
         return [float(chol[0, 0] * n1), float(chol[1, 0] * n1 + chol[1, 1] * n2)]
 
-    def _output(self) -> tuple[float, float, float]:
-        lat, ver = self._lat, self._ver
-        return (self._uc * self._xu,
-                lat[7] * self._xv[0] + lat[8] * self._xv[1],
-                ver[7] * self._xw[0] + ver[8] * self._xw[1])
-
-    @staticmethod
-    def _advance(x: list[float], k: tuple[float, ...], n1: float, n2: float) -> None:
-        x0, x1 = x
-        x[0] = k[0] * x0 + k[1] * x1 + k[4] * n1
-        x[1] = k[2] * x0 + k[3] * x1 + k[5] * n1 + k[6] * n2
-
     def noise_rows(self, n: int) -> np.ndarray:
-        """The next n rows of normals `step` would use, as one (n, 5) array (the C kernel runs
-        the same filters on them: the same generator, blocks and order)."""
+        """The next n rows of normals, one (n, 5) array, drawn BLOCK rows at a time: the only
+        source of the gusts' noise (the C kernel takes it in chunks, `step` row by row)."""
         parts = []
         while n > 0:
             if self._i >= len(self._block):
@@ -157,14 +155,11 @@ class DrydenWind:
 
     def step(self) -> tuple[float, float, float]:
         """The gust for this period; advances the filters by one step."""
-        if self._i >= len(self._block):
-            self._block = self.rng.standard_normal((BLOCK, 5))
-            self._i = 0
-        n = self._block[self._i].tolist()
-        self._i += 1
+        if self._j >= len(self._rows):
+            self._rows, self._j = self.noise_rows(BLOCK).tolist(), 0
+        n = self._rows[self._j]
+        self._j += 1
         out = self.wind
-        self._xu = self._ua * self._xu + self._ul * n[0]
-        self._advance(self._xv, self._lat, n[1], n[2])
-        self._advance(self._xw, self._ver, n[3], n[4])
-        self.wind = self._output()
+        cycle.dryden_step(self._u, self._lat, self._ver, self._x, n, self._out)
+        self.wind = tuple(self._out)
         return out

@@ -41,8 +41,8 @@ void batch_step(void *run_addr, int n, BatchDrone *dr, const double *act, int n_
         if (b->gust) b->gust = (double *)b->gust + GUST_NOISE_COLS;
         double *o = obs + (size_t)i * dim;
         memcpy(o, K->prev, sizeof(double) * N_READ);
-        for (int j = 0; j < n_est; j++) o[N_READ + j] = K->fsw_out[est_idx[j]];
-        for (int j = 0; j < n_truth; j++) o[N_READ + n_est + j] = K->truth[truth_idx[j]];
+        for (int j = 0; j < n_est; j++) o[N_READ + j] = K->vals[V_OUT + est_idx[j]];
+        for (int j = 0; j < n_truth; j++) o[N_READ + n_est + j] = K->vals[V_TRUTH + truth_idx[j]];
         code[i] = K->flags[3];
     }
 }

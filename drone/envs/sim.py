@@ -262,7 +262,12 @@ class DroneSim:
                     self._lib_override.override_step, ctypes.c_void_p).value,
                     state_address=ctypes.addressof(o), keep=(entry.keep, o))
             self.entry = entry
-            kern = self.kern = Kernel(rig.plant, rig.sensors, entry, rig.fsw.internal_fields,
+            from drone.flight import frame_topics
+            from drone.log.topics import frame_sources
+
+            topics = rig.recorder.topics
+            sources = frame_sources([topics[n] for n in frame_topics(rig.fsw)])
+            kern = self.kern = Kernel(rig.plant, rig.sensors, entry, sources,
                                       cfg.control_dt_s, wind=rig.wind)
         except BaseException:
             rig.recorder.discard()
@@ -278,9 +283,10 @@ class DroneSim:
         self.origin = np.array([rest.x_m, rest.y_m])  # the takeoff point
         # views on the kernel's struct (no copies per step)
         ks = kern.k
-        self._truth = np.ctypeslib.as_array(ks.truth)
+        vals = np.ctypeslib.as_array(ks.vals)
+        self._truth = vals[layout.V_TRUTH:layout.V_TRUTH + layout.N_TRUTH]  # views
         self._prev = np.ctypeslib.as_array(ks.prev)
-        self._out = np.ctypeslib.as_array(ks.fsw_out)
+        self._out = vals[layout.V_OUT:]
         self._est_idx = np.array([entry.outputs.index(f"est_{f}") for f in self.estimate_fields])
         self._truth_idx = np.array([layout.TRUTH.index(f) for f, _ in TRUTH_FIELDS])
         self._rows = np.empty((1, kern.row_len))  # this cycle's frame (logged when recording)

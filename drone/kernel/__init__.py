@@ -2,9 +2,10 @@
 
 `drone.flight.fly` has two engines with one behaviour:
   * `python`: the reference loop in `drone.flight` (plant, sensors and flight software in Python);
-  * `kernel`: `kernel.c`, the same loop transcribed expression by expression into C (plant,
-    motors, battery, ground effect, drag, Dryden gusts, sensors, MuJoCo stepping, frame
-    logging), with the
+  * `kernel`: the same loop in C: `kernel.c`, the fixed skeleton (chunking, MuJoCo calls and
+    arrays, frame rows), around the plant's per-cycle functions (motors, battery, ground
+    effect, drag, Dryden gusts, kinematics, sensors, user effects) generated from their one
+    Python source, drone/model/cycle.py, by firmware_gen.pyc (`plant_c`), with the
     flight software as a generated C function: the traced `FlightSoftware` in IEEE double
     (`firmware_gen.f64`, equal to Python bit for bit) for `--controller-impl float`, or the
     fixed-point firmware through its SI adapter for `sil`.
@@ -35,7 +36,6 @@ import numpy as np
 
 from drone.errors import DroneError
 from drone.kernel import layout
-from drone.signals import SETPOINT_EXTRAS
 
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "kernel.c"
@@ -65,17 +65,25 @@ def _libmujoco() -> ctypes.CDLL:
     return ctypes.CDLL(str(libs[0]))  # already loaded by mujoco: the same instance
 
 
-_LIB: ctypes.CDLL | None = None
+_LIB: ctypes.CDLL | None = None  # the nominal plant's
+_VARIANTS: dict[str, ctypes.CDLL] = {}  # plants with effects (drone.model.effects), by their C
 
 
-def library() -> ctypes.CDLL:
-    """The kernel's shared library, built on first use per content and compiler."""
+def library(effects=()) -> ctypes.CDLL:
+    """The kernel's shared library for a plant with these effects, built on first use per
+    content and compiler."""
     global _LIB
-    if _LIB is not None:
+    if not effects and _LIB is not None:
         return _LIB
     from firmware_gen import cache
 
-    out = library_path()
+    if effects:
+        from drone.model.effects import effects_c
+
+        text = effects_c(effects)
+        if text in _VARIANTS:
+            return _VARIANTS[text]
+    out = library_path(effects)
     lib = cache.load_library(out, KernelError)
     if lib.kernel_sizeof() != ctypes.sizeof(layout.KernelStruct):
         raise KernelError(str(out), "struct layout differs between C and ctypes",
@@ -85,26 +93,34 @@ def library() -> ctypes.CDLL:
                                ctypes.c_int, ctypes.POINTER(ctypes.c_int)]
     lib.kernel_run.restype = ctypes.c_int
     lib.kernel_truth.argtypes = [vp, vp, vp]
-    lib.kernel_row_len.argtypes = [vp]
     lib.kernel_time_step.argtypes = [vp, vp, vp, vp, ctypes.c_int]
     lib.kernel_time_step.restype = ctypes.c_double
-    _LIB = lib
+    if effects:
+        if len(_VARIANTS) >= 16:
+            _VARIANTS.clear()
+        _VARIANTS[text] = lib
+    else:
+        _LIB = lib
     return lib
 
 
-def library_path() -> Path:
+def library_path(effects=()) -> Path:
     """libdrone_kernel.so in the build cache, (re)built when absent or damaged; not loaded."""
     import mujoco
 
     from firmware_gen import build, cache
 
+    from drone.model.effects import effects_c
+
     header = layout.c_header()
+    plant = plant_c() + "\n" + effects_c(effects)
     src = SOURCE.read_text()
     cc = build.host_cc()
-    key = cache.content_key([src, header, cc + FLAGS, mujoco.__version__], 16)
+    key = cache.content_key([src, header, plant, cc + FLAGS, mujoco.__version__], 16)
 
     def compile_into(tmp: Path) -> None:
         (tmp / "kernel_layout.h").write_text(header)
+        (tmp / "kernel_plant.h").write_text(plant)
         (tmp / "kernel.c").write_text(src)
         try:
             build.run(cc + FLAGS + [f"-I{_mujoco_dir() / 'include'}", f"-I{tmp}",
@@ -117,6 +133,15 @@ def library_path() -> Path:
 
     entry = cache.build_once(cache.cache_root() / "kernel" / key, compile_into)
     return entry / "libdrone_kernel.so"
+
+
+def plant_c() -> str:
+    """The plant's per-cycle functions (drone.model.cycle.KERNEL_FUNCTIONS) as C, generated from
+    their Python source by firmware_gen.pyc: the kernel's kernel_plant.h."""
+    from drone.model.cycle import KERNEL_FUNCTIONS
+    from firmware_gen.pyc import translate
+
+    return translate(list(KERNEL_FUNCTIONS))
 
 
 @dataclass
@@ -136,14 +161,13 @@ class FswEntry:
     notice: str | None = None  # set when the step is Python called back (why, and the fix)
 
 
-ROW_OUTPUTS = (["est_" + f for f in ("roll_rad", "pitch_rad", "yaw_rad", "p_rad_s", "q_rad_s",
-                                     "r_rad_s", "alt_m", "vz_up_m_s", "vx_m_s", "vy_m_s",
-                                     "x_m", "y_m")]
-               + ["sp_" + f for f in ("alt_m", "roll_rad", "pitch_rad", "yaw_rad", "armed")]
-               + ["u_" + f for f in ("thrust_n", "tau_x_nm", "tau_y_nm", "tau_z_nm")])
-# after the truth, before the controller's internals: the setpoint's modes and references
-# (the /setpoint/modes topic)
-ROW_TAIL_SETPOINT = ["sp_" + f for f in SETPOINT_EXTRAS]
+# the flight-software outputs the kernel reads besides the frame's (events, motor commands)
+LOOP_OUTPUTS = ("m1", "m2", "m3", "m4", "est_calibrated", "sup_code", "sup_land", "sp_armed")
+
+
+def frame_outputs(sources) -> list[str]:
+    """The flight-software outputs a frame of these sources logs (drone.log.topics.FRAME)."""
+    return [name for kind, name in sources if kind == "output"]
 
 
 class Stream:
@@ -165,125 +189,71 @@ class Stream:
 class Kernel:
     """The kernel state for one flight rig (plant + sensors + one flight software)."""
 
-    def __init__(self, plant, sensors, fsw: FswEntry, internal_fields, dt_s: float,
+    def __init__(self, plant, sensors, fsw: FswEntry, sources, dt_s: float,
                  wind=None) -> None:
-        self.lib = library()
+        """`sources`: the frame's (kind, name) per value (drone.log.topics.frame_sources):
+        each kernel row is t, then those values."""
+        self.lib = library(plant.effects)
         self.plant, self.sensors, self.fsw = plant, sensors, fsw
-        if plant._thrust != [0, 1, 2, 3] or plant._spin != [4, 5, 6, 7]:
-            raise KernelError("model actuators", "expected thrust1..4 then spin1..4",
-                              "rebuild the model with `drone model export`")
         self.k = k = layout.KernelStruct()
         mj = _libmujoco()
         k.mj_step = ctypes.cast(mj.mj_step, ctypes.c_void_p).value
         k.mj_ray = ctypes.cast(mj.mj_ray, ctypes.c_void_p).value
         k.fsw_step, k.fsw_state = fsw.step_address, fsw.state_address
-        self._load_plant(plant, dt_s)
-        self._load_sensors(sensors)
+        self._load("plant", plant.engine_state(dt_s))
+        self._load("sensors", sensors.engine_state())
         self.gust_noise = None
         if wind is not None:  # drone.wind.DrydenWind: its filters run in the kernel
-            k.dryden = 1
-            k.dr_ua, k.dr_ul, k.dr_uc = wind._ua, wind._ul, wind._uc
-            k.dr_lat[:], k.dr_ver[:] = wind._lat, wind._ver
-            k.dr_xu = wind._xu
-            k.dr_xv[:], k.dr_xw[:] = wind._xv, wind._xw
-            k.dr_out[:] = wind.wind
+            self._load("wind", wind.engine_state())
             self.gust_noise = Stream(wind.noise_rows, layout.GUST_NOISE_COLS)
         # flight-software wiring: inputs from the kernel's sources, outputs into the row
         src = {name: i for i, name in enumerate(layout.SOURCES)}
         out = {name: i for i, name in enumerate(fsw.outputs)}
         missing = [n for n in fsw.inputs if n not in src]
-        wanted = ROW_OUTPUTS + ROW_TAIL_SETPOINT + [f"int_{f}" for f in internal_fields]
-        missing += [n for n in wanted + ["sup_code", "sup_land", "est_calibrated", "m1", "m2",
-                                         "m3", "m4"] if n not in out]
-        if missing or len(fsw.inputs) > layout.MAX_IO or len(wanted) > layout.MAX_IO:
+        missing += [n for n in [*LOOP_OUTPUTS, *frame_outputs(sources)] if n not in out]
+        if (missing or len(fsw.inputs) > layout.MAX_IO or len(fsw.outputs) > layout.MAX_IO
+                or len(sources) > layout.MAX_ROW):
             raise KernelError("flight software", f"cannot wire {missing or 'sizes'}",
                               "the kernel knows the fsw_spec names; update drone/kernel")
-        k.n_in, k.n_out = len(fsw.inputs), len(fsw.outputs)
+        k.n_in = len(fsw.inputs)
         for i, n in enumerate(fsw.inputs):
             k.in_map[i] = src[n]
-        k.n_row_out, k.n_row_head = len(wanted), len(ROW_OUTPUTS)
-        for i, n in enumerate(wanted):
-            k.row_map[i] = out[n]
+        truth = {name: i for i, name in enumerate(layout.TRUTH)}
+        base = {"reading": lambda n: layout.V_READ + layout.READINGS.index(n),
+                "command": lambda n: layout.V_CMD + int(n),
+                "truth": lambda n: layout.V_TRUTH + truth[n],
+                "world": lambda n: layout.V_TRUTH + truth[("world_x_m", "world_y_m",
+                                                           "world_z_m")[int(n)]],
+                "output": lambda n: layout.V_OUT + out[n]}
+        k.n_row = len(sources)
+        for i, (kind, name) in enumerate(sources):
+            k.row_map[i] = base[kind](name)
         k.o_armed, k.o_cal = out["sp_armed"], out["est_calibrated"]
         k.o_land, k.o_code = out["sup_land"], out["sup_code"]
         for i in range(4):
             k.o_motor[i] = out[f"m{i + 1}"]
-        self.row_len = self.lib.kernel_row_len(ctypes.byref(k))
+        self.row_len = 1 + len(sources)
         self._m = plant.mj_model._address
         self._d = plant.mj_data._address
         self.lib.kernel_truth(ctypes.byref(k), self._m, self._d)
         self.noise = Stream(sensors.noise_rows, layout.NOISE_COLS)
 
-    def _load_plant(self, plant, dt_s: float) -> None:
-        import math
-
-        from drone.frames import FRD_SIGNS
-
-        k, p, m = self.k, plant.model.params, plant.model
-        k.frd_sign[:] = FRD_SIGNS  # the kernel's only frame convention, from drone.frames
-        k.qadr, k.dadr, k.body = plant._qadr, plant._dadr, plant._body
-        k.acc_adr, k.sonar_adr = plant._acc, plant._sonar
-        for i in range(4):
-            k.prop_dof[i], k.rotor_site[i] = plant._prop_dof[i], plant._rotor_site[i]
-            k.spin[i] = m.spin_dirs[i]
-            k.motor_gain[i] = plant._motor_gain[i]
-            k.omega[i] = plant.motors.omega[i]
-        k.n_sub = int(round(dt_s / plant.physics_dt_s))
-        k.dt = dt_s
-        k.ground_effect, k.drag = int(plant.ground_effect), int(plant.drag)
-        k.prop_izz = plant._prop_izz
-        for i in range(3):
-            k.com_body[i], k.sub_off[i] = plant._com_body[i], plant._sub_off[i]
-        from drone.model.plant import GROUND_EFFECT_CEILING_M, WARNING_CHECK_EVERY
-
-        k.prop_radius, k.ge_max = p.prop_radius_m, p.ground_effect_max_gain
-        k.ge_ceiling = GROUND_EFFECT_CEILING_M
-        k.drag_xy, k.drag_z = p.drag_xy_n_s_m, p.drag_z_n_s_m
-        k.wind[:] = plant.wind_m_s
-        mot = plant.motors
-        k.tau, k.table_v, k.cmd_min, k.cmd_max = mot.tau_s, mot.table_voltage_v, \
-            mot.command_min, mot.command_max
-        k.mot_a = math.exp(-dt_s / mot.tau_s)  # as MotorBank.advance caches them
-        k.mot_m = mot.tau_s / dt_s * (1.0 - k.mot_a)
-        k.two_pi = 2.0 * math.pi
-        t = m.table
-        if len(t.command) > layout.MAX_TABLE:
-            raise KernelError(str(t.source), f"{len(t.command)} rows > {layout.MAX_TABLE}",
-                              "thin the thrust table")
-        k.n_table = len(t.command)
-        for i in range(len(t.command)):
-            k.tab_cmd[i], k.tab_thrust[i], k.tab_hz[i] = t.command[i], t.thrust_n[i], t.rotor_hz[i]
-        b = plant.battery
-        from drone.model import battery as bat
-
-        k.soc, k.current, k.cap_ah = b.soc, b.current_a, b.capacity_ah
-        k.v_full, k.v_empty, k.r_ohm = b.v_full, b.v_empty, b.r_ohm
-        k.i_hover, k.i_elec, k.t_hover = b.hover_current_a, b.electronics_current_a, b.hover_thrust_n
-        for i in range(layout.N_BAT):
-            k.bat_soc[i], k.bat_shape[i] = bat._SOC[i], bat._SHAPE[i]
-        k.warn_every, k.health_calls = WARNING_CHECK_EVERY, plant._health_calls
-        for i, n0 in enumerate(plant._warn0):
-            k.warn0[i] = n0
-
-    def _load_sensors(self, s) -> None:
-        k, c = self.k, s._k
-        k.noise = int(s.noise)
-        for i in range(6):
-            k.bias[i], k.std[i] = s.bias[i], s._std[i]
-        k.alsb, k.glsb, k.ar, k.gr = c["alsb"], c["glsb"], c["ar"], c["gr"]
-        k.smin, k.smax, k.junk, k.junk_std = c["smin"], c["smax"], c["junk"], c["junk_std"]
-        k.flow_dt, k.flow_std, k.flow_min, k.flow_max = (c["flow_dt"], c["flow_std"],
-                                                         c["flow_min"], c["flow_max"])
-        k.sonar_std, k.drop, k.p0, k.grad, k.p_std = (c["sonar_std"], c["drop"], c["p0"],
-                                                      c["grad"], c["p_std"])
-        k.p_dead = int(bool(c["p_dead"]))
-        k.stuck_s = s._stuck_s
-        k.flow_next = s._flow_next
-        k.has_prev = 0 if s._prev is None else 1
-        if s._prev is not None:
-            k.prev[:] = tuple(s._prev)
-        k.has_held = 0 if s._sonar_held is None else 1
-        k.held = s._sonar_held or 0.0
+    def _load(self, where: str, values: dict) -> None:
+        """Set the struct's fields from an object's `engine_state()`: every name must be a
+        field, every array fit it (the kernel reads nothing else of the Python objects)."""
+        k = self.k
+        for name, v in values.items():
+            if name not in layout.FIELD_SIZES:
+                raise KernelError(f"{where}.engine_state", f"{name!r} is not a kernel field",
+                                  "declare it in drone/kernel/layout.py")
+            size = layout.FIELD_SIZES[name]
+            if size == 1:
+                setattr(k, name, v)
+            elif len(v) > size:
+                raise KernelError(f"{where}.engine_state", f"{name}: {len(v)} values > {size}",
+                                  "thin the table or raise the kernel's limit")
+            else:
+                getattr(k, name)[:len(v)] = tuple(v)
 
     def run(self, k0: int, setpoints: np.ndarray, rows: np.ndarray) -> tuple[int, int]:
         """Run len(setpoints) cycles from cycle k0 (or fewer: see the stop reason); the frame
@@ -306,7 +276,13 @@ class Kernel:
     @property
     def outputs(self) -> np.ndarray:
         """The flight software's outputs of the last cycle (its output order)."""
-        return np.ctypeslib.as_array(self.k.fsw_out)[:self.k.n_out].copy()
+        v = layout.V_OUT
+        return np.ctypeslib.as_array(self.k.vals)[v:v + len(self.fsw.outputs)].copy()
+
+    @property
+    def readings(self) -> tuple:
+        """The readings the flight software got in the last cycle (SensorReadings order)."""
+        return tuple(self.k.vals[layout.V_READ:layout.V_READ + layout.N_READ])
 
 
 def time_step(entry: FswEntry, inputs: dict[str, float], n: int = 20000, repeats: int = 5

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from drone.model import cycle
 from drone.model.thrust_table import ThrustTable
 
 
@@ -29,21 +30,35 @@ class MotorBank:
     table: ThrustTable
     tau_s: float  # first-order time constant of rotor speed
     table_voltage_v: float  # terminal voltage the table represents
-    command_min: float = 10.0  # units, when armed
-    command_max: float = 500.0  # units
+    command_min: float  # units, when armed (drone.model.parameters: command_min)
+    command_max: float  # units (drone.model.parameters: command_max)
     omega: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])  # rad/s, unsigned
     _h: float = field(default=-1.0, repr=False)  # period of the cached decay factors, s
     _a: float = field(default=0.0, repr=False)  # exp(-h / tau)
     _m: float = field(default=0.0, repr=False)  # (tau / h) (1 - exp(-h / tau))
 
+    def decay(self, h_s: float) -> tuple[float, float]:
+        """(exp(-h / tau), (tau / h) (1 - exp(-h / tau))): the speed's decay over a period and
+        the mean of the decay (the mean-thrust factor)."""
+        a = math.exp(-h_s / self.tau_s)
+        return a, self.tau_s / h_s * (1.0 - a)
+
+    def engine_state(self, h_s: float) -> dict:
+        """Parameters and state by the C kernel's field names, for periods of h_s seconds."""
+        t = self.table
+        return {"omega": tuple(self.omega), "mot": self.constants(h_s),
+                "n_table": len(t.command), "tab_cmd": t.command, "tab_thrust": t.thrust_n,
+                "tab_hz": t.rotor_hz}
+
+    def constants(self, h_s: float) -> tuple[float, ...]:
+        """drone.model.cycle.MOT for periods of h_s seconds."""
+        a, m = self.decay(h_s)
+        return (self.table_voltage_v, self.command_min, self.command_max, a, m)
+
     def clamp(self, command: float, armed: bool) -> float:
         """Firmware rule: [command_min, command_max] when armed, 0 when disarmed."""
-        if not armed:
-            return 0.0
-        c = float(command)
-        if c != c:  # NaN from a broken controller: treat as the lowest command
-            return self.command_min
-        return self.command_min if c < self.command_min else self.command_max if c > self.command_max else c
+        return cycle.motor_clamp(float(command), 1 if armed else 0, self.command_min,
+                                 self.command_max)  # NaN (a broken controller): the lowest
 
     def steady_speed(self, command: float, voltage_v: float) -> float:
         """w_ss (rad/s) of a clamped command at a terminal voltage."""
@@ -56,18 +71,13 @@ class MotorBank:
         the four mean thrusts (N) over it."""
         if h_s != self._h:  # decay over the period and the mean of the decay, once per period length
             self._h = h_s
-            self._a = math.exp(-h_s / self.tau_s)
-            self._m = self.tau_s / h_s * (1.0 - self._a)
-        a, m = self._a, self._m
-        thrust_of = self.table.thrust_for_rotor_speed
-        clamp, steady = self.clamp, self.steady_speed
-        omega = self.omega
+            self._a, self._m = self.decay(h_s)
+        t = self.table
         means = [0.0, 0.0, 0.0, 0.0]
-        for i in range(4):
-            w_ss = steady(clamp(commands[i], armed), voltage_v)
-            d = omega[i] - w_ss
-            means[i] = thrust_of(w_ss + d * m)
-            omega[i] = w_ss + d * a
+        cycle.motors_advance([float(c) for c in commands], 1 if armed else 0, voltage_v,
+                             t.command, t.rotor_hz, t.thrust_n, len(t.command), self.command_min,
+                             self.command_max, self.table_voltage_v, self._a, self._m,
+                             self.omega, means)
         return means
 
     def settle(self, command: float, voltage_v: float) -> None:

@@ -27,9 +27,10 @@ import numpy as np
 
 from drone import frames
 from drone.errors import ConfigError
-from drone.model.aero import ground_effect_gain, linear_drag
-from drone.model.battery import Battery
+from drone.model import cycle
+from drone.model.battery import CURVE_SHAPE, CURVE_SOC, Battery
 from drone.model.builder import rest_height_m
+from drone.model.effects import check_effects
 from drone.model.drone_model import GRAVITY_M_S2, DroneModel
 from drone.model.motors import MotorBank
 from drone.signals import Truth
@@ -55,7 +56,7 @@ class Plant:
     def __init__(self, model: DroneModel, *, physics_dt_s: float = 0.001, ground_effect: bool = True,
                  drag: bool = True, battery_soc: float = 1.0, thrust_scale: float = 1.0,
                  motor_scale=(1.0, 1.0, 1.0, 1.0), start: str = "platform",
-                 mass_scale: float = 1.0, inertia_scale: float = 1.0) -> None:
+                 mass_scale: float = 1.0, inertia_scale: float = 1.0, effects=()) -> None:
         if not (isinstance(physics_dt_s, (int, float)) and 1e-5 <= physics_dt_s <= 0.01):
             raise ConfigError("plant.physics_dt_s", f"{physics_dt_s!r} s is outside [1e-5, 0.01]",
                               "use e.g. 0.001")
@@ -66,6 +67,8 @@ class Plant:
         if len(motor_scale) != 4 or not all(math.isfinite(s) and s >= 0 for s in motor_scale):
             raise ConfigError("plant.motor_scale", f"{motor_scale!r} must be 4 values >= 0",
                               "e.g. (1, 1, 1, 1)")
+        self.effects = check_effects(effects)  # user plant effects (drone.model.effects)
+        self._effect_p = tuple(v for e in self.effects for v in e.vector())
         mujoco.set_mju_user_warning(_collect_warning)
         self.model = model
         self.physics_dt_s = float(physics_dt_s)
@@ -77,8 +80,8 @@ class Plant:
         self.mj_model = model.compile(physics_dt_s=self.physics_dt_s)
         self.mj_data = mujoco.MjData(self.mj_model)
         p = model.params
-        self.motors = MotorBank(model.table, p.motor_tau_s, p.table_voltage_v, p.command_min,
-                                p.command_max)
+        self.motors = MotorBank(model.table, p.motor_tau_s, p.table_voltage_v,
+                                *model.command_range)
         self.battery = Battery(p.battery_capacity_ah, p.battery_v_full, p.battery_v_empty,
                                p.battery_r_ohm, p.hover_current_a, p.electronics_current_a,
                                model.weight_n / 4.0)
@@ -137,6 +140,9 @@ class Plant:
         self._body = oid(obj.mjOBJ_BODY, "rolling_spider")
         self._thrust = [oid(obj.mjOBJ_ACTUATOR, f"thrust{i}") for i in range(1, 5)]
         self._spin = [oid(obj.mjOBJ_ACTUATOR, f"spin{i}") for i in range(1, 5)]
+        if self._thrust != [0, 1, 2, 3] or self._spin != [4, 5, 6, 7]:  # ctrl is set as one row
+            raise ConfigError("model actuators", "expected thrust1..4 then spin1..4",
+                              "rebuild the model with `drone model export`")
         self._prop_dof = [int(m.jnt_dofadr[oid(obj.mjOBJ_JOINT, f"prop{i}_spin")]) for i in range(1, 5)]
         self._rotor_site = [oid(obj.mjOBJ_SITE, f"rotor{i}") for i in range(1, 5)]
         sens = lambda n: int(m.sensor_adr[oid(obj.mjOBJ_SENSOR, n)])  # noqa: E731
@@ -145,6 +151,10 @@ class Plant:
         pz = self.model.prop_props.inertia_kgm2
         self._prop_izz = float(pz[2][2])  # about the hinge axis (the prop's CoM is on it)
         self._com_body = self.model.total_props.com_m  # CoG in the body frame (FLU)
+        self._kin = [0.0] * len(cycle.KIN)
+        self._ctrl = [0.0] * 8
+        self._wrench = [0.0] * 6
+        self._truth = [0.0] * len(cycle.TRUTH)
         self._ray_pnt = np.zeros(3)
         self._ray_dir = np.array([0.0, 0.0, -1.0])
         self._ray_geom = np.zeros(1, dtype=np.int32)
@@ -213,33 +223,34 @@ class Plant:
                 raise ConfigError("plant.period_s", f"{period_s!r} s is not a whole multiple of "
                                   f"the physics step {self.physics_dt_s} s", "choose matching rates")
             self._period = period_s
+            self._mot = self.motors.constants(period_s)
         d = self.mj_data
-        vx, vy, vz = self._kinematics()[3]  # fresh CoG height, velocity and drag arm
-        thrust = self.motors.advance(commands, armed, self.battery.voltage_v, period_s)
-        self.battery.discharge(thrust, period_s)
-        if self.ground_effect and self._alt < GROUND_EFFECT_CEILING_M:
-            gains = self._ground_gains()
+        kin = self._kinematics()  # fresh CoG height, velocity and drag arm
+        if cycle.ground_effect_on(kin, 1 if self.ground_effect else 0, GROUND_EFFECT_CEILING_M):
+            gains = self._ground_gains()  # (the state's: the same before or after the motors)
         else:
             gains = (1.0, 1.0, 1.0, 1.0)
-        k = self._motor_gain  # thrust_scale * motor_scale_i
-        applied = [thrust[0] * k[0] * gains[0], thrust[1] * k[1] * gains[1],
-                   thrust[2] * k[2] * gains[2], thrust[3] * k[3] * gains[3]]
-        self.thrust_n = applied
-        # prop spin torques: accelerate each propeller to the motor model's end-of-period speed
-        om, spin, qv = self.motors.omega, self.model.spin_dirs, d.qvel
-        c = self._prop_izz / period_s
-        dof = self._prop_dof
-        d.ctrl[:] = applied + [c * (spin[0] * om[0] - qv[dof[0]]), c * (spin[1] * om[1] - qv[dof[1]]),
-                               c * (spin[2] * om[2] - qv[dof[2]]), c * (spin[3] * om[3] - qv[dof[3]])]
-        if self.drag:
-            p = self.model.params
-            wx, wy, wz = self.wind_m_s  # drag acts on the air-relative velocity
-            fx, fy, fz = linear_drag(vx - wx, vy - wy, vz - wz, p.drag_xy_n_s_m, p.drag_z_n_s_m)
-            # xfrc acts at the body's own CoM; add the moment that moves it to the drone's CoG
-            # (propellers included), so drag alone never pitches the drone
-            rx, ry, rz = self._r_sub
-            d.xfrc_applied[self._body] = (fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz,
-                                          rx * fy - ry * fx)
+        qv, t, p, bat = d.qvel, self.model.table, self.model.params, self.battery
+        ctrl, f, thrust, bs = self._ctrl, self._wrench, [0.0] * 4, [bat.soc, bat.current_a]
+        cycle.plant_period([float(c) for c in commands], 1 if armed else 0, period_s, kin, gains,
+                           [qv[i] for i in self._prop_dof], self.wind_m_s, self._mot, t.command,
+                           t.rotor_hz, t.thrust_n, len(t.command), bat.constants(), CURVE_SOC,
+                           CURVE_SHAPE, len(CURVE_SOC), self._motor_gain, self.model.spin_dirs,
+                           self._prop_izz, 1 if self.drag else 0, p.drag_xy_n_s_m, p.drag_z_n_s_m,
+                           self.motors.omega, bs, thrust, ctrl, f)
+        bat.soc, bat.current_a = bs
+        if self.effects:  # the user's plant effects, after the nominal plant
+            if not self.drag:
+                f[:] = [0.0] * 6
+            pv, off = self._effect_p, 0
+            for e in self.effects:
+                n = len(e.params.params)
+                e.apply(kin, d.time, pv[off:off + n], ctrl, f)
+                off += n
+        self.thrust_n = ctrl[:4]  # thrust applied over the period, N
+        d.ctrl[:] = ctrl
+        if self.drag or self.effects:
+            d.xfrc_applied[self._body] = f
 
     def _ground_gains(self) -> list[float]:
         m, d, p = self.mj_model, self.mj_data, self.model.params
@@ -247,7 +258,7 @@ class Plant:
         for sid in self._rotor_site:
             self._ray_pnt[:] = d.site_xpos[sid]
             h = mujoco.mj_ray(m, d, self._ray_pnt, self._ray_dir, _NO_GROUND_GROUPS, 1, -1, self._ray_geom)
-            out.append(1.0 if h < 0 else ground_effect_gain(h, p.prop_radius_m, p.ground_effect_max_gain))
+            out.append(cycle.ray_gain(h, p.prop_radius_m, p.ground_effect_max_gain))
         return out
 
     def advance(self, n_substeps: int) -> None:
@@ -270,59 +281,51 @@ class Plant:
         d = self.mj_data
         return math.isfinite(sum(d.qpos.tolist()) + sum(d.qvel.tolist()))
 
+    def engine_state(self, control_dt_s: float) -> dict:
+        """Everything another engine (the C kernel) needs of this plant, parameters and state,
+        by the kernel's field names (drone.kernel.layout): the one declared structure it loads,
+        so no engine reads the plant's private attributes."""
+        p = self.model.params
+        return {
+            "frd_sign": frames.FRD_SIGNS, "qadr": self._qadr, "dadr": self._dadr,
+            "body": self._body, "acc_adr": self._acc, "sonar_adr": self._sonar,
+            "prop_dof": tuple(self._prop_dof), "rotor_site": tuple(self._rotor_site),
+            "spin": tuple(float(s) for s in self.model.spin_dirs),
+            "motor_gain": tuple(self._motor_gain),
+            "n_sub": int(round(control_dt_s / self.physics_dt_s)), "dt": control_dt_s,
+            "ground_effect": int(self.ground_effect), "drag": int(self.drag),
+            "prop_izz": self._prop_izz, "com_body": tuple(self._com_body),
+            "sub_off": tuple(self._sub_off), "prop_radius": p.prop_radius_m,
+            "ge_max": p.ground_effect_max_gain, "ge_ceiling": GROUND_EFFECT_CEILING_M,
+            "drag_xy": p.drag_xy_n_s_m, "drag_z": p.drag_z_n_s_m, "wind": tuple(self.wind_m_s),
+            "warn_every": WARNING_CHECK_EVERY, "health_calls": self._health_calls,
+            "warn0": tuple(self._warn0), "effects": int(bool(self.effects)),
+            "effect_p": self._effect_p,
+            **self.motors.engine_state(control_dt_s), **self.battery.engine_state()}
+
     # --- outputs -----------------------------------------------------------------------------
-    def _kinematics(self):
-        """Root pose and twist as lists, the CoG offset r and CoG velocity in the world, the
-        body-frame angular velocity; also the CoG height and the drag moment arm (plain floats)."""
+    def _kinematics(self) -> list[float]:
+        """drone.model.cycle.kinematics of the present state (cycle.KIN: CoG offset and
+        velocity in the world, body rates, drag moment arm, CoG height); also keeps qpos."""
         d = self.mj_data
         q, a = self._qadr, self._dadr
-        qp = d.qpos[q:q + 7].tolist()
-        qv = d.qvel[a:a + 6].tolist()
-        w, x, y, z = qp[3], qp[4], qp[5], qp[6]
-        # rotation matrix R(q) of the body in the world
-        r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
-        r10, r11, r12 = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
-        r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
-        cx, cy, cz = self._com_body  # CoG in the body frame
-        rx, ry, rz = r00 * cx + r01 * cy + r02 * cz, r10 * cx + r11 * cy + r12 * cz, r20 * cx + r21 * cy + r22 * cz
-        sx, sy, sz = self._sub_off  # body CoM -> subtree CoM, body frame (drag moment arm)
-        self._r_sub = (r00 * sx + r01 * sy + r02 * sz, r10 * sx + r11 * sy + r12 * sz,
-                       r20 * sx + r21 * sy + r22 * sz)
-        wl0, wl1, wl2 = qv[3], qv[4], qv[5]  # body-frame angular velocity
-        ox = r00 * wl0 + r01 * wl1 + r02 * wl2  # in the world, for v_cog = v_origin + omega x r
-        oy = r10 * wl0 + r11 * wl1 + r12 * wl2
-        oz = r20 * wl0 + r21 * wl1 + r22 * wl2
-        v = (qv[0] + oy * rz - oz * ry, qv[1] + oz * rx - ox * rz, qv[2] + ox * ry - oy * rx)
-        self._alt = qp[2] + rz
-        return qp, qv, (rx, ry, rz), v, wl0, wl1, wl2
+        self._qp = qp = d.qpos[q:q + 7].tolist()
+        cycle.kinematics(qp, d.qvel[a:a + 6].tolist(), self._com_body, self._sub_off, self._kin)
+        return self._kin
 
     def truth(self) -> Truth:
-        """Ground truth in firmware axes (via drone.frames). Pose and velocities are exact at
-        the present time; the accelerometer and sonar come from MuJoCo's sensors, evaluated at
-        the start of the last physics step. Plain floats: one list copy per MuJoCo array."""
+        """Ground truth in firmware axes (drone.model.cycle.truth, with drone.frames' signs).
+        Pose and velocities are exact at the present time; the accelerometer and sonar come
+        from MuJoCo's sensors, evaluated at the start of the last physics step."""
         d = self.mj_data
-        qp, qv, (rx, ry, rz), (vwx, vwy, vwz), wl0, wl1, wl2 = self._kinematics()
-        sd = d.sensordata.tolist()
-        w, x, y, z = qp[3], qp[4], qp[5], qp[6]
-        px, py, pz = frames.vec_to_frd(qp[0] + rx, qp[1] + ry, qp[2] + rz)
-        vx, vy, vz = frames.vec_to_frd(vwx, vwy, vwz)
-        roll, pitch, yaw = frames.quat_to_euler_frd(w, x, y, z)
-        p_, q_, r_ = frames.vec_to_frd(wl0, wl1, wl2)
-        i = self._acc
-        fx, fy, fz = frames.vec_to_frd(sd[i], sd[i + 1], sd[i + 2])
-        sonar = sd[self._sonar]
-        spin = self.model.spin_dirs
-        om = self.motors.omega
+        k = self._kinematics()
         bat = self.battery
-        return Truth(
-            t_s=d.time, x_m=px, y_m=py, alt_m=-pz, vx_m_s=vx, vy_m_s=vy, vz_m_s=vz,
-            roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw, qw=w, qx=x, qy=y, qz=z,
-            p_rad_s=p_, q_rad_s=q_, r_rad_s=r_, fx_m_s2=fx, fy_m_s2=fy, fz_m_s2=fz,
-            sonar_range_m=sonar if sonar >= 0.0 else math.inf,
-            battery_v=bat.voltage_v, battery_soc=bat.soc,
-            rotor_speed_rad_s=(spin[0] * om[0], spin[1] * om[1], spin[2] * om[2], spin[3] * om[3]),
-            tilt_rad=frames.tilt_from_quat(w, x, y, z),
-        )
+        T = self._truth
+        cycle.truth(d.time, self._qp, k, d.sensordata.tolist(), self._acc, self._sonar,
+                    frames.FRD_SIGNS, bat.voltage_v, bat.soc, self.model.spin_dirs,
+                    self.motors.omega, T)
+        return Truth(*T[:cycle.T_W1], rotor_speed_rad_s=tuple(T[cycle.T_W1:cycle.T_W4 + 1]),
+                     tilt_rad=T[cycle.T_TILT_RAD])
 
     def health(self) -> str | None:
         """None while the simulation is sound; otherwise why it diverged. The state is checked

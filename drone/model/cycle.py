@@ -1,0 +1,411 @@
+"""The plant's per-cycle computations, written once: plain functions of floats that the Python
+engine calls (through `Plant`, `MotorBank`, `Battery`, `ThrustTable`, `drone.wind`,
+`drone.sensors`) and that `firmware_gen.pyc` translates into the C flight kernel, so both engines
+run the same source (tests/test_kernel.py checks whole flights bit for bit).
+
+The subset (see firmware_gen.pyc): annotated parameters (float, int, Vec: a read-only sequence,
+Out: a written one), no objects, no numpy; `bisect.bisect_right(xs, x, 0, n)` and `math.*`.
+A function added to `KERNEL_FUNCTIONS` is compiled into the kernel; keep an expression's
+operation order when moving one here (it is the rounding order)."""
+
+from __future__ import annotations
+
+import bisect
+import math
+from typing import Sequence
+
+Vec = Sequence[float]  # annotation: a read-only sequence of floats (C: const double *)
+Out = list  # annotation: a written sequence of floats (C: double *)
+
+
+# --- tables ----------------------------------------------------------------------------------
+def table_interp(xs: Vec, ys: Vec, n: int, x: float) -> float:
+    """Piecewise-linear y(x) through the first n rows, end segments extended (ops.interp)."""
+    i = bisect.bisect_right(xs, x, 0, n)
+    i = 1 if i < 1 else (n - 1 if i > n - 1 else i)
+    return ys[i - 1] + (ys[i] - ys[i - 1]) * (x - xs[i - 1]) / (xs[i] - xs[i - 1])
+
+
+def rotor_speed(cmd: Vec, hz: Vec, n: int, command: float) -> float:
+    """Steady rotor speed (rad/s) at a command, at the table's voltage; below the first row the
+    speed falls linearly to 0 at command 0."""
+    if command <= 0.0:
+        return 0.0
+    if command < cmd[0]:
+        f = hz[0] * command / cmd[0]
+    else:
+        f = table_interp(cmd, hz, n, command)
+    return 2.0 * math.pi * f
+
+
+def thrust_for_rotor_speed(hz: Vec, thrust: Vec, n: int, omega: float) -> float:
+    """Thrust (N) of a rotor at |omega| (rad/s), by the table's thrust-speed pairs; below the
+    first row thrust ~ speed^2."""
+    f = abs(omega) / (2.0 * math.pi)
+    if f <= 0.0:
+        return 0.0
+    if f < hz[0]:
+        return thrust[0] * (f / hz[0]) ** 2
+    v = table_interp(hz, thrust, n, f)
+    return v if v > 0.0 else 0.0
+
+
+# --- motors ----------------------------------------------------------------------------------
+def motor_clamp(command: float, armed: int, lo: float, hi: float) -> float:
+    """Firmware rule: [lo, hi] when armed (NaN: lo), 0 when disarmed."""
+    if not armed:
+        return 0.0
+    if command != command:
+        return lo
+    return lo if command < lo else (hi if command > hi else command)
+
+
+def motors_advance(cmd: Vec, armed: int, v: float, tab_cmd: Vec, tab_hz: Vec, tab_thrust: Vec,
+                   n: int, lo: float, hi: float, table_v: float, a: float, m: float,
+                   omega: Out, thrust: Out) -> None:
+    """Hold four commands for one period at terminal voltage v: omega (rad/s, unsigned) to the
+    period's end, thrust the mean thrusts (N) over it (drone.model.motors: a = exp(-h/tau),
+    m = (tau/h)(1 - a); steady speed ~ v / table_v)."""
+    for i in range(4):
+        c = motor_clamp(cmd[i], armed, lo, hi)
+        w_ss = 0.0 if (c <= 0.0 or v <= 0.0) else rotor_speed(tab_cmd, tab_hz, n, c) * v / table_v
+        d = omega[i] - w_ss
+        thrust[i] = thrust_for_rotor_speed(tab_hz, tab_thrust, n, w_ss + d * m)
+        omega[i] = w_ss + d * a
+
+
+# --- battery ---------------------------------------------------------------------------------
+def battery_ocv(soc: float, curve_soc: Vec, curve_shape: Vec, n: int, v_empty: float,
+                v_full: float) -> float:
+    """Open-circuit voltage (V) at a state of charge (clamped to [0, 1])."""
+    s = 0.0 if soc < 0.0 else (1.0 if soc > 1.0 else soc)
+    i = bisect.bisect_right(curve_soc, s, 0, n)
+    i = 1 if i < 1 else (n - 1 if i > n - 1 else i)
+    f = curve_shape[i - 1] + (curve_shape[i] - curve_shape[i - 1]) * (s - curve_soc[i - 1]) / (
+        curve_soc[i] - curve_soc[i - 1])
+    return v_empty + (v_full - v_empty) * f
+
+
+def battery_terminal(ocv: float, current: float, r_ohm: float) -> float:
+    """Terminal voltage (V) under a current, never negative."""
+    v = ocv - current * r_ohm
+    return v if v > 0.0 else 0.0
+
+
+def battery_voltage(soc: float, current: float, curve_soc: Vec, curve_shape: Vec, n: int,
+                    v_empty: float, v_full: float, r_ohm: float) -> float:
+    """Terminal voltage (V) at a state of charge under a current."""
+    return battery_terminal(battery_ocv(soc, curve_soc, curve_shape, n, v_empty, v_full),
+                            current, r_ohm)
+
+
+def battery_current(thrusts: Vec, i_hover: float, i_elec: float, t_hover: float) -> float:
+    """Current (A) of four motor thrusts: momentum-theory power ~ T^1.5 per motor plus the
+    electronics."""
+    per_motor = (i_hover - i_elec) / 4.0
+    inv = 1.0 / t_hover
+    i = i_elec
+    for k in range(4):
+        if thrusts[k] > 0.0:
+            x = thrusts[k] * inv
+            i += per_motor * x * x ** 0.5
+    return i
+
+
+def battery_soc_after(soc: float, current: float, h: float, cap_ah: float) -> float:
+    """State of charge after drawing `current` for h seconds."""
+    s = soc - current * h / (3600.0 * cap_ah)
+    return s if s > 0.0 else 0.0
+
+
+# --- aerodynamics ----------------------------------------------------------------------------
+def ground_effect_gain(height_m: float, radius_m: float, max_gain: float) -> float:
+    """T / T_inf for a rotor `height_m` above the surface below it (drone.model.aero)."""
+    if not height_m > 0.0:
+        return max_gain
+    r = radius_m / (4.0 * height_m)
+    r2 = r * r
+    if r2 >= 1.0:
+        return max_gain
+    g = 1.0 / (1.0 - r2)
+    return max_gain if g > max_gain else g
+
+
+def ray_gain(h: float, radius_m: float, max_gain: float) -> float:
+    """Ground-effect gain of a rotor whose downward ray hit at distance h (< 0: nothing)."""
+    return 1.0 if h < 0 else ground_effect_gain(h, radius_m, max_gain)
+
+
+def ground_effect_on(kin: Vec, enabled: int, ceiling_m: float) -> int:
+    """Whether ground effect is evaluated this period (the rays cast): on, and the CoG below
+    the height where its gain is < 1e-4."""
+    return 1 if (enabled and kin[K_ALT] < ceiling_m) else 0
+
+
+def controls(thrust: Vec, gain: Vec, ge: Vec, spin: Vec, omega: Vec, prop_w: Vec,
+             prop_izz: float, h: float, ctrl: Out) -> None:
+    """MuJoCo's eight controls: thrust_i (mean thrust x motor gain x ground effect) and spin_i,
+    the torque I_p (w_end - w_now) / h that brings propeller i (now at prop_w[i]) to the motor
+    model's end-of-period speed (drone.model.plant's docstring: nothing counted twice)."""
+    c = prop_izz / h
+    for i in range(4):
+        ctrl[i] = thrust[i] * gain[i] * ge[i]
+    for i in range(4):
+        ctrl[4 + i] = c * (spin[i] * omega[i] - prop_w[i])
+
+
+def frd_to_world(s: Vec, v: Vec, out: Out) -> None:
+    """A firmware-axes vector in MuJoCo's axes (s: drone.frames.FRD_SIGNS; T is its own
+    inverse): the gusts' air velocity for the drag."""
+    for i in range(3):
+        out[i] = s[i] * v[i]
+
+
+def drag_wrench(kin: Vec, wind: Vec, c_xy: float, c_z: float, f: Out) -> None:
+    """Linear drag on the air-relative CoG velocity (wind: the air's velocity, MuJoCo world),
+    as the wrench at the body's CoM (with the moment that moves it to the drone's CoG, so drag
+    alone never pitches the drone): MuJoCo's xfrc_applied row."""
+    fx = -c_xy * (kin[K_VX] - wind[0])
+    fy = -c_xy * (kin[K_VY] - wind[1])
+    fz = -c_z * (kin[K_VZ] - wind[2])
+    rx, ry, rz = kin[K_SUBX], kin[K_SUBY], kin[K_SUBZ]
+    f[0] = fx
+    f[1] = fy
+    f[2] = fz
+    f[3] = ry * fz - rz * fy
+    f[4] = rz * fx - rx * fz
+    f[5] = rx * fy - ry * fx
+
+
+# --- one control period ----------------------------------------------------------------------
+# the motors' constants (MotorBank.engine_state "mot") and the battery's ("bat"), in this order
+MOT = ("table_v", "cmd_min", "cmd_max", "mot_a", "mot_m")
+(M_TABLE_V, M_CMD_MIN, M_CMD_MAX, M_A, M_M) = range(len(MOT))
+BAT = ("cap_ah", "v_full", "v_empty", "r_ohm", "i_hover", "i_elec", "t_hover")
+(B_CAP_AH, B_V_FULL, B_V_EMPTY, B_R_OHM, B_I_HOVER, B_I_ELEC, B_T_HOVER) = range(len(BAT))
+BAT_STATE = ("soc", "current")  # state of charge 0..1, current of the last period A
+(BS_SOC, BS_CURRENT) = range(len(BAT_STATE))
+
+
+def pack_voltage(bat_state: Vec, bat: Vec, curve_soc: Vec, curve_shape: Vec, n: int) -> float:
+    """The battery's terminal voltage (V) in its present state (BAT_STATE) under its constants."""
+    return battery_voltage(bat_state[BS_SOC], bat_state[BS_CURRENT], curve_soc, curve_shape, n,
+                           bat[B_V_EMPTY], bat[B_V_FULL], bat[B_R_OHM])
+
+
+def plant_period(cmd: Vec, armed: int, h: float, kin: Vec, ge: Vec, prop_w: Vec, wind: Vec,
+                 mot: Vec, tab_cmd: Vec, tab_hz: Vec, tab_thrust: Vec, n_tab: int, bat: Vec,
+                 curve_soc: Vec, curve_shape: Vec, n_curve: int, gain: Vec, spin: Vec,
+                 prop_izz: float, drag: int, c_xy: float, c_z: float, omega: Out,
+                 bat_state: Out, thrust: Out, ctrl: Out, xfrc: Out) -> None:
+    """The plant over one control period of h seconds, in this order: the motors at the
+    battery's terminal voltage (before this period's draw), the battery's discharge, MuJoCo's
+    controls (with the ground-effect gains ge of the rays cast down from the rotors), the drag
+    wrench. kin: kinematics() of the period's start; prop_w: the propellers' hinge speeds."""
+    v = pack_voltage(bat_state, bat, curve_soc, curve_shape, n_curve)
+    motors_advance(cmd, armed, v, tab_cmd, tab_hz, tab_thrust, n_tab, mot[M_CMD_MIN],
+                   mot[M_CMD_MAX], mot[M_TABLE_V], mot[M_A], mot[M_M], omega, thrust)
+    bat_state[BS_CURRENT] = battery_current(thrust, bat[B_I_HOVER], bat[B_I_ELEC],
+                                            bat[B_T_HOVER])
+    bat_state[BS_SOC] = battery_soc_after(bat_state[BS_SOC], bat_state[BS_CURRENT], h,
+                                          bat[B_CAP_AH])
+    controls(thrust, gain, ge, spin, omega, prop_w, prop_izz, h, ctrl)
+    if drag:
+        drag_wrench(kin, wind, c_xy, c_z, xfrc)
+
+
+# --- Dryden gusts ----------------------------------------------------------------------------
+# u: the longitudinal filter (a, l, c); lat, ver: the second-order ones (Ad 2x2 row-major,
+# L lower-triangular l00 l10 l11, C c0 c1); x: xu, xv0, xv1, xw0, xw1 (drone.wind)
+def dryden_output(u: Vec, lat: Vec, ver: Vec, x: Vec, out: Out) -> None:
+    """The gust (m/s, world FRD axes) of the filters' state x."""
+    out[0] = u[2] * x[0]
+    out[1] = lat[7] * x[1] + lat[8] * x[2]
+    out[2] = ver[7] * x[3] + ver[8] * x[4]
+
+
+def dryden_step(u: Vec, lat: Vec, ver: Vec, x: Out, n: Vec, out: Out) -> None:
+    """Advance the three filters by one step on the normals n (5) and give the new gust."""
+    x[0] = u[0] * x[0] + u[1] * n[0]
+    v0, v1 = x[1], x[2]
+    x[1] = lat[0] * v0 + lat[1] * v1 + lat[4] * n[1]
+    x[2] = lat[2] * v0 + lat[3] * v1 + lat[5] * n[1] + lat[6] * n[2]
+    w0, w1 = x[3], x[4]
+    x[3] = ver[0] * w0 + ver[1] * w1 + ver[4] * n[3]
+    x[4] = ver[2] * w0 + ver[3] * w1 + ver[5] * n[3] + ver[6] * n[4]
+    dryden_output(u, lat, ver, x, out)
+
+
+# --- sensors ---------------------------------------------------------------------------------
+def quant_sat(x: float, lsb: float, r: float) -> float:
+    """Quantized to lsb (> 0), then saturated to [-r, r]."""
+    if lsb > 0.0:
+        x = math.floor(x / lsb + 0.5) * lsb
+    return r if x > r else (-r if x < -r else x)
+
+
+# --- kinematics and truth ----------------------------------------------------------------------
+# kinematics() output: CoG offset r and CoG velocity in the world, body rates (FLU), the drag
+# moment arm (body CoM -> whole-drone CoM, world), the CoG height
+KIN = ("rx", "ry", "rz", "vx", "vy", "vz", "wl0", "wl1", "wl2", "subx", "suby", "subz", "alt")
+(K_RX, K_RY, K_RZ, K_VX, K_VY, K_VZ, K_WL0, K_WL1, K_WL2, K_SUBX, K_SUBY, K_SUBZ,
+ K_ALT) = range(len(KIN))
+
+# The truth vector (drone.signals.Truth's fields, rotor speeds w1..w4 signed by spin) and the
+# CoG in MuJoCo's world (the log's /truth/pose)
+TRUTH = ("t_s", "x_m", "y_m", "alt_m", "vx_m_s", "vy_m_s", "vz_m_s", "roll_rad", "pitch_rad",
+         "yaw_rad", "qw", "qx", "qy", "qz", "p_rad_s", "q_rad_s", "r_rad_s", "fx_m_s2",
+         "fy_m_s2", "fz_m_s2", "sonar_range_m", "battery_v", "battery_soc", "w1", "w2", "w3",
+         "w4", "tilt_rad", "world_x_m", "world_y_m", "world_z_m")
+(T_T_S, T_X_M, T_Y_M, T_ALT_M, T_VX_M_S, T_VY_M_S, T_VZ_M_S, T_ROLL_RAD, T_PITCH_RAD,
+ T_YAW_RAD, T_QW, T_QX, T_QY, T_QZ, T_P_RAD_S, T_Q_RAD_S, T_R_RAD_S, T_FX_M_S2, T_FY_M_S2,
+ T_FZ_M_S2, T_SONAR_RANGE_M, T_BATTERY_V, T_BATTERY_SOC, T_W1, T_W2, T_W3, T_W4, T_TILT_RAD,
+ T_WORLD_X_M, T_WORLD_Y_M, T_WORLD_Z_M) = range(len(TRUTH))
+assert all(globals()[f"T_{n.upper()}"] == i for i, n in enumerate(TRUTH))
+
+
+def kinematics(qp: Vec, qv: Vec, com: Vec, sub: Vec, k: Out) -> None:
+    """Root pose qp (x y z w x y z) and twist qv (world linear, body angular) -> KIN."""
+    w, x, y, z = qp[3], qp[4], qp[5], qp[6]
+    r00 = 1 - 2 * (y * y + z * z)  # R(q): body in the world
+    r01 = 2 * (x * y - w * z)
+    r02 = 2 * (x * z + w * y)
+    r10 = 2 * (x * y + w * z)
+    r11 = 1 - 2 * (x * x + z * z)
+    r12 = 2 * (y * z - w * x)
+    r20 = 2 * (x * z - w * y)
+    r21 = 2 * (y * z + w * x)
+    r22 = 1 - 2 * (x * x + y * y)
+    cx, cy, cz = com[0], com[1], com[2]  # CoG in the body frame
+    rx = r00 * cx + r01 * cy + r02 * cz
+    ry = r10 * cx + r11 * cy + r12 * cz
+    rz = r20 * cx + r21 * cy + r22 * cz
+    sx, sy, sz = sub[0], sub[1], sub[2]  # body CoM -> subtree CoM, body frame
+    k[K_SUBX] = r00 * sx + r01 * sy + r02 * sz
+    k[K_SUBY] = r10 * sx + r11 * sy + r12 * sz
+    k[K_SUBZ] = r20 * sx + r21 * sy + r22 * sz
+    wl0, wl1, wl2 = qv[3], qv[4], qv[5]  # body-frame angular velocity
+    ox = r00 * wl0 + r01 * wl1 + r02 * wl2  # in the world, for v_cog = v_origin + omega x r
+    oy = r10 * wl0 + r11 * wl1 + r12 * wl2
+    oz = r20 * wl0 + r21 * wl1 + r22 * wl2
+    k[K_RX] = rx
+    k[K_RY] = ry
+    k[K_RZ] = rz
+    k[K_VX] = qv[0] + oy * rz - oz * ry
+    k[K_VY] = qv[1] + oz * rx - ox * rz
+    k[K_VZ] = qv[2] + ox * ry - oy * rx
+    k[K_WL0] = wl0
+    k[K_WL1] = wl1
+    k[K_WL2] = wl2
+    k[K_ALT] = qp[2] + rz
+
+
+def clamp1(s: float) -> float:
+    return 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
+
+
+def truth(t: float, qp: Vec, k: Vec, sd: Vec, acc: int, sonar: int, s: Vec, battery_v: float,
+          soc: float, spin: Vec, omega: Vec, T: Out) -> None:
+    """The truth vector TRUTH in firmware axes: s = drone.frames.FRD_SIGNS, the sign each MuJoCo
+    axis takes (quaternion (w, x, y, z) -> (w, s0 x, s1 y, s2 z)); sd: MuJoCo's sensordata."""
+    w, x, y, z = qp[3], qp[4], qp[5], qp[6]
+    T[T_T_S] = t
+    T[T_X_M] = s[0] * (qp[0] + k[K_RX])
+    T[T_Y_M] = s[1] * (qp[1] + k[K_RY])
+    T[T_ALT_M] = -(s[2] * (qp[2] + k[K_RZ]))  # altitude: up, the NED z negated
+    T[T_VX_M_S] = s[0] * k[K_VX]
+    T[T_VY_M_S] = s[1] * k[K_VY]
+    T[T_VZ_M_S] = s[2] * k[K_VZ]
+    fx, fy, fz = s[0] * x, s[1] * y, s[2] * z  # the FRD quaternion's vector part, ZYX angles
+    T[T_ROLL_RAD] = math.atan2(2.0 * (w * fx + fy * fz), 1.0 - 2.0 * (fx * fx + fy * fy))
+    T[T_PITCH_RAD] = math.asin(clamp1(2.0 * (w * fy - fz * fx)))
+    T[T_YAW_RAD] = math.atan2(2.0 * (w * fz + fx * fy), 1.0 - 2.0 * (fy * fy + fz * fz))
+    T[T_QW] = w
+    T[T_QX] = x
+    T[T_QY] = y
+    T[T_QZ] = z
+    T[T_P_RAD_S] = s[0] * k[K_WL0]
+    T[T_Q_RAD_S] = s[1] * k[K_WL1]
+    T[T_R_RAD_S] = s[2] * k[K_WL2]
+    T[T_FX_M_S2] = s[0] * sd[acc]
+    T[T_FY_M_S2] = s[1] * sd[acc + 1]
+    T[T_FZ_M_S2] = s[2] * sd[acc + 2]
+    r = sd[sonar]
+    T[T_SONAR_RANGE_M] = r if r >= 0.0 else math.inf
+    T[T_BATTERY_V] = battery_v
+    T[T_BATTERY_SOC] = soc
+    for i in range(4):
+        T[T_W1 + i] = spin[i] * omega[i]
+    T[T_TILT_RAD] = math.acos(clamp1(1.0 - 2.0 * (x * x + y * y)))
+    T[T_WORLD_X_M] = qp[0] + k[K_RX]
+    T[T_WORLD_Y_M] = qp[1] + k[K_RY]
+    T[T_WORLD_Z_M] = qp[2] + k[K_RZ]
+
+
+# --- sensors ---------------------------------------------------------------------------------
+# sensor constants (Sensors.engine_state "sens", in this order) and state
+SENS = ("alsb", "glsb", "ar", "gr", "smin", "smax", "junk", "junk_std", "flow_dt", "flow_std",
+        "flow_min", "flow_max", "sonar_std", "drop", "p0", "grad", "p_std", "p_dead", "stuck_s")
+(S_ALSB, S_GLSB, S_AR, S_GR, S_SMIN, S_SMAX, S_JUNK, S_JUNK_STD, S_FLOW_DT, S_FLOW_STD,
+ S_FLOW_MIN, S_FLOW_MAX, S_SONAR_STD, S_DROP, S_P0, S_GRAD, S_P_STD, S_P_DEAD,
+ S_STUCK_S) = range(len(SENS))
+SENS_STATE = ("held", "has_held", "flow_next")  # sonar's last reading (and whether one was
+#   taken), sim time of the next optical-flow frame
+(ST_HELD, ST_HAS_HELD, ST_FLOW_NEXT) = range(len(SENS_STATE))
+
+
+def measure(T: Vec, n: Vec, bias: Vec, std: Vec, c: Vec, st: Out, out: Out) -> None:
+    """The readings (SensorReadings order) of the truth T at this instant, with noise row n
+    (drone.sensors: acc xyz, gyro xyz, sonar, junk, pressure, dropout (uniform), flow x y)."""
+    r = T[T_SONAR_RANGE_M]
+    t = T[T_T_S]
+    if r < c[S_SMIN]:
+        sonar = c[S_JUNK] + c[S_JUNK_STD] * n[7]
+    elif r > c[S_SMAX] or not math.isfinite(r):
+        sonar = 0.0
+    else:
+        sonar = r + c[S_SONAR_STD] * n[6]
+    if n[9] < c[S_DROP]:
+        sonar = 0.0
+    if 0.0 <= c[S_STUCK_S] <= t and st[ST_HAS_HELD] > 0.5:
+        sonar = st[ST_HELD]
+    else:
+        st[ST_HELD] = sonar
+        st[ST_HAS_HELD] = 1.0
+    pressure = 0.0 if c[S_P_DEAD] > 0.5 else c[S_P0] - c[S_GRAD] * T[T_ALT_M] + c[S_P_STD] * n[8]
+    fvx = 0.0
+    fvy = 0.0
+    fvalid = 0.0
+    if t + 1e-9 >= st[ST_FLOW_NEXT]:  # a new camera frame
+        st[ST_FLOW_NEXT] += c[S_FLOW_DT]
+        height = T[T_SONAR_RANGE_M] * math.cos(T[T_TILT_RAD])
+        if c[S_FLOW_MIN] <= height <= c[S_FLOW_MAX]:
+            cr, sr = math.cos(T[T_ROLL_RAD]), math.sin(T[T_ROLL_RAD])
+            cp, sp = math.cos(T[T_PITCH_RAD]), math.sin(T[T_PITCH_RAD])
+            cy, sy = math.cos(T[T_YAW_RAD]), math.sin(T[T_YAW_RAD])
+            vx, vy, vz = T[T_VX_M_S], T[T_VY_M_S], T[T_VZ_M_S]
+            bx = cp * cy * vx + cp * sy * vy - sp * vz  # world velocity in body x, y
+            by = (sr * sp * cy - cr * sy) * vx + (sr * sp * sy + cr * cy) * vy + sr * cp * vz
+            fvx = bx + c[S_FLOW_STD] * n[10]
+            fvy = by + c[S_FLOW_STD] * n[11]
+            fvalid = 1.0
+    out[0] = quant_sat(T[T_FX_M_S2] + bias[0] + std[0] * n[0], c[S_ALSB], c[S_AR])
+    out[1] = quant_sat(T[T_FY_M_S2] + bias[1] + std[1] * n[1], c[S_ALSB], c[S_AR])
+    out[2] = quant_sat(T[T_FZ_M_S2] + bias[2] + std[2] * n[2], c[S_ALSB], c[S_AR])
+    out[3] = quant_sat(T[T_P_RAD_S] + bias[3] + std[3] * n[3], c[S_GLSB], c[S_GR])
+    out[4] = quant_sat(T[T_Q_RAD_S] + bias[4] + std[4] * n[4], c[S_GLSB], c[S_GR])
+    out[5] = quant_sat(T[T_R_RAD_S] + bias[5] + std[5] * n[5], c[S_GLSB], c[S_GR])
+    out[6] = sonar
+    out[7] = pressure
+    out[8] = T[T_BATTERY_V]
+    out[9] = 100.0 * T[T_BATTERY_SOC]
+    out[10] = fvx
+    out[11] = fvy
+    out[12] = fvalid
+
+
+KERNEL_FUNCTIONS = (table_interp, rotor_speed, thrust_for_rotor_speed, motor_clamp, battery_ocv,
+                    battery_terminal, battery_current, battery_soc_after, ground_effect_gain,
+                    ray_gain, dryden_output, dryden_step, quant_sat, kinematics, clamp1, truth, measure,
+                    motors_advance, battery_voltage, ground_effect_on, controls, drag_wrench,
+                    frd_to_world, pack_voltage, plant_period)
