@@ -17,6 +17,7 @@ import pytest
 from drone.cli import main
 from firmware_gen import build, rsedu
 from firmware_gen.emit_c import CEmitter
+from firmware_gen.rsedu_replay import RseduHost, _set
 from firmware_gen.fsw_spec import default_fsw, trace_fsw
 
 
@@ -198,25 +199,12 @@ def test_mixer_geometry_is_rses_ts2q_with_motors_numbered_alike():
     assert rsedu.MOTOR_ORDER == ("m1", "m2", "m3", "m4")
 
 
-class _Hal:
-    """HAL_acquisition_t / HAL_command_t through the ctypes mirror, filled from readings."""
-
-    def __init__(self, so: Path):
-        self.lib = ctypes.CDLL(str(so))
-        t = rsedu.ctypes_types()
-        self.acq, self.cmd = t["HAL_acquisition_t"](), t["HAL_command_t"]()
-        self.speeds = (ctypes.c_int16 * 4)()
-        self.cmd.motors_speed = ctypes.cast(self.speeds, ctypes.POINTER(ctypes.c_int16))
-        self.lib.RSEDU_optical_flow.argtypes = [ctypes.c_float] * 3 + [ctypes.c_int, ctypes.c_float]
-        self.lib.RSEDU_control.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-        self.lib.rsedu_reset()
+class _Hal(RseduHost):
+    """librsedu through the ctypes mirror (firmware_gen.rsedu_replay.RseduHost), one HAL field
+    at a time."""
 
     def set(self, field: str, value) -> None:
-        obj, *path = rsedu.SENSOR_SOURCES[field].split(".")
-        o = getattr(self.acq, obj)
-        for p in path[:-1]:
-            o = getattr(o, p)
-        setattr(o, path[-1], value)
+        _set(self.acq, field, value)
 
     def control(self) -> tuple[int, list[int]]:
         self.lib.RSEDU_control(ctypes.addressof(self.acq), ctypes.addressof(self.cmd))

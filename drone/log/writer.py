@@ -336,29 +336,22 @@ class FlightRecorder:
         self._last_flush = time.monotonic()
 
     def _write_events(self, events) -> None:
-        ch = self._events_chan
-        parts, offsets, times = [], [], []
-        pos = 0
-        for t_s, level, text in events:
-            t_ns = int(round(t_s * 1e9))
-            payload = schemas.encode_event(t_ns, level, text)
-            rec = (bytes([0x05]) + (22 + len(payload)).to_bytes(8, "little")
-                   + ch.id.to_bytes(2, "little") + ch.seq.to_bytes(4, "little")
-                   + t_ns.to_bytes(8, "little") * 2 + payload)
-            ch.seq += 1
-            parts.append(rec)
-            offsets.append(pos)
-            times.append(t_ns)
-            pos += len(rec)
-        self._out.add_chunk(b"".join(parts), np.full(len(parts), ch.id, dtype=np.uint16),
-                            np.array(times, dtype=np.uint64), np.array(offsets, dtype=np.int64))
+        self._write_records(self._events_chan, (
+            (t_s, lambda t_ns, lv=level, tx=text: schemas.encode_event(t_ns, lv, tx))
+            for t_s, level, text in events))
 
     def _write_images(self, ch: _Channel, frames) -> None:
+        self._write_records(ch, (
+            (t_s, lambda t_ns, f=fmt, b=data: schemas.encode_image(t_ns, "camera", f, b))
+            for t_s, fmt, data in frames))
+
+    def _write_records(self, ch: _Channel, items) -> None:
+        """One chunk of MCAP message records on `ch`: (t_s, payload of t_ns) per message."""
         parts, offsets, times = [], [], []
         pos = 0
-        for t_s, fmt, data in frames:
+        for t_s, encode in items:
             t_ns = int(round(t_s * 1e9))
-            payload = schemas.encode_image(t_ns, "camera", fmt, data)
+            payload = encode(t_ns)
             rec = (bytes([0x05]) + (22 + len(payload)).to_bytes(8, "little")
                    + ch.id.to_bytes(2, "little") + ch.seq.to_bytes(4, "little")
                    + t_ns.to_bytes(8, "little") * 2 + payload)
