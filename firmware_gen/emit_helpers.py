@@ -23,25 +23,28 @@ def helpers(em: CEmitter, body: str) -> list[str]:
            "#if defined(__GNUC__) || defined(__clang__)",
            "#define FX_NOINLINE __attribute__((noinline))", "#else",
            "#define FX_NOINLINE", "#endif", ""]
+    ops = {n.op for n in g.nodes}
+    if ops & {"atan2", "sqrt"}:  # leading zeros of a non-zero word: one ARMv5 clz
+        out += ["#if defined(__GNUC__) || defined(__clang__)",
+                "#define FX_CLZ(x) ((int32_t)__builtin_clz(x))", "#else",
+                "#define FX_CLZ(x) fx_clz(x)", "static int32_t fx_clz(uint32_t x)", "{",
+                "    int32_t n = 0;", "    while ((x & 0x80000000u) == 0u) { x <<= 1; n++; }",
+                "    return n;", "}", "#endif", ""]
     if "fx_sat(" in body:
         out += ["static int32_t fx_sat(int64_t x, int32_t lo, int32_t hi)",
                 "{", "    return (int32_t)(x < lo ? lo : (x > hi ? hi : x));", "}", ""]
     if "fx_sat32(" in body:
         out += ["static int32_t fx_sat32(int32_t x, int32_t lo, int32_t hi)",
                 "{", "    return x < lo ? lo : (x > hi ? hi : x);", "}", ""]
-    ops = {n.op for n in g.nodes}
     if "atan2" in ops:
         out += [
             "/* CORDIC vectoring; |x|, |y| < 2^28, normalized to [2^27, 2^28); angle in sQ2.29;"
             " 0 for (0, 0). */",
             "static FX_NOINLINE int32_t fx_atan2(int32_t y, int32_t x)", "{",
-            "    int32_t z = 0, t, i, sh = 0, k;",
-            "    int32_t m;",
+            "    int32_t z = 0, t, i, sh;",
             "    if (x == 0 && y == 0) return 0;",
-            "    m = (x < 0 ? -x : x) | (y < 0 ? -y : y);",
-            "    for (k = 16; k > 0; k >>= 1) {",
-            f"        if (m < (INT32_C(1) << ({fixed.CORDIC_IN_BITS} - k))) {{ m <<= k; sh += k; }}",
-            "    }",
+            f"    sh = FX_CLZ((uint32_t)((x < 0 ? -x : x) | (y < 0 ? -y : y))) - {32 - fixed.CORDIC_IN_BITS};",
+            "    if (sh < 0) sh = 0; /* |x|, |y| < 2^28 by the generator: not taken */",
             "    x = x * (INT32_C(1) << sh);",
             "    y = y * (INT32_C(1) << sh);",
             "    if (x < 0) {",
@@ -58,12 +61,14 @@ def helpers(em: CEmitter, body: str) -> list[str]:
             "/* floor(sqrt(v >> 2s)) << s, s the fewest 2-bit shifts bringing v below 2^32:",
             "   bit by bit on 32 bits, no division; 16 significant bits. */",
             "static FX_NOINLINE int32_t fx_isqrt(uint64_t v)", "{",
-            "    uint32_t n, r = 0, b = (uint32_t)1 << 30;",
+            "    const uint32_t hi = (uint32_t)(v >> 32);",
+            "    uint32_t n = (uint32_t)v, r = 0, b = (uint32_t)1 << 30;",
             "    int32_t sh = 0;",
-            "    while ((v >> 32) != 0) { v >>= 2; sh += 1; } /* constant shifts only */",
-            "    n = (uint32_t)v;",
-            "    while (b > n) b >>= 2;",
-            "    while (b != 0) {",
+            "    if (hi != 0) { /* s = ceil(bits(hi) / 2) in [1, 16], by 32-bit shifts */",
+            "        sh = (33 - FX_CLZ(hi)) >> 1;",
+            "        n = sh == 16 ? hi : (n >> (2 * sh)) | (hi << (32 - 2 * sh)); /* 16: v >= 2^62 */",
+            "    }",
+            "    while (b != 0) { /* 16 steps (the ones above n's top bit leave r at 0) */",
             "        if (n >= r + b) { n -= r + b; r = (r >> 1) + b; }",
             "        else { r >>= 1; }",
             "        b >>= 2;", "    }", "    return (int32_t)(r << sh);", "}", ""]
@@ -94,15 +99,15 @@ def lookup_fn(em: CEmitter, tid: int, n: Node, bq: list[int], fs: int) -> list[s
 
 def loop_trips(em: CEmitter) -> dict[str, list[int]]:
     """The most iterations of each loop of the step's functions in one call (for the
-    static instruction bound, `armstatic`): the step's input saturation, atan2's normalization
-    (5) and CORDIC, isqrt's three loops (16 each at most), each lookup's binary search."""
+    static instruction bound, `armstatic`): the step's input saturation, atan2's
+    CORDIC (its normalization one clz), isqrt's 16 steps, each lookup's binary search."""
     g = em.g
     ops = {n.op for n in g.nodes}
     out: dict[str, list[int]] = {f"{em.N}_step": [len(g.inputs)]}
     if "atan2" in ops:
-        out["fx_atan2"] = [5, fixed.CORDIC_ITERS]
+        out["fx_atan2"] = [fixed.CORDIC_ITERS]
     if "sqrt" in ops:
-        out["fx_isqrt"] = [16, 16, 16]
+        out["fx_isqrt"] = [16]
     for tid, (_, bq, _, _, _) in em.tables().items():
         m = len(bq) - 2
         out[f"fx_lookup{tid}"] = [m.bit_length() if m > 0 else 0]

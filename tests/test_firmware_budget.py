@@ -149,10 +149,9 @@ def test_the_stack_budget_counts_the_deepest_chain_of_helpers_below_the_step():
 
 # Budgets the firmware does not meet yet, per controller, with what was measured (drone
 # firmware --controller C --json): the whole librsedu.so (the step with the position estimate
-# and XY loops, its helpers and RSE's adapter) is over 8 KiB of code, and the pid's static
-# worst case just over 4000 instructions. Strict: a test fails as soon as a budget is met.
-NOT_MET = {("pid", "text_bytes"): "9040 B measured", ("pid", "instructions_static"): "4077",
-           ("rse", "text_bytes"): "8540 B measured"}
+# and XY loops, its helpers and RSE's adapter) is over 8 KiB of code. Strict: a test fails as
+# soon as a budget is met.
+NOT_MET = {("pid", "text_bytes"): "8992 B measured", ("rse", "text_bytes"): "8492 B measured"}
 
 
 @pytest.fixture(scope="module", params=["pid", "rse"])
@@ -184,3 +183,33 @@ def test_the_built_in_controllers_firmware_fits_its_budgets(firmware_budgets, bu
         pytest.xfail(f"{controller} {budget}: {firmware_budgets['measured'][budget]} over "
                      f"{BUDGETS[budget]} (not met yet)")
     assert met, (budget, firmware_budgets["measured"])
+
+
+def _roots_graph():
+    def step(s):
+        return {"m1": 250.0 + 100.0 * s["b"] / 300.0, "r": ops.sqrt(s["a"]),
+                "t": ops.atan2(s["b"], s["c"])}
+    return trace_controller("budget_roots", step,
+                            {"a": (0.0, 6e4), "b": (-300.0, 300.0), "c": (-300.0, 300.0)}, {},
+                            {"m1": OUT["m1"], "r": OutputDecl(0.0, 300.0),
+                             "t": OutputDecl(-4.0, 4.0)},
+                            prefixes=("drone.fsw", __name__))
+
+
+def test_isqrt_and_atan2_normalized_by_clz_equal_the_python_reference(tmp_path):
+    """fx_isqrt's shift and fx_atan2's normalization come from one clz (no loop): every bit
+    length of the radicand and of |x| | |y| (each power of two, one below, one above) and
+    random values give the interpreter's integers."""
+    g = _roots_graph()
+    src = CEmitter(g).source()
+    assert "FX_CLZ(" in src and "while ((v >> 32)" not in src and "m <<= k" not in src
+    sil, ii = SilLibrary(g, cached_build(g, root=tmp_path)["library"]), IntInterpreter(g)
+    bounds = {nm: fixed.input_bounds(g.nodes[i]) for nm, i in g.inputs}
+    edges = sorted({v for k in range(63) for v in ((1 << k) - 1, 1 << k, (1 << k) + 1)})
+    rng = random.Random(11)
+    cases = [{nm: min(max(v, lo), hi) for nm, (lo, hi) in bounds.items()} for v in edges]
+    cases += [{nm: min(max(-v, lo), hi) for nm, (lo, hi) in bounds.items()} for v in edges]
+    cases += [{nm: lo for nm, (lo, _) in bounds.items()}, {nm: 0 for nm in bounds}]
+    cases += [_random_inputs(g, rng) for _ in range(2000)]
+    for k, q in enumerate(cases):
+        assert sil.step(q) == ii.step(q), (k, q)
