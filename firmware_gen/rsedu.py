@@ -556,8 +556,9 @@ def source(graph: Graph, mission, dt_s: float) -> str:
            "(bits) */",
            "} ctl;", "",
            "/* restart: counter 0, the flight software initialized (also when the library is "
-           "loaded) */",
-           "static void rsedu_restart(void)", "{", "    unsigned char *p = (unsigned char *)&ctl;",
+           "loaded; out of line: one copy for rsedu_reset and rsedu_load) */",
+           "static RSEDU_NOINLINE void rsedu_restart(void)", "{",
+           "    unsigned char *p = (unsigned char *)&ctl;",
            "    size_t k;", "    for (k = 0; k < sizeof ctl; k++) p[k] = 0;",
            f"    {N}_initialize(&ctl.fsw);",
            "    /* the mission inputs that are the same in every segment */",
