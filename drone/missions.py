@@ -88,6 +88,17 @@ EXTRA_ENVELOPE = {"mode_x": (0.0, 2.0, ""), "mode_y": (0.0, 2.0, ""),
 assert tuple(EXTRA_ENVELOPE) == SETPOINT_EXTRAS
 
 
+
+def _data_rows(path: Path, header: list, rows, columns: str):
+    """The non-blank CSV rows (line, cells), each with one value per header column."""
+    for line, row in rows:
+        if not any(cell.strip() for cell in row):
+            continue
+        if len(row) != len(header):
+            raise ConfigError(f"{path}:{line}", f"{len(row)} values, the header has "
+                              f"{len(header)}", f"give one value per column: {columns}")
+        yield line, row
+
 def _smooth(a: float, b: float, s: float) -> float:
     """Cosine ramp from a (s <= 0) to b (s >= 1): zero slope at both ends."""
     s = 0.0 if s < 0.0 else 1.0 if s > 1.0 else s
@@ -279,13 +290,7 @@ def _timed(path: Path, header: list, rows) -> list:
     time 0: each row is reached after its distance from the one before at its mean `speed`."""
     k = {c: header.index(c) for c in SPEED_COLUMNS}
     out, t, prev = [(1, ["0", "0", "0", None, None])], 0.0, (0.0, 0.0, None)
-    for line, row in rows:
-        if not any(cell.strip() for cell in row):
-            continue
-        if len(row) != len(header):
-            raise ConfigError(f"{path}:{line}", f"{len(row)} values, the header has "
-                              f"{len(header)}", "give one value per column: "
-                              + ",".join(SPEED_COLUMNS))
+    for line, row in _data_rows(path, header, rows, ",".join(SPEED_COLUMNS)):
         try:
             x, y, z, v = (float(row[k[c]]) for c in ("x", "y", "z", "speed"))
         except ValueError:
@@ -312,13 +317,7 @@ def _waypoints(path: Path, header: list, rows, duration_s: float | None) -> Miss
     env = {"z": ENVELOPE["z"], "yaw": ENVELOPE["yaw"], "x": EXTRA_ENVELOPE["x_m"],
            "y": EXTRA_ENVELOPE["y_m"]}
     data, lines = [], []
-    for line, row in rows:
-        if not any(cell.strip() for cell in row):
-            continue
-        if len(row) != len(header):
-            raise ConfigError(f"{path}:{line}", f"{len(row)} values, the header has "
-                              f"{len(header)}", "give one value per column: "
-                              + ",".join(WAYPOINT_COLUMNS))
+    for line, row in _data_rows(path, header, rows, ",".join(WAYPOINT_COLUMNS)):
         vals = []
         for c, j in zip(WAYPOINT_COLUMNS, idx):
             try:
@@ -397,12 +396,7 @@ def _csv(path: Path, duration_s: float | None) -> Mission:
     idx = [header.index(c) for c in CSV_COLUMNS]
     extra = [(j, SETPOINT_EXTRAS.index(h)) for j, h in enumerate(header) if h in SETPOINT_EXTRAS]
     data, extras = [], []
-    for line, row in rows:
-        if not any(cell.strip() for cell in row):
-            continue
-        if len(row) != len(header):
-            raise ConfigError(f"{path}:{line}", f"{len(row)} values, the header has "
-                              f"{len(header)}", f"give one value per column: {columns}")
+    for line, row in _data_rows(path, header, rows, columns):
         vals = []
         for c, j in zip(CSV_COLUMNS, idx):
             cell = row[j]
