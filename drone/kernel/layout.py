@@ -27,10 +27,8 @@ TRUTH = cycle.TRUTH
 N_TRUTH = len(TRUTH)
 READINGS = tuple(SensorReadings.__dataclass_fields__)  # what the flight software gets
 N_READ = len(READINGS)
-# FSW input sources, in this order: the 13 readings, then the setpoint columns (no truth)
-SOURCES = ("acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z", "sonar_m", "pressure_pa",
-           "battery_v", "battery_pct", "flow_vx_m_s", "flow_vy_m_s", "flow_valid",
-           "alt_sp_m", "roll_sp_rad", "pitch_sp_rad", "yaw_sp_rad", "armed", "takeoff",
+# FSW input sources, in this order: the readings, then the setpoint columns (no truth)
+SOURCES = (*READINGS, "alt_sp_m", "roll_sp_rad", "pitch_sp_rad", "yaw_sp_rad", "armed", "takeoff",
            *(f"cmd_{f}" for f in SETPOINT_EXTRAS))
 # per cycle: alt, roll, pitch, yaw (rad, m), armed (0/1), near ground (0/1), then the
 # setpoint's modes and references (drone.signals.SETPOINT_EXTRAS)
