@@ -81,13 +81,10 @@ static void dryden_step(Kernel *K, const double *n)
     py_dryden_step(K->dr_u, K->dr_lat, K->dr_ver, K->dr_x, n, K->dr_out);
 }
 
-/* Plant.state_finite: the sum of qpos and qvel is finite */
+/* Plant.state_finite: drone.model.cycle.state_finite, generated */
 static int state_finite(const mjModel *m, const mjData *d)
 {
-    double s = 0.0;
-    for (int i = 0; i < m->nq; i++) s += d->qpos[i];
-    for (int i = 0; i < m->nv; i++) s += d->qvel[i];
-    return isfinite(s);
+    return py_state_finite(d->qpos, m->nq, d->qvel, m->nv);
 }
 
 /* Plant.health: 0 sound, else the stop reason */

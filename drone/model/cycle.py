@@ -404,7 +404,18 @@ def measure(T: Vec, n: Vec, bias: Vec, std: Vec, c: Vec, st: Out, out: Out) -> N
     out[12] = fvalid
 
 
-KERNEL_FUNCTIONS = (table_interp, rotor_speed, thrust_for_rotor_speed, motor_clamp, battery_ocv,
+def state_finite(qpos: Vec, nq: int, qvel: Vec, nv: int) -> int:
+    """1 while the sum of MuJoCo's qpos and qvel is finite, else 0: a non-finite state is never
+    stepped (MuJoCo 4.1 can crash in its collision code on one) and ends the flight."""
+    s = 0.0
+    for i in range(nq):
+        s += qpos[i]
+    for i in range(nv):
+        s += qvel[i]
+    return 1 if math.isfinite(s) else 0
+
+
+KERNEL_FUNCTIONS = (state_finite, table_interp, rotor_speed, thrust_for_rotor_speed, motor_clamp, battery_ocv,
                     battery_terminal, battery_current, battery_soc_after, ground_effect_gain,
                     ray_gain, dryden_output, dryden_step, quant_sat, kinematics, clamp1, truth, measure,
                     motors_advance, battery_voltage, ground_effect_on, controls, drag_wrench,

@@ -277,9 +277,9 @@ class Plant:
         m.opt.disableflags = base
 
     def state_finite(self) -> bool:
-        """The sum of MuJoCo's qpos and qvel is finite (the C kernel's `state_finite`)."""
-        d = self.mj_data
-        return math.isfinite(sum(d.qpos.tolist()) + sum(d.qvel.tolist()))
+        """The MuJoCo state is finite (`cycle.state_finite`, which the kernel runs too)."""
+        d, m = self.mj_data, self.mj_model
+        return bool(cycle.state_finite(d.qpos.tolist(), m.nq, d.qvel.tolist(), m.nv))
 
     def engine_state(self, control_dt_s: float) -> dict:
         """Everything another engine (the C kernel) needs of this plant, parameters and state,
