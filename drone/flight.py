@@ -354,6 +354,7 @@ def _python_loop(cfg, rig, st: _LoopState, progress) -> None:
             w = [0.0, 0.0, 0.0]
             cycle.frd_to_world(FRD_SIGNS, wind.step(), w)  # as the kernel converts it
             plant.set_wind(*w)
+            plant.set_turbulence(wind.turbulence)
         plant.set_commands(c, armed, dt)
         plant.advance(n_sub)
         # --- log what this cycle saw and did (time = the cycle's start): one frame ----------

@@ -36,7 +36,7 @@ class FlightRig:
     recorder: FlightRecorder
     model: DroneModel
     motor_scale: tuple[float, float, float, float]
-    wind: object = None  # drone.wind.DrydenWind, or None in still air
+    wind: object = None  # drone.wind.DrydenWind (gusts, rotor inflow), or None in still air
     after_step: Callable[[float], None] = lambda t_s: None  # per-cycle hook (PIL logs its count)
     fsw_runs_in: str = "python"  # "c" | "python callback" (set by the kernel engine) | "python"
     notice: str | None = None  # one line for the user (e.g. why the controller is not in C)
@@ -128,12 +128,14 @@ def _build_flight(cfg) -> FlightRig:
                                   f"{cfg.image_log_hz:g} per second of the 60 Hz stream"))
     recorder = FlightRecorder(cfg.log_path, metadata, attachments, topics=topics)
     wind = None
-    if cfg.wind_sigma_m_s:  # a third child seed: the first two streams stay as they were
+    mp = model.params
+    if cfg.wind_sigma_m_s or mp.rotor_turbulence:  # the air: gusts, the rotors' inflow
         from drone.wind import DrydenConfig, DrydenWind
 
+        # a third child seed: the first two streams stay as they were
         wind_rng = np.random.default_rng(np.random.SeedSequence(cfg.seed).spawn(3)[2])
         wind = DrydenWind(DrydenConfig.low_altitude(cfg.wind_sigma_m_s, dt_s=cfg.control_dt_s),
-                          wind_rng)
+                          wind_rng, mp.rotor_turbulence, mp.rotor_turbulence_tau_s)
     rig = FlightRig(plant, sensors, fsw, mission, recorder, model, motor_scale, wind)
     rig.camera_mode = cam_mode
     if cam_mode != "off":

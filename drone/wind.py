@@ -21,6 +21,13 @@ z down): u along x, v along y, w along z. No mean wind (gusts only).
 a drone at 1.1 m flies below that range, so h is clamped to 10 ft, stated as assumed):
     L_w = h, L_u = L_v = h / (0.177 + 0.000823 h)^1.2, sigma_w = sigma_u (0.177 + 0.000823 h)^0.4
 `sigma_m_s` is the horizontal intensity sigma_u = sigma_v.
+
+The same object carries the rotors' inflow turbulence (`rotor_turbulence` > 0; the model's
+parameters of that name): each rotor's thrust factor 1 + sigma x_i, x_i four independent unit
+first-order Gauss-Markov processes of correlation time `rotor_turbulence_tau_s`
+(drone.model.cycle.rotor_turbulence), stepped with the gusts on the same rows of normals
+(NOISE_COLS: 5 for the gusts, then 4 for the rotors). Still air with turbulent inflow is a
+gust intensity of 0.
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ from drone.model.engine import INT, REAL
 FT_M = 0.3048  # m per ft
 MIN_ALT_FT = 10.0  # lower end of MIL-F-8785C's low-altitude model, ft
 BLOCK = 1024  # steps of noise drawn at a time
+NOISE_COLS = 9  # normals per step: the gusts' u, lateral (2), vertical (2); the four rotors'
 
 
 @dataclass(frozen=True)
@@ -101,11 +109,20 @@ class DrydenWind:
 
     # what the C kernel holds (drone.model.engine; values: engine_state): the filters'
     # coefficients (u: a, l, c; lat, ver: Ad 2x2, L 3, C 2), states and present output (FRD)
+    # the rotors' inflow turbulence: c (sigma, a, sqrt(1 - a^2)), x (4 unit processes), the
+    # present thrust factors go to the plant's "turb"
     ENGINE_FIELDS = (("dryden", INT, 1), ("dr_u", REAL, 3), ("dr_lat", REAL, 9),
-                     ("dr_ver", REAL, 9), ("dr_x", REAL, 5), ("dr_out", REAL, 3))
+                     ("dr_ver", REAL, 9), ("dr_x", REAL, 5), ("dr_out", REAL, 3),
+                     ("turb_c", REAL, 3), ("turb_x", REAL, 4))
 
-    def __init__(self, config: DrydenConfig, rng: np.random.Generator) -> None:
+    def __init__(self, config: DrydenConfig, rng: np.random.Generator,
+                 rotor_turbulence: float = 0.0, rotor_turbulence_tau_s: float = 0.05) -> None:
         config.validate()
+        for name, v, lo in (("rotor_turbulence", rotor_turbulence, 0.0),
+                            ("rotor_turbulence_tau_s", rotor_turbulence_tau_s, 1e-9)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= lo):
+                raise ConfigError(f"model.{name}", f"{v!r} must be {'>' if lo else '>='} 0",
+                                  "e.g. 0.01 (1 %) and 0.05 s")
         self.cfg = config
         self.rng = rng
         v = config.airspeed_m_s
@@ -120,7 +137,12 @@ class DrydenWind:
         self._x = [float(u[3][0, 0] * n0[0]), *self._state0(lat[3], n0[1], n0[2]),
                    *self._state0(ver[3], n0[3], n0[4])]  # xu, xv (2), xw (2)
         self._out = [0.0, 0.0, 0.0]
-        self._block = np.zeros((0, 5))
+        a = math.exp(-config.dt_s / rotor_turbulence_tau_s)
+        self._tc = (float(rotor_turbulence), a, math.sqrt(1.0 - a * a))
+        self._tx = [float(v) for v in rng.standard_normal(4)]  # stationary from t = 0
+        self._turb = [1.0] * 4
+        self.turbulence = (1.0,) * 4  # the rotors' thrust factors of this period
+        self._block = np.zeros((0, NOISE_COLS))
         self._i = 0
         self._rows: list[list[float]] = []  # rows taken from noise_rows, not yet used by step
         self._j = 0
@@ -133,7 +155,8 @@ class DrydenWind:
         if self._j < len(self._rows):
             raise RuntimeError("DrydenWind.engine_state: rows drawn by step() are pending")
         return {"dryden": 1, "dr_u": self._u, "dr_lat": self._lat, "dr_ver": self._ver,
-                "dr_x": tuple(self._x), "dr_out": tuple(self.wind)}
+                "dr_x": tuple(self._x), "dr_out": tuple(self.wind),
+                "turb_c": self._tc, "turb_x": tuple(self._tx)}
 
     @staticmethod
     def _coeffs(f) -> tuple[float, ...]:
@@ -146,21 +169,22 @@ class DrydenWind:
         return [float(chol[0, 0] * n1), float(chol[1, 0] * n1 + chol[1, 1] * n2)]
 
     def noise_rows(self, n: int) -> np.ndarray:
-        """The next n rows of normals, one (n, 5) array, drawn BLOCK rows at a time: the only
+        """The next n rows of normals, one (n, NOISE_COLS) array, drawn BLOCK rows at a time: the only
         source of the gusts' noise (the C kernel takes it in chunks, `step` row by row)."""
         parts = []
         while n > 0:
             if self._i >= len(self._block):
-                self._block = self.rng.standard_normal((BLOCK, 5))
+                self._block = self.rng.standard_normal((BLOCK, NOISE_COLS))
                 self._i = 0
             take = min(n, len(self._block) - self._i)
             parts.append(self._block[self._i:self._i + take])
             self._i += take
             n -= take
-        return np.concatenate(parts) if parts else np.zeros((0, 5))
+        return np.concatenate(parts) if parts else np.zeros((0, NOISE_COLS))
 
     def step(self) -> tuple[float, float, float]:
-        """The gust for this period; advances the filters by one step."""
+        """The gust for this period (and in `turbulence` the rotors' thrust factors); advances
+        the filters by one step."""
         if self._j >= len(self._rows):
             self._rows, self._j = self.noise_rows(BLOCK).tolist(), 0
         n = self._rows[self._j]
@@ -168,4 +192,6 @@ class DrydenWind:
         out = self.wind
         cycle.dryden_step(self._u, self._lat, self._ver, self._x, n, self._out)
         self.wind = tuple(self._out)
+        cycle.rotor_turbulence(self._tc, self._tx, n[5:], self._turb)
+        self.turbulence = tuple(self._turb)
         return out

@@ -29,7 +29,7 @@ simulator what it meant in the fit:
     charge of the flight's resting voltage. The fitted OCV_f lie above or below the resting
     voltage by a few tens of mV (a battery's R differs from flight to flight: the RSE example's
     sags 0.44 V, the TFG's 0.19-0.26 V), which is why they are free.
-  * the motors' lag: `fit_motor_tau`, reported apart (not in `fit`; see its docstring).
+  * the motors' lag: `fit_motor_tau` (its docstring), model.motor_tau_s.
 
 `soc_at_rest(model, v)` gives the typical curve's state of charge of a resting voltage (a twin's
 battery at start). Needs SciPy (pip install 'drone[mat]'), as `drone log import` does.
@@ -277,34 +277,41 @@ def fit_battery(model, segs: list[dict]) -> dict:
     return out
 
 
-# --- motor lag (reported apart: see fit_motor_tau) -----------------------------------------
-ARX_LOWPASS_HZ = 25.0  # both signals low-passed alike (the same filter keeps their relation)
-ARX_MAX_DELAY = 6  # samples of pure delay tried
+# --- motor lag -------------------------------------------------------------------------------
+LAG_LOWPASS_HZ = 12.0  # both signals low-passed alike (above: the rotors' vibration)
+LAG_MAX_DELAY = 3  # samples of pure delay tried
+LAG_GRID_S = np.round(np.arange(0.01, 0.3001, 0.005), 3)  # s: the time constants tried
 
 
-def _arx_tau(u: np.ndarray, y: np.ndarray, dt: float) -> float | None:
-    """tau of the first-order lag y[k] = a y[k-1] + b u[k-1-d] + c (least squares, the delay d
-    with the smallest residual): tau = -dt / ln a; None when a is not in (0, 1)."""
+def _lag_fit(u: np.ndarray, y: np.ndarray, sel: np.ndarray, dt: float) -> float:
+    """tau of the output-error model y = k lag_tau(u)[k - d] + c on the samples `sel`: for each
+    tau of LAG_GRID_S and delay d the first-order lag of u, sampled as the plant steps it,
+    k and c by least squares; the tau (and d) with the smallest residual."""
+    from scipy.signal import lfilter
+
     best = None
-    for d in range(ARX_MAX_DELAY):
-        k = np.arange(2 + d, len(y))
-        x = np.column_stack([y[k - 1], u[k - 1 - d], np.ones(len(k))])
-        coef, *_ = np.linalg.lstsq(x, y[k], rcond=None)
-        e = float(np.mean((y[k] - x @ coef) ** 2))
-        if best is None or e < best[0]:
-            best = (e, float(coef[0]))
-    a = best[1]
-    return -dt / math.log(a) if 0.0 < a < 1.0 else None
+    for tau in LAG_GRID_S:
+        a = dt / (tau + dt)
+        lagged = lfilter([a], [1.0, a - 1.0], u - u[0]) + u[0]
+        for d in range(LAG_MAX_DELAY):
+            ud = np.concatenate([np.full(d, lagged[0]), lagged[:len(lagged) - d]])[sel]
+            x = np.column_stack([ud, np.ones(len(ud))])
+            coef, *_ = np.linalg.lstsq(x, y[sel], rcond=None)
+            e = float(np.mean((y[sel] - x @ coef) ** 2))
+            if best is None or e < best[0]:
+                best = (e, float(tau))
+    return best[1]
 
 
 def fit_motor_tau(flights: list) -> tuple[float, str] | None:
-    """The rotors' first-order time constant as the flights' steady hovers show it: a
-    first-order ARX model from the commands' roll and pitch differences ((1+4)-(2+3), (1+2)-(3+4))
-    to the gyro's angular acceleration, both low-passed alike (2nd-order Butterworth,
-    ARX_LOWPASS_HZ); the median over flights and both axes. Not part of `fit`: the provided
-    flights give 0.05-0.16 s (median ~0.11), and the model declares the low end, 0.07 s, the
-    largest at which RSE's published gains fly the simulator (drone.model.parameters:
-    motor_tau_s)."""
+    """The rotors' first-order time constant as the flights' steady hovers show it: an
+    output-error fit (`_lag_fit`) from the commands' roll and pitch differences
+    ((1+4)-(2+3), (1+2)-(3+4)) to the gyro's angular acceleration, both low-passed alike
+    (2nd-order Butterworth, LAG_LOWPASS_HZ); the median over flights and both axes.
+    Output error, not equation error: the rotors' inflow turbulence (model.rotor_turbulence)
+    is a coloured disturbance on the angular acceleration, and the first-order ARX fit used
+    before read it as lag (on simulated flights with the fitted turbulence it returned 0.081 s
+    for 0.03 s and 0.124 s for 0.06 s; the output-error fit 0.03-0.04 and 0.045-0.055 s)."""
     try:
         from scipy.signal import butter, lfilter
     except ImportError:
@@ -323,18 +330,17 @@ def fit_motor_tau(flights: list) -> tuple[float, str] | None:
         i = np.clip(np.searchsorted(mot[0], t, side="right") - 1, 0, None)
         c1, c2, c3, c4 = (m[i] for m in mot[1:])
         sel = (t >= win["t_start_s"]) & (t <= win["t_end_s"])
-        b, a = butter(2, ARX_LOWPASS_HZ / (0.5 / dt), "low")
+        b, a = butter(2, LAG_LOWPASS_HZ / (0.5 / dt), "low")
         for u, gyro in (((c1 + c4) - (c2 + c3), imu[1]), ((c1 + c2) - (c3 + c4), imu[2])):
-            tau = _arx_tau(lfilter(b, a, u)[sel], lfilter(b, a, np.gradient(gyro, dt))[sel], dt)
-            if tau is not None:
-                taus.append(tau)
+            taus.append(_lag_fit(lfilter(b, a, u), lfilter(b, a, np.gradient(gyro, dt)), sel,
+                                 dt))
         n += int(sel.sum())
     if not taus:
         return None
     return (float(np.median(taus)),
-            f"first-order ARX, commands' roll/pitch differences to the gyro's angular "
-            f"acceleration in the steady hovers of {len(taus) // 2} flights ({n} samples), "
-            f"both low-passed at {ARX_LOWPASS_HZ:g} Hz: median of {len(taus)} axes "
+            f"output-error first-order lag, commands' roll/pitch differences to the gyro's "
+            f"angular acceleration in the steady hovers of {len(taus) // 2} flights ({n} "
+            f"samples), both low-passed at {LAG_LOWPASS_HZ:g} Hz: median of {len(taus)} axes "
             f"({min(taus):.3f}-{max(taus):.3f} s)")
 
 
@@ -350,5 +356,8 @@ def fit(flights: list, model=None) -> dict[str, tuple[float, str]]:
     pts = hover_points(flights)
     motors = fit_motors(model, pts) if pts else {}
     battery = fit_battery(model, battery_segments(model, flights, motors))
+    lag = fit_motor_tau(flights)
+    if lag is not None:
+        motors["motor_tau_s"] = (round(lag[0], 4), lag[1])
     return {PREFIX + name: val for name, val in {**motors, **battery}.items()
             if "." not in name}

@@ -66,8 +66,8 @@ static void set_commands(Kernel *K, const mjModel *m, mjData *d, const double *c
     }
     for (int i = 0; i < 4; i++) prop_w[i] = d->qvel[K->prop_dof[i]];
     double *f = d->xfrc_applied + 6 * K->body;
-    py_plant_period(cmd, armed, K->dt, k, gains, prop_w, K->wind, K->mot, K->tab_cmd, K->tab_hz,
-                    K->tab_thrust, K->n_table, K->bat, K->bat_soc, K->bat_shape, N_BAT,
+    py_plant_period(cmd, armed, K->dt, k, gains, prop_w, K->wind, K->turb, K->mot, K->tab_cmd,
+                    K->tab_hz, K->tab_thrust, K->n_table, K->bat, K->bat_soc, K->bat_shape, N_BAT,
                     K->motor_gain, K->spin, K->prop_izz, K->drag, K->drag_xy, K->drag_z, K->omega,
                     K->bat_state, thrust, d->ctrl, f);
     if (K->effects) {  /* drone.model.effects: the user's plant effects, generated */
@@ -76,11 +76,12 @@ static void set_commands(Kernel *K, const mjModel *m, mjData *d, const double *c
     }
 }
 
-/* --- Dryden gusts (DrydenWind.step): this period's gust, then the filters advance -------- */
+/* --- the air (DrydenWind.step): this period's gust and rotor factors, then they advance -- */
 static void dryden_step(Kernel *K, const double *n)
 {
     py_frd_to_world(K->frd_sign, K->dr_out, K->wind);  /* the drag's air velocity: MuJoCo axes */
     py_dryden_step(K->dr_u, K->dr_lat, K->dr_ver, K->dr_x, n, K->dr_out);
+    py_rotor_turbulence(K->turb_c, K->turb_x, n + 5, K->turb);  /* the rotors' inflow */
 }
 
 /* Plant.state_finite: drone.model.cycle.state_finite, generated */
@@ -102,7 +103,7 @@ static int health(Kernel *K, const mjModel *m, const mjData *d)
 }
 
 /* Run up to n control cycles from cycle k0. Per cycle j: setpoint row sp[j] (SETPOINT_COLS),
-   gust_noise[j] (GUST_NOISE_COLS normals of the Dryden filters; unused in still air),
+   gust_noise[j] (GUST_NOISE_COLS normals of the air: gusts, rotors; unused without it),
    noise[j] (NOISE_COLS; ignored without noise).
    Writes one frame row per cycle: t, then vals[row_map[i]] for the frame's n_row values (the
    layout drone.log.topics.FRAME declares; drone.kernel derives row_map from it). Stops early after a cycle that changed an event flag

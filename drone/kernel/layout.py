@@ -16,6 +16,7 @@ import ctypes
 from drone.model import cycle, engine
 from drone.model.plant import N_WARNING  # noqa: F401  (kernel.c asserts it is mujoco.h's)
 from drone.signals import SETPOINT_EXTRAS, SensorReadings
+from drone.wind import NOISE_COLS as NOISE_COLS_AIR
 
 MAX_IO = 160  # flight-software inputs / outputs
 MAX_ROW = 256  # values in one logged frame (row_map)
@@ -33,7 +34,7 @@ SOURCES = (*READINGS, "alt_sp_m", "roll_sp_rad", "pitch_sp_rad", "yaw_sp_rad", "
 # setpoint's modes and references (drone.signals.SETPOINT_EXTRAS)
 SETPOINT_COLS = 6 + len(SETPOINT_EXTRAS)
 NOISE_COLS = len(cycle.NOISE)  # drone.sensors' noise row
-GUST_NOISE_COLS = 5  # drone.wind: u, lateral (2), vertical (2)
+GUST_NOISE_COLS = NOISE_COLS_AIR  # drone.wind.NOISE_COLS: the gusts' 5, the rotors' 4
 
 # One cycle's values, where the frame's rows are gathered from (drone.log.topics.FRAME's source
 # kinds): the readings the flight software got, the motor commands, the Truth at the cycle's

@@ -182,14 +182,15 @@ def ground_effect_on(kin: Vec, enabled: int, ceiling_m: float) -> int:
     return 1 if (enabled and kin[K_ALT] < ceiling_m) else 0
 
 
-def controls(thrust: Vec, gain: Vec, ge: Vec, spin: Vec, omega: Vec, prop_w: Vec,
+def controls(thrust: Vec, gain: Vec, ge: Vec, turb: Vec, spin: Vec, omega: Vec, prop_w: Vec,
              prop_izz: float, h: float, ctrl: Out) -> None:
-    """MuJoCo's eight controls: thrust_i (mean thrust x motor gain x ground effect) and spin_i,
-    the torque I_p (w_end - w_now) / h that brings propeller i (now at prop_w[i]) to the motor
-    model's end-of-period speed (drone.model.plant's docstring: nothing counted twice)."""
+    """MuJoCo's eight controls: thrust_i (mean thrust x motor gain x ground effect x the
+    rotor's inflow turbulence factor, rotor_turbulence) and spin_i, the torque
+    I_p (w_end - w_now) / h that brings propeller i (now at prop_w[i]) to the motor model's
+    end-of-period speed (drone.model.plant's docstring: nothing counted twice)."""
     c = prop_izz / h
     for i in range(4):
-        ctrl[i] = thrust[i] * gain[i] * ge[i]
+        ctrl[i] = thrust[i] * gain[i] * ge[i] * turb[i]
     for i in range(4):
         ctrl[4 + i] = c * (spin[i] * omega[i] - prop_w[i])
 
@@ -238,14 +239,16 @@ def pack_voltage(bat_state: Vec, bat: Vec, curve_soc: Vec, curve_shape: Vec, n: 
 
 
 def plant_period(cmd: Vec, armed: int, h: float, kin: Vec, ge: Vec, prop_w: Vec, wind: Vec,
-                 mot: Vec, tab_cmd: Vec, tab_hz: Vec, tab_thrust: Vec, n_tab: int, bat: Vec,
+                 turb: Vec, mot: Vec, tab_cmd: Vec, tab_hz: Vec, tab_thrust: Vec, n_tab: int, bat: Vec,
                  curve_soc: Vec, curve_shape: Vec, n_curve: int, gain: Vec, spin: Vec,
                  prop_izz: float, drag: int, c_xy: float, c_z: float, omega: Out,
                  bat_state: Out, thrust: Out, ctrl: Out, xfrc: Out) -> None:
     """The plant over one control period of h seconds, in this order: the motors at the
     battery's terminal voltage (before this period's draw), the battery's discharge, MuJoCo's
     controls (with the ground-effect gains ge of the rays cast down from the rotors), the drag
-    wrench. kin: kinematics() of the period's start; prop_w: the propellers' hinge speeds."""
+    wrench. kin: kinematics() of the period's start; prop_w: the propellers' hinge speeds;
+    wind: the gusts' air velocity (MuJoCo world); turb: the rotors' inflow turbulence factors
+    (rotor_turbulence)."""
     v = pack_voltage(bat_state, bat, curve_soc, curve_shape, n_curve)
     motors_advance(cmd, armed, v, tab_cmd, tab_hz, tab_thrust, n_tab, mot[M_CMD_MIN],
                    mot[M_CMD_MAX], mot[M_TABLE_V], mot[M_V_EXP], mot[M_A], mot[M_M], omega,
@@ -256,7 +259,7 @@ def plant_period(cmd: Vec, armed: int, h: float, kin: Vec, ge: Vec, prop_w: Vec,
                                           bat[B_CAP_AH])
     bat_state[BS_VP] = battery_polarization(bat_state[BS_VP], bat_state[BS_CURRENT],
                                             bat[B_RP_OHM], bat[B_A])
-    controls(thrust, gain, ge, spin, omega, prop_w, prop_izz, h, ctrl)
+    controls(thrust, gain, ge, turb, spin, omega, prop_w, prop_izz, h, ctrl)
     if drag:
         drag_wrench(kin, wind, c_xy, c_z, xfrc)
 
@@ -390,6 +393,20 @@ def truth(t: float, qp: Vec, k: Vec, sd: Vec, acc: int, sonar: int, s: Vec, batt
     T[T_WORLD_X_M] = qp[0] + k[K_RX]
     T[T_WORLD_Y_M] = qp[1] + k[K_RY]
     T[T_WORLD_Z_M] = qp[2] + k[K_RZ]
+
+
+# --- the rotors' inflow turbulence ---------------------------------------------------------
+# c: sigma (relative thrust std), a = exp(-h / tau), sqrt(1 - a^2); x: the four unit processes
+def rotor_turbulence(c: Vec, x: Out, n: Vec, out: Out) -> None:
+    """Each rotor's thrust factor for this period, out[i] = 1 + sigma x_i, then the unit
+    first-order Gauss-Markov processes x_i advance one period on the normals n (4): the air a
+    hovering rotor draws in is turbulent (indoors, much of it the drone's own recirculating
+    wake), and at the induced velocity of a 68 g drone's rotor (~4.5 m/s) a few cm/s of inflow
+    change the thrust by a percent; rotor-sized eddies, so the four are independent. Sampled
+    exactly at the period (x <- a x + sqrt(1 - a^2) n)."""
+    for i in range(4):
+        out[i] = 1.0 + c[0] * x[i]
+        x[i] = c[1] * x[i] + c[2] * n[i]
 
 
 # --- sensors ---------------------------------------------------------------------------------
@@ -585,7 +602,7 @@ KERNEL_FUNCTIONS = (state_finite, contact_free, step_flags, table_interp, rotor_
                     motor_clamp, battery_ocv,
                     motor_voltage_factor, battery_polarization, battery_gauge_v, battery_gauge_pct,
                     battery_terminal, battery_current, battery_soc_after, ground_effect_gain,
-                    ray_gain, dryden_output, dryden_step, quant_sat, kinematics, clamp1, truth,
+                    ray_gain, dryden_output, dryden_step, rotor_turbulence, quant_sat, kinematics, clamp1, truth,
                     sonar_ping, rotor_vibration, gyro_drift, measure,
                     motors_advance, battery_voltage, ground_effect_on, controls, drag_wrench,
                     frd_to_world, pack_voltage, plant_period)

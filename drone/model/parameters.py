@@ -16,6 +16,8 @@ from drone.paramset import Param, ParamSet
 _RS = "RS data"
 # drone.calibration.power.fit over the provided real flights (RS data flights/, imported)
 _FIT = "fit to the real flights (drone.calibration.power)"
+_TURB = ("drone calibrate (drone.calibration.turbulence) on the 7 provided real flights: the "
+         "angular acceleration the motor commands do not explain")
 
 MODEL_PARAMS = ParamSet("model", flight_field="model_params", params=[
     # --- masses -------------------------------------------------------------------------------
@@ -52,13 +54,17 @@ MODEL_PARAMS = ParamSet("model", flight_field="model_params", params=[
     Param("drag_z_n_s_m", "N s/m", 0.03, 0.0, 1.0, "assumed", "larger area seen from below "
           "(the real flights cannot give it: drone.calibration.aero's docstring)",
           "linear drag coefficient, vertical world axis"),
+    Param("rotor_turbulence", "1", 0.0108, 0.0, 0.2, "measured", _TURB,
+          "each rotor's thrust fluctuation std, relative, from the turbulence of its inflow "
+          "(drone.model.cycle.rotor_turbulence; 0: smooth inflow)"),
+    Param("rotor_turbulence_tau_s", "s", 0.049, 0.001, 10.0, "measured", _TURB,
+          "correlation time of each rotor's thrust fluctuation"),
     # --- motors -------------------------------------------------------------------------------
-    Param("motor_tau_s", "s", 0.07, 0.001, 0.5, "measured",
-          "drone.calibration.power.fit_motor_tau over the provided real flights: 0.046-0.155 s "
-          "(per flight 0.059-0.133, median 0.106); the low end of that range, the largest lag "
-          "at which RSE's published attitude gains (which flew the real drone) fly the "
-          "simulator (kd/kp = 0.15 s: at 0.09 s several of the stability envelope's corners "
-          "tumble); the motors alone (8 mm coreless, 66 mm props) would be tens of ms",
+    Param("motor_tau_s", "s", 0.0475, 0.001, 0.5, "measured",
+          "drone.calibration.power.fit_motor_tau (output error) over the 7 provided real "
+          "flights: median of 14 axes 0.0475 s (0.010-0.080; per flight 0.020-0.070); the "
+          "earlier equation-error (ARX) fit read 0.11 s, the rotors' inflow turbulence taken "
+          "for lag (model.rotor_turbulence)",
           "first-order time constant of rotor speed"),
     Param("command_min", "units", 10.0, 0.0, 500.0, "published", _RS,
           "lowest motor command when armed"),

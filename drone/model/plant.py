@@ -162,6 +162,7 @@ class Plant:
         ("dt", REAL, 1), ("prop_izz", REAL, 1), ("com_body", REAL, 3), ("sub_off", REAL, 3),
         ("spin", REAL, 4), ("motor_gain", REAL, 4), ("prop_radius", REAL, 1), ("ge_max", REAL, 1),
         ("ge_ceiling", REAL, 1), ("drag_xy", REAL, 1), ("drag_z", REAL, 1), ("wind", REAL, 3),
+        ("turb", REAL, 4),  # the rotors' inflow turbulence factors (cycle.rotor_turbulence)
         ("effect_p", REAL, MAX_EFFECT_P))  # the plant effects' parameters (drone.model.effects)
 
     def __init__(self, model: DroneModel, *, physics_dt_s: float = 0.001, ground_effect: bool = True,
@@ -210,6 +211,7 @@ class Plant:
         self._free_z, self._free_flags = (contact_free_height(self.mj_model, self._body)
                                           if self.contact_gate else (math.inf, 0))
         self.wind_m_s = (0.0, 0.0, 0.0)  # air velocity, MuJoCo world axes (z up), m/s
+        self.turbulence = (1.0, 1.0, 1.0, 1.0)  # each rotor's thrust factor (its inflow), 1
         self.reset(battery_soc)
 
     def _scale_airframe(self, mass_scale: float, inertia_scale: float) -> None:
@@ -243,6 +245,11 @@ class Plant:
         """Air velocity (gusts) in MuJoCo world axes (z up), m/s: the drag model then acts on
         the air-relative velocity from the next `set_commands` on."""
         self.wind_m_s = (float(vx), float(vy), float(vz))
+
+    def set_turbulence(self, factors) -> None:
+        """Each rotor's thrust factor from its inflow's turbulence (cycle.rotor_turbulence;
+        drone.wind.Air makes them) from the next `set_commands` on."""
+        self.turbulence = tuple(float(f) for f in factors)
 
     # --- names resolved once -----------------------------------------------------------------
     def _resolve_names(self) -> None:
@@ -362,9 +369,9 @@ class Plant:
         ctrl, f, thrust = self._ctrl, self._wrench, [0.0] * 4
         bs = [bat.soc, bat.current_a, bat.vp_v]
         cycle.plant_period([float(c) for c in commands], 1 if armed else 0, period_s, kin, gains,
-                           [qv[i] for i in self._prop_dof], self.wind_m_s, self._mot, t.command,
-                           t.rotor_hz, t.thrust_n, len(t.command), self._bat, CURVE_SOC,
-                           CURVE_SHAPE, len(CURVE_SOC), self._motor_gain, self.model.spin_dirs,
+                           [qv[i] for i in self._prop_dof], self.wind_m_s, self.turbulence,
+                           self._mot, t.command, t.rotor_hz, t.thrust_n, len(t.command),
+                           self._bat, CURVE_SOC, CURVE_SHAPE, len(CURVE_SOC), self._motor_gain, self.model.spin_dirs,
                            self._prop_izz, 1 if self.drag else 0, p.drag_xy_n_s_m, p.drag_z_n_s_m,
                            self.motors.omega, bs, thrust, ctrl, f)
         bat.soc, bat.current_a, bat.vp_v = bs
@@ -433,7 +440,7 @@ class Plant:
             "sub_off": tuple(self._sub_off), "prop_radius": p.prop_radius_m,
             "ge_max": p.ground_effect_max_gain, "ge_ceiling": GROUND_EFFECT_CEILING_M,
             "drag_xy": p.drag_xy_n_s_m, "drag_z": p.drag_z_n_s_m, "wind": tuple(self.wind_m_s),
-            "warn_every": WARNING_CHECK_EVERY, "health_calls": self._health_calls,
+            "turb": tuple(self.turbulence), "warn_every": WARNING_CHECK_EVERY, "health_calls": self._health_calls,
             "warn0": tuple(self._warn0), "effects": int(bool(self.effects)),
             "effect_p": self._effect_p,
             **self.motors.engine_state(control_dt_s), **self.battery.engine_state(control_dt_s)}
