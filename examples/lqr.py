@@ -44,7 +44,8 @@ class LqrConfig:
     vel_xy_max_m_s: float = 0.5  # m/s
     vz_max_m_s: float = 0.3  # m/s
     # p, q, rad/s: small, so the rates are damped hard; the linearization has no motor lag
-    # (MuJoCo's actuators are instant), and at the model's 0.07 s lag 2 rad/s turns it over
+    # (MuJoCo's actuators are instant), which the motors' lag needs (at a 0.07 s lag 2 rad/s
+    # turned it over; at the fitted 0.0475 s it still flies)
     rate_xy_max_rad_s: float = 0.5
     rate_z_max_rad_s: float = 2.0  # r, rad/s
     i_alt_max_m_s: float = 0.05  # altitude-error integral, m s

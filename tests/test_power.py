@@ -128,7 +128,7 @@ def real_flights(tmp_path_factory):
 @pytest.mark.skipif(not FLIGHTS.is_dir(), reason="real flights not present")
 def test_declared_defaults_are_the_fit_over_the_provided_flights(real_flights):
     fitted = power.fit(real_flights)
-    assert len(fitted) == 9  # exponent, four efficiencies, R, R_p, tau_p, capacity
+    assert len(fitted) == 10  # exponent, four efficiencies, lag, R, R_p, tau_p, capacity
     for key, (value, _) in fitted.items():
         name = key.split(".", 1)[1]
         assert MODEL_PARAMS.params[name].default == pytest.approx(value, rel=0.01, abs=1e-3), key
@@ -157,8 +157,37 @@ def test_default_hover_falls_inside_the_real_flights_for_the_motor_and_battery_s
         assert min(values) <= sim[key] <= max(values), (key, sim[key], min(values), max(values))
 
 
-@pytest.mark.parametrize("tau", [0.03, 0.06])
+@pytest.mark.parametrize("tau", [0.03, 0.06, 0.1])
 def test_motor_lag_fit_recovers_the_simulated_time_constant(tau):
+    """Through the rotors' inflow turbulence (on by default), which the equation-error (ARX)
+    fit used before read as lag: 0.081 s for 0.03 s, 0.124 s for 0.06 s."""
     r = drone.fly(duration_s=12.0, seed=1, model_params={"motor_tau_s": tau})
     value, how = power.fit_motor_tau([r.arrays])
-    assert value == pytest.approx(tau, rel=0.2) and "ARX" in how
+    assert value == pytest.approx(tau, abs=0.01) and "output-error" in how
+
+
+def test_the_equation_error_fit_would_read_the_turbulence_as_lag():
+    """Why the lag fit is output error: an ARX fit of a 0.04 s lag reads over twice it once
+    the rotors' inflow is turbulent (and 1.5 times what it reads without), where the
+    output-error fit stays within 0.01 s."""
+    from scipy.signal import butter, lfilter
+
+    def arx(flight):  # y[k] = a y[k-1] + b u[k-1] + c, roll axis, tau = -dt / ln a
+        imu, mot = flight["/sensors/imu"], flight["/motors"]
+        win = power.fidelity.hover_stats(flight)["window"]
+        t = np.asarray(imu["t_s"])
+        sel = (t >= win["t_start_s"]) & (t <= win["t_end_s"])
+        c = [np.asarray(mot[f"cmd{i}"]) for i in range(1, 5)]
+        b, a = butter(2, 25.0 / 100.0)
+        u = lfilter(b, a, (c[0] + c[3]) - (c[1] + c[2]))[sel]
+        y = lfilter(b, a, np.gradient(np.asarray(imu["gyro_x"]), 0.005))[sel]
+        x = np.column_stack([y[:-1], u[:-1], np.ones(len(u) - 1)])
+        coef, *_ = np.linalg.lstsq(x, y[1:], rcond=None)
+        return -0.005 / math.log(coef[0])
+
+    kw = dict(duration_s=12.0, seed=1)
+    smooth = drone.fly(model_params={"motor_tau_s": 0.04, "rotor_turbulence": 0.0}, **kw)
+    rough = drone.fly(model_params={"motor_tau_s": 0.04}, **kw)
+    smooth_tau, rough_tau = arx(smooth.arrays), arx(rough.arrays)  # 0.059, 0.102 s
+    assert rough_tau > 2.0 * 0.04 and rough_tau > 1.5 * smooth_tau, (smooth_tau, rough_tau)
+    assert power.fit_motor_tau([rough.arrays])[0] == pytest.approx(0.04, abs=0.01)

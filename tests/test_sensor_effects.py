@@ -237,93 +237,101 @@ def test_default_hover_falls_inside_the_real_flights_range(hover, real_stats):
     real = [fidelity.hover_stats(f) for f in real_stats]
     for i in range(3):
         _in_real_range(sim, real, "acc_std_m_s2", i)
-    for i in (1, 2):  # gyro x and acc-z's band share: see the xfail below
+    for i in range(3):
         _in_real_range(sim, real, "gyro_std_rad_s", i)
     for i in range(4):
         _in_real_range(sim, real, "motor_std", i)
     for key in ("sonar_std_m", "motor_mean", "motor_spread_pct", "motor_lowest_pct",
-                "battery_sag_v", "battery_drain_v_per_10s"):
+                "battery_sag_v", "battery_drain_v_per_10s", "roll_std_rad", "pitch_std_rad",
+                "acc_z_share_60_100hz"):
         _in_real_range(sim, real, key)
 
 
 @needs_flights
-@pytest.mark.xfail(strict=True, reason="the default hover's attitude is quieter than the real "
-                   "drone's: roll std ~0.0023 rad (real 0.0048-0.043), pitch std ~0.0024 (real "
-                   "0.0029-0.030), gyro x std ~0.035 rad/s (real 0.042-0.19); not the motors' "
-                   "lag (at the real flights' lag the lag-aware pid is as quiet: the test "
-                   "below; RSE's own gains, roll std ~0.0038, too); and acc-z's share at 60-100 Hz (0.99765) sits just above the real "
-                   "flights' highest (0.99763)")
-def test_default_hover_roll_std_falls_inside_the_real_flights_range(hover, real_stats):
-    sim, real = fidelity.hover_stats(hover), [fidelity.hover_stats(f) for f in real_stats]
-    _in_real_range(sim, real, "roll_std_rad")
-    _in_real_range(sim, real, "pitch_std_rad")
-    _in_real_range(sim, real, "gyro_std_rad_s", 0)
-    _in_real_range(sim, real, "acc_z_share_60_100hz")
+def test_without_the_rotors_inflow_turbulence_the_hover_is_quieter_than_every_real_flight(
+        real_stats):
+    """What brings the default hover's attitude into the real range: with smooth inflow
+    (model.rotor_turbulence = 0) the roll, pitch and gyro x move less than in every real
+    flight (roll std ~0.0023 rad against 0.0048-0.043), however the motors lag; with the
+    fitted turbulence (the default, `hover`'s) they fall inside."""
+    real = [fidelity.hover_stats(f) for f in real_stats]
+    smooth = fidelity.hover_stats(drone.fly(duration_s=20.0, seed=0,
+                                            model_params={"rotor_turbulence": 0.0}))
+    for key, index in (("roll_std_rad", None), ("pitch_std_rad", None), ("gyro_std_rad_s", 0)):
+        pick = (lambda s: s[key]) if index is None else (lambda s: s[key][index])
+        assert pick(smooth) < min(pick(s) for s in real if s[key] is not None), key
 
 
-def _band_share(x, lo_hz, hi_hz):
-    """Share of the variance of `x` (sampled every DT) between lo_hz and hi_hz."""
-    x = np.asarray(x) - np.mean(x)
-    f = np.fft.rfftfreq(len(x), DT)
-    power = np.abs(np.fft.rfft(x)) ** 2
-    return float(power[(f >= lo_hz) & (f < hi_hz)].sum() / power[1:].sum())
+def _roll_acceleration_residual(**model_params):
+    from drone.calibration import turbulence
+
+    r = drone.fly(duration_s=20.0, seed=3, controller="rse", model_params=model_params)
+    return turbulence.residual(r.arrays)
 
 
-def _lag_unaware_gains():
-    """The pid's attitude D gains designed without the motor lag (`lag_margin=0`)."""
-    from drone.flight import FlightConfig
-    from drone.flight_setup import fsw_config
-    from drone.fsw.controllers.pid import PidConfig
+def test_turbulence_residual_grows_with_the_thrust_fluctuation_and_its_tau_shifts_it_down():
+    """The fitter's measure (drone.calibration.turbulence.residual): the angular acceleration
+    the motor commands do not explain is small without turbulence, proportional to sigma with
+    it, and a longer correlation time puts more of it below 2 Hz."""
+    r0 = _roll_acceleration_residual(rotor_turbulence=0.0)
+    r1 = _roll_acceleration_residual(rotor_turbulence=0.01, rotor_turbulence_tau_s=0.01)
+    r2 = _roll_acceleration_residual(rotor_turbulence=0.02, rotor_turbulence_tau_s=0.01)
+    slow = _roll_acceleration_residual(rotor_turbulence=0.01, rotor_turbulence_tau_s=0.15)
+    for k in range(2):
+        assert r0["std"][k] < 0.3 * r1["std"][k]
+        assert r2["std"][k] / r1["std"][k] == pytest.approx(2.0, rel=0.15)
+    assert np.mean(slow["low_share"]) > np.mean(r1["low_share"]) + 0.08  # 0.28 against 0.12
 
-    c = PidConfig.design(fsw_config(FlightConfig()).vehicle, lag_margin=0.0)
-    return {"kd_roll_nm_s_rad": c.kd_roll_nm_s_rad, "kd_pitch_nm_s_rad": c.kd_pitch_nm_s_rad}
+
+def test_turbulence_fitter_recovers_a_known_turbulence_from_a_simulated_log():
+    from drone.calibration import turbulence
+
+    flights = [drone.fly(duration_s=20.0, seed=s, controller="rse",
+                         model_params={"rotor_turbulence": 0.015,
+                                       "rotor_turbulence_tau_s": 0.1}).arrays for s in (4, 5)]
+    got = turbulence.fit(flights)
+    assert got["model.rotor_turbulence"][0] == pytest.approx(0.015, rel=0.2)
+    assert 0.05 <= got["model.rotor_turbulence_tau_s"][0] <= 0.2
+    assert all(isinstance(how, str) and how for _, how in got.values())
 
 
 @needs_flights
-def test_the_motor_lag_reaches_the_real_roll_std_only_by_ringing_the_attitude_loop(real_stats):
-    """Why the xfail above is not the motor lag: at the real flights' lag (the default) the
-    pid's attitude D designed without the lag gives a roll std inside the real range, but as a
-    lightly damped ring of the attitude loop (w = 15 rad/s, ~2.4 Hz: most of the variance at
-    1-3 Hz), which twice that lag turns over (tests/test_stability.py's motor_tau_x2 corner);
-    the lag-aware design damps it, and its roll moves less than every real flight's."""
-    real = [fidelity.hover_stats(f) for f in real_stats]
-    lo = min(s["roll_std_rad"] for s in real)
-    gains = _lag_unaware_gains()
-    ring = drone.fly(duration_s=20.0, seed=0, gains=gains)
-    damped = drone.fly(duration_s=20.0, seed=0)
-    roll = {}
-    for name, r in (("ring", ring), ("damped", damped)):
-        e = r.arrays["/estimate"]
-        hover = (e["t_s"] > 8.0) & (e["t_s"] < 20.0)
-        roll[name] = (fidelity.hover_stats(r.arrays)["roll_std_rad"],
-                      _band_share(e["roll_rad"][hover], 1.0, 3.0))
-    assert roll["ring"][0] > lo and roll["ring"][1] > 0.5, roll
-    assert roll["damped"][0] < lo and roll["damped"][1] < 0.3, roll
-    over = drone.fly(duration_s=10.0, seed=0, gains=gains, plant_options={"motor_tau_scale": 2.0})
-    assert over.exit_status in (ExitStatus.UPSIDE_DOWN, ExitStatus.TILT_LIMIT,
-                                ExitStatus.ACCEL_LIMIT), over.exit_status
+def test_declared_turbulence_is_the_fit_over_the_provided_flights(real_stats):
+    from drone.calibration import turbulence
+    from drone.model.parameters import MODEL_PARAMS
+
+    for key, (value, how) in turbulence.fit(real_stats).items():
+        name = key.split(".", 1)[1]
+        assert MODEL_PARAMS.params[name].default == pytest.approx(value, rel=0.02), (key, how)
 
 
-def _yaw_rate_ripple_share(**kw):
-    """Share of the true yaw rate's variance at 25-45 Hz in a noise-free hover."""
-    r = drone.fly(duration_s=6.0, seed=0, sensor_noise=False, **kw)
+def _yaw_rate_ripple_share(model_params=None, **kw):
+    """Share of the true yaw rate's variance at 25-45 Hz in a noise-free hover (no sensor
+    noise, smooth inflow)."""
+    r = drone.fly(duration_s=6.0, seed=0, sensor_noise=False,
+                  model_params={"rotor_turbulence": 0.0, **(model_params or {})}, **kw)
     tw = r.arrays["/truth/twist"]
     hover = (tw["t_s"] > 7.0) & (tw["t_s"] < 11.0)
     share, peak = fidelity.band_share(tw["r_rad_s"][hover], DT, (25.0, 45.0))
     return share, peak
 
 
-def test_the_33_hz_yaw_rate_ripple_is_the_yaw_damping_against_the_spin_up_torque():
-    """Not a sensor effect: at a 0.03 s motor lag, without any sensor noise, the true yaw rate
-    rings at ~34 Hz, and without the yaw rate feedback (kd_yaw = 0) it does not. Above the
-    motors' corner the yaw torque of a command change is the propellers' spin-up reaction
-    I_p dw/dt (I_p / tau_m = 5.3e-6 N m s at 0.03 s against the drag torque's 2 k w = 4.3e-7
-    at hover: ~12x), so the yaw D gain, designed on the drag torque, has ~12x its loop gain
-    there; with the loop's delay it is a lightly damped mode at ~34 Hz. At the real flights'
-    lag (the default, 0.07 s: I_p / tau_m is less than half) it is gone, as on the real
-    drone."""
-    share, _ = _yaw_rate_ripple_share()
-    assert share < 0.3
+def test_the_33_hz_yaw_rate_ripple_is_the_yaw_damping_against_the_spin_up_torque(hover):
+    """Not a sensor effect: at a short motor lag (0.03 s), without any sensor noise or inflow
+    turbulence, the true yaw rate rings at ~34 Hz, and without the yaw rate feedback
+    (kd_yaw = 0) it does not. Above the motors' corner the yaw torque of a command change is
+    the propellers' spin-up reaction I_p dw/dt (I_p / tau_m = 5.3e-6 N m s at 0.03 s against
+    the drag torque's 2 k w = 4.3e-7 at hover: ~12x), so the yaw D gain, designed on the drag
+    torque, has ~12x its loop gain there; with the loop's delay it is a lightly damped mode at
+    ~34 Hz. It is a mode of a flight with nothing else in it: in the default hover (the fitted
+    lag, sensor noise, turbulent inflow) 25-45 Hz holds under 5 % of the gyro z's and the true
+    yaw rate's variance, as in every real flight (0-3 %)."""
+    log = hover.arrays
+    for topic, field in (("/sensors/imu", "gyro_z"), ("/truth/twist", "r_rad_s")):
+        t = log[topic]["t_s"]
+        share, _ = fidelity.band_share(log[topic][field][(t > 8.0) & (t < 20.0)], DT,
+                                       (25.0, 45.0))
+        assert share < 0.05, (topic, share)
     fast = {"motor_tau_s": 0.03}
     share, peak = _yaw_rate_ripple_share(model_params=fast)
     assert share > 0.5 and 30.0 < peak < 38.0

@@ -5,7 +5,7 @@
 
 Gains are what a student would pick: attitude gains that give a ~12 rad/s natural frequency
 (kp = I w^2) and an altitude gain of half the weight per metre. With no damping term, the motor
-lag (0.07 s) and one sample of delay add phase lag to an undamped double integrator, so the
+lag (0.0475 s) and one sample of delay add phase lag to an undamped double integrator, so the
 oscillations grow: this controller does not hold a stable hover, as in the thesis.
 """
 

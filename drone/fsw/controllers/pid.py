@@ -18,10 +18,10 @@ the motor lag tau (`Vehicle.motor_tau_s`, the model's `motor_tau_s`, so a drone 
 motors gets its own gains) to the D term: kd += lag_margin x tau x kp. Under PD,
 J s^2 (tau s + 1) is stable only while kd/kp > tau (Routh), so kd/kp = 2 zeta / w + 2 tau keeps
 it stable to twice the lag it was designed for (the stability envelope's motor_tau x2), with
-2 zeta / w left for the 5 ms sample + 5 ms delay; without that term, at the real flights' lag
-(0.07 s) the attitude loop rings at ~2.4 Hz and twice the lag turns the drone over.
-w = 15 rad/s, zeta 0.8, r = 1/8 for roll/pitch (default `Vehicle`, tau 0.07 s:
-kp_roll = 0.0154 N m/rad, kd_roll = 0.00165 + 0.00216 = 0.0038 N m s/rad; RSE's published
+2 zeta / w left for the 5 ms sample + 5 ms delay; without that term twice the real flights'
+lag turns the drone over (tests/test_stability.py's motor_tau x2 corner).
+w = 15 rad/s, zeta 0.8, r = 1/8 for roll/pitch (default `Vehicle`, tau 0.0475 s:
+kp_roll = 0.0132 N m/rad, kd_roll = 0.00141 + 0.00126 = 0.0027 N m s/rad; RSE's published
 roll gains, which flew the real drone, are 0.02 and 0.003: kd/kp = 0.15 s); yaw w = 6 rad/s,
 zeta 0.9, PD (its drag-torque authority is small); altitude w = 4 rad/s, zeta 0.9, r = 1/4
 (kp = 1.09 N/m, ki = 1.09 N/(m s), kd = 0.49 N s/m), with the integrator frozen while the
