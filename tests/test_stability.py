@@ -16,7 +16,8 @@ holds today; its success rate is a figure of `drone sweep`, not a CI gate.
 Sonar "stuck": from `sonar_stuck_s` on, the sensor repeats its last reading (a hung driver).
 Stuck from power-up it repeats the on-ground junk (~0.438 m, below the estimator's 0.45 m
 minimum), so the estimator must fly on pressure alone and complete. Stuck in flight it repeats
-an in-range value: see the xfail below.
+an in-range value, which the estimator ignores (it uses a sonar reading only when it changed):
+`test_sonar_stuck_in_hover_does_not_let_the_drone_climb_away`.
 """
 
 from __future__ import annotations
