@@ -188,6 +188,27 @@ def test_leave_one_out_calibrates_on_the_others_and_twins_each(tmp_path):
     assert json.loads(json.dumps(loo.as_json(), default=str))["flights"] == loo.flights
 
 
+def test_leave_one_out_reports_how_far_the_real_flights_are_from_each_other():
+    """The baseline column: each real flight against the median of the other real flights."""
+    from types import SimpleNamespace
+
+    from drone.twin import STATS
+
+    reals = {"motor_mean": (1.0, 1.1, 2.0), "acc_z_share": (1.0, 1.0, 1.2)}
+
+    def rows(i):
+        return [{"statistic": name, "real": reals.get(name, (None,) * 3)[i], "sim": None,
+                 "ratio": None, "within_30pct": None} for name, *_ in STATS]
+
+    loo = calibration.LeaveOneOut(["a", "b", "c"], [], [SimpleNamespace(rows=rows(i))
+                                                        for i in range(3)])
+    base = loo.others_median()
+    assert base["motor_mean"] == (0, 3)  # 1.55, 1.5 and 1.05 against 1.0, 1.1 and 2.0
+    assert base["acc_z_share"] == (3, 3)
+    assert base["acc_std_x"] == (0, 0)
+    assert "real vs others' median" in loo.table().splitlines()[1]
+
+
 def test_leave_one_out_example_script(tmp_path, capsys):
     import runpy
 

@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
+
 from drone.errors import DroneError, LogError, ModelError
 
 
@@ -217,19 +219,44 @@ class LeaveOneOut:
         return {name: [next(r for r in t.rows if r["statistic"] == name) for t in self.twins]
                 for name, *_ in STATS}
 
+    def others_median(self) -> dict[str, tuple[int, int]]:
+        """statistic -> (flights whose real value is within 30 % of the median of the other
+        flights' real values, flights with a value): what any prediction from the other
+        flights alone could reach if the simulator were perfect, the real flights' own
+        spread."""
+        from drone.twin import WITHIN
+
+        out = {}
+        for name, rows in self.matrix().items():
+            real = [r["real"] for r in rows]
+            ok = n = 0
+            for i, v in enumerate(real):
+                others = [x for j, x in enumerate(real) if j != i and x is not None]
+                if v is None or not others:
+                    continue
+                med = float(np.median(others))
+                n += 1
+                ok += bool(med == v or (v != 0.0 and abs(med / v - 1.0) <= WITHIN))
+            out[name] = (ok, n)
+        return out
+
     def table(self) -> str:
-        """Per statistic: the ratio sim / real of each flight's twin (* outside 30 %), and how
-        many are within 30 %."""
+        """Per statistic: the ratio sim / real of each flight's twin (* outside 30 %), how
+        many are within 30 %, and how many real flights are within 30 % of the other real
+        flights' median (`others_median`)."""
         from drone.twin import STATS, WITHIN
 
-        head = ["statistic"] + self.flights + [f"within {100 * WITHIN:.0f} %"]
+        head = ["statistic"] + self.flights + [f"within {100 * WITHIN:.0f} %",
+                                               "real vs others' median"]
         cells = [head]
+        base = self.others_median()
         for (name, label, *_), rows in zip(STATS, self.matrix().values()):
             ratio = [("-" if r["within_30pct"] is None else "inf*") if r["ratio"] is None
                      else f"{r['ratio']:.2f}" + ("" if r["within_30pct"] else "*") for r in rows]
             known = [r for r in rows if r["within_30pct"] is not None]
             ok = sum(bool(r["within_30pct"]) for r in known)
-            cells.append([label] + ratio + [f"{ok} of {len(known)}"])
+            cells.append([label] + ratio + [f"{ok} of {len(known)}",
+                                            "{} of {}".format(*base[name])])
         w = [max(len(c[i]) for c in cells) for i in range(len(head))]
         lines = ["leave-one-out: each flight's twin, calibrated on the other flights: "
                  "sim / real (* more than 30 % off)"]
@@ -240,7 +267,9 @@ class LeaveOneOut:
 
     def as_json(self) -> dict:
         return {"flights": self.flights, "params": [str(p) for p in self.params],
-                "statistics": self.matrix()}
+                "statistics": self.matrix(),
+                "real_within_30pct_of_others_median": {
+                    k: {"within": a, "of": b} for k, (a, b) in self.others_median().items()}}
 
 
 def leave_one_out(paths, out_dir, *, fit: dict[str, Callable] | None = None,
