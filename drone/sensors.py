@@ -21,7 +21,9 @@ computations are drone.model.cycle's, shared with the C kernel):
     (cycle.gyro_drift, Gauss-Markov from power-up).
   * Sonar: pings every 1 / sonar_ping_hz s and reads its last ping in between; a ping may be
     missed (the reading held), come back late (a multipath echo, anywhere up to the maximum
-    range) or fall in a no-echo burst (0). Slant range along body +z plus noise. Below its
+    range) or fall in a no-echo burst (0); echoes and bursts more often with range (their
+    probabilities at 1 m times (range / 1 m) ** sonar_fault_range_exp). Slant range along
+    body +z plus noise. Below its
     minimum range the real sensor does not measure: sitting on the ground it reads ~0.438 m of
     junk (the recording's most common values are 0.4356..0.4407 m), so below `sonar_min_m`
     the reading is that junk value plus a little noise. Beyond `sonar_max_m` (no echo) and on
@@ -62,8 +64,8 @@ FITTED = ("drone.calibration.sensors.fit over the 7 provided real flights "
 VIB = {"vib_acc_x": 8.63e-7, "vib_acc_y": 6.22e-7, "vib_acc_z": 7.71e-7, "vib_gyro_x": 7.57e-6,
        "vib_gyro_y": 1.70e-5, "vib_gyro_z": 3.91e-5}
 DRIFT = 0.00698
-PING = {"sonar_ping_hz": 25.0, "sonar_miss_prob": 0.151, "sonar_echo_prob": 0.00259,
-        "sonar_burst_prob": 0.000323, "sonar_burst_stay": 0.75}
+PING = {"sonar_ping_hz": 25.0, "sonar_miss_prob": 0.151, "sonar_echo_prob": 0.00209,
+        "sonar_burst_prob": 0.000262, "sonar_burst_stay": 0.75, "sonar_fault_range_exp": 3.75}
 
 SENSOR_PARAMS = ParamSet("sensors", flight_field="sensor_options", params=[
     Param("acc_noise_x", "m/s^2", 0.0176, 0.0, 1.0, "measured", QUIET, "accelerometer x noise std"),
@@ -147,11 +149,15 @@ SENSOR_PARAMS = ParamSet("sensors", flight_field="sensor_options", params=[
     Param("sonar_miss_prob", "1", PING["sonar_miss_prob"], 0.0, 1.0, "measured", FITTED,
           "probability per ping of no new reading (the last one held)"),
     Param("sonar_echo_prob", "1", PING["sonar_echo_prob"], 0.0, 1.0, "measured", FITTED,
-          "probability per ping of a late (multipath) echo, uniform between range and max"),
+          "probability per ping at 1 m of a late (multipath) echo, uniform between range and "
+          "max"),
     Param("sonar_burst_prob", "1", PING["sonar_burst_prob"], 0.0, 1.0, "measured", FITTED,
-          "probability per ping that a no-echo burst (reads 0) starts"),
+          "probability per ping at 1 m that a no-echo burst (reads 0) starts"),
     Param("sonar_burst_stay", "1", PING["sonar_burst_stay"], 0.0, 0.999, "measured", FITTED,
           "probability per ping that a no-echo burst goes on"),
+    Param("sonar_fault_range_exp", "1", PING["sonar_fault_range_exp"], 0.0, 10.0, "measured",
+          FITTED, "the late-echo and no-echo-burst probabilities grow as (range / 1 m) ** this "
+          "(sonar_echo_prob and sonar_burst_prob are those at 1 m)"),
 ])
 
 BLOCK = 1024  # samples of noise drawn at a time
@@ -247,7 +253,8 @@ class Sensors:
             vib_gz=p.vib_gyro_z * noisy, dlpf_w=2.0 * math.pi * p.imu_dlpf_hz,
             drift=p.gyro_drift * noisy, drift_tau=p.gyro_drift_tau_s, ping_dt=1.0 / p.sonar_ping_hz,
             echo_p=p.sonar_echo_prob * noisy, miss_p=p.sonar_miss_prob * noisy,
-            burst_p=p.sonar_burst_prob * noisy, burst_stay=p.sonar_burst_stay)
+            burst_p=p.sonar_burst_prob * noisy, burst_stay=p.sonar_burst_stay,
+            fault_k=p.sonar_fault_range_exp)
         for i, ph in enumerate(self.vib_phase):
             self._k[f"ph_c{i + 1}"], self._k[f"ph_s{i + 1}"] = math.cos(ph), math.sin(ph)
         for i, (x, y, _) in enumerate(rotor_positions_flu(MODEL_PARAMS.defaults())):

@@ -225,12 +225,13 @@ def test_leave_one_out_example_script(tmp_path, capsys):
 def test_sonar_noise_fitter_recovers_the_simulators_value(noise_m):
     from drone.calibration.sonar_noise import fit
 
-    # 60 s of hover: the steady window holds enough fresh pings (~25 Hz) for a few percent
-    # (30 s left seed 2 a 13 s window, ~270 second differences: +11 %; over seeds 0-7 at 30 s
-    # the fit read 0.88-1.12 x the value, centred on it)
-    r = drone.fly(duration_s=60.0, seed=2, sensor_options={"sonar_noise_m": noise_m})
-    got, how = fit([calibration.Flight(r.arrays, "sim")])["sensors.sonar_noise_m"]
-    assert got == pytest.approx(noise_m, rel=0.1) and "1 flight" in how
+    # three 60 s hovers: a late echo ends a steady window (1 s of rolling sonar std), so one
+    # flight's window can be 12-52 s (seeds 0-5 at 60 s: the fit read 0.88-1.12 x the value,
+    # centred on it); the three together hold ~1000 second differences
+    flights = [calibration.Flight(drone.fly(duration_s=60.0, seed=s, sensor_options={
+        "sonar_noise_m": noise_m}).arrays, f"sim{s}") for s in (0, 1, 2)]
+    got, how = fit(flights)["sensors.sonar_noise_m"]
+    assert got == pytest.approx(noise_m, rel=0.1) and "3 flight" in how
 
 
 def test_sonar_noise_fitter_on_real_flights(flights):

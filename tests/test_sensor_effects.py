@@ -147,6 +147,30 @@ def test_no_echo_bursts_read_zero_for_runs_of_pings():
     assert np.mean(runs) == pytest.approx(1 / (1 - 0.75), rel=0.5)  # mean burst: 4 pings
 
 
+def test_sonar_faults_grow_with_range_as_declared():
+    """Late echoes at 2 m come 2 ** fault_k times as often as at 1 m (k = 2: 4x)."""
+    def echoes(r):
+        s = Sensors(np.random.default_rng(9), sonar_miss_prob=0.0, sonar_echo_prob=0.02,
+                    sonar_burst_prob=0.0, sonar_fault_range_exp=2.0)
+        so = np.array([s.measure(Truth(t_s=k * DT, sonar_range_m=r, battery_v=4.0)).sonar_m
+                       for k in range(40000)])  # 5000 pings
+        return np.sum(so > r + 0.3) / 8 / 5000  # a reading holds for the ping (8 samples)
+
+    near, far = echoes(1.0), echoes(2.0)
+    assert near == pytest.approx(0.02 * (4.0 - 1.3) / 3.0, rel=0.3)  # the echo lands past 1.3 m
+    assert far / near == pytest.approx(4.0 * (4.0 - 2.3) / 2.0 / ((4.0 - 1.3) / 3.0), rel=0.3)
+
+
+def test_fault_range_exponent_is_recovered_from_faults_at_known_altitudes():
+    rng = np.random.default_rng(4)
+    alt = rng.uniform(0.5, 2.0, 200000)  # pings
+    for k in (0.0, 3.0):
+        hits = alt[rng.random(len(alt)) < 0.001 * alt ** k]
+        got, rates = calib.fault_range_exponent(alt, [list(hits), []])
+        assert got == pytest.approx(k, abs=0.5) and rates[0] == pytest.approx(0.001, rel=0.3)
+    assert calib.fault_range_exponent(alt, [[], []]) == (0.0, None)
+
+
 def test_gyro_bias_drift_starts_at_zero_settles_to_its_std_and_forgets_over_tau():
     c = consts(gyro_drift=0.01, gyro_drift_tau_s=5.0)
     rng = np.random.default_rng(2)

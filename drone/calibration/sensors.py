@@ -177,9 +177,42 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return fidelity._runs(mask)
 
 
+FAULT_K_GRID = np.round(np.arange(0.0, 8.0001, 0.25), 2)  # sonar_fault_range_exp's grid
+
+
+def _alts(values) -> str:
+    """'lo-hi' of altitudes (m), or of a list of arrays of them."""
+    v = np.concatenate([np.atleast_1d(np.asarray(x, dtype=np.float64)) for x in values]) \
+        if len(values) else np.zeros(0)
+    return f"{v.min():.2f}-{v.max():.2f}" if len(v) else "-"
+
+
+def fault_range_exponent(ping_alt: np.ndarray, event_alts: list[list[float]]
+                         ) -> tuple[float, tuple[float, ...] | None]:
+    """Maximum likelihood of k in rate_j(r) = a_j r ** k (r the altitude in m, a_j the rate
+    at 1 m of each kind of fault j): the faults as Poisson events over the pings, so for each
+    k each a_j = n_j / sum_i r_i ** k and the log-likelihood is
+    sum_j (sum_e k log r_e + n_j log a_j - n_j); the best k of FAULT_K_GRID and its (a_j).
+    No faults: k = 0 and None (the rates are then the plain counts, 0)."""
+    r = ping_alt[np.isfinite(ping_alt) & (ping_alt > 0.0)]
+    n = [len(e) for e in event_alts]
+    if not sum(n) or not len(r):
+        return 0.0, None
+    best = None
+    for k in FAULT_K_GRID:
+        w = float(np.sum(r ** k))
+        ll = 0.0
+        for e, nj in zip(event_alts, n):
+            if nj:
+                ll += k * float(np.sum(np.log(np.maximum(e, 1e-3)))) + nj * math.log(nj / w) - nj
+        if best is None or ll > best[0] + 1e-12:
+            best = (ll, float(k), tuple(nj / w for nj in n))
+    return best[1], best[2]
+
+
 def fit_sonar(flights: list[dict]) -> dict[str, tuple[float, str]]:
     spacings, pings, missed, echoes, bursts, burst_pings, span_n = [], 0, 0, 0, 0, 0, 0
-    per_flight = []
+    per_flight, ping_alt, echo_alt, burst_alt = [], [], [], []
     for flight in flights:
         so = np.asarray(flight["/sensors/sonar"]["sonar_m"], dtype=np.float64)
         ch = np.flatnonzero(np.diff(so) != 0.0)
@@ -208,27 +241,42 @@ def fit_sonar(flights: list[dict]) -> dict[str, tuple[float, str]]:
         seg, seg_alt = so[idx], alt[idx]
         span_n += len(idx)
         pings += len(idx) / period
+        ping_alt.append(seg_alt[::int(round(period))])
         ch = np.flatnonzero(np.diff(seg) != 0.0)
         missed += int(np.sum(np.maximum(np.rint(np.diff(ch) / period) - 1, 0)))
         for a, b in _runs(seg > seg_alt + fidelity.SONAR_OFF_M):
             if (b - a) <= 1.5 * period:
                 echoes += 1
+                echo_alt.append(seg_alt[a])
         for a, b in _runs(seg == 0.0):
             bursts += 1
+            burst_alt.append(seg_alt[a])
             burst_pings += max(1, int(round((b - a) / period)))
     if pings == 0:
         raise LogError("flights", "no airborne span", "give flights that take off")
     where = f"{len(flights)} flights, {span_n} airborne samples (~{pings:.0f} pings)"
     mean_len = burst_pings / bursts if bursts else 1.0
+    k, per_m = fault_range_exponent(np.concatenate(ping_alt) if ping_alt else np.zeros(0),
+                                    [echo_alt, burst_alt])
+    echo_p, burst_p = (echoes / pings, bursts / pings) if per_m is None else per_m
+    at = (f"{len(echo_alt) + len(burst_alt)} faults at {_alts(echo_alt + burst_alt)} m"
+          if echo_alt or burst_alt else "no faults")
     return {
         f"{SET}.sonar_ping_hz": (1.0 / (period * fidelity_dt(flights)),
                                  f"1 / median spacing of reading changes ({period:.0f} samples) "
                                  f"over {len(flights)} flights"),
         f"{SET}.sonar_miss_prob": (missed / pings, f"{missed} missed pings (reading held 2+ "
                                    f"ping periods) of {where}"),
-        f"{SET}.sonar_echo_prob": (echoes / pings, f"{echoes} one-ping readings > "
-                                   f"{fidelity.SONAR_OFF_M} m above the altitude of {where}"),
-        f"{SET}.sonar_burst_prob": (bursts / pings, f"{bursts} runs of zero readings of {where}"),
+        f"{SET}.sonar_echo_prob": (echo_p, f"{echoes} one-ping readings > "
+                                   f"{fidelity.SONAR_OFF_M} m above the altitude of {where}, "
+                                   f"at 1 m under sonar_fault_range_exp"),
+        f"{SET}.sonar_burst_prob": (burst_p, f"{bursts} runs of zero readings of {where}, at "
+                                    f"1 m under sonar_fault_range_exp"),
+        f"{SET}.sonar_fault_range_exp": (k, f"maximum likelihood (Poisson, per ping, rate "
+                                         f"~ altitude ** k, k on a grid {FAULT_K_GRID[0]:g}-"
+                                         f"{FAULT_K_GRID[-1]:g}) of the late echoes and "
+                                         f"no-echo bursts against each ping's altitude: "
+                                         f"{at}, {pings:.0f} pings at {_alts(ping_alt)} m"),
         f"{SET}.sonar_burst_stay": (1.0 - 1.0 / mean_len,
                                     f"1 - 1 / mean zero-run length ({mean_len:.1f} pings) of "
                                     f"{where}"),

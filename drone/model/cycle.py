@@ -414,14 +414,14 @@ def rotor_turbulence(c: Vec, x: Out, n: Vec, out: Out) -> None:
 SENS = ("alsb", "glsb", "ar", "gr", "smin", "smax", "junk", "junk_std", "flow_dt", "flow_std",
         "flow_min", "flow_max", "sonar_std", "drop", "p0", "grad", "p_std", "p_dead", "stuck_s",
         "vib_ax", "vib_ay", "vib_az", "vib_gx", "vib_gy", "vib_gz", "dlpf_w", "drift", "drift_tau",
-        "ping_dt", "echo_p", "miss_p", "burst_p", "burst_stay",
+        "ping_dt", "echo_p", "miss_p", "burst_p", "burst_stay", "fault_k",
         "ph_c1", "ph_c2", "ph_c3", "ph_c4", "ph_s1", "ph_s2", "ph_s3", "ph_s4",
         "arm_c1", "arm_c2", "arm_c3", "arm_c4", "arm_s1", "arm_s2", "arm_s3", "arm_s4")
 (S_ALSB, S_GLSB, S_AR, S_GR, S_SMIN, S_SMAX, S_JUNK, S_JUNK_STD, S_FLOW_DT, S_FLOW_STD,
  S_FLOW_MIN, S_FLOW_MAX, S_SONAR_STD, S_DROP, S_P0, S_GRAD, S_P_STD, S_P_DEAD,
  S_STUCK_S, S_VIB_AX, S_VIB_AY, S_VIB_AZ, S_VIB_GX, S_VIB_GY, S_VIB_GZ, S_DLPF_W, S_DRIFT,
  S_DRIFT_TAU,
- S_PING_DT, S_ECHO_P, S_MISS_P, S_BURST_P, S_BURST_STAY, S_PH_C1, S_PH_C2, S_PH_C3, S_PH_C4,
+ S_PING_DT, S_ECHO_P, S_MISS_P, S_BURST_P, S_BURST_STAY, S_FAULT_K, S_PH_C1, S_PH_C2, S_PH_C3, S_PH_C4,
  S_PH_S1, S_PH_S2, S_PH_S3, S_PH_S4, S_ARM_C1, S_ARM_C2, S_ARM_C3, S_ARM_C4, S_ARM_S1,
  S_ARM_S2, S_ARM_S3, S_ARM_S4) = range(len(SENS))
 # ph_c/ph_s: cos, sin of each propeller's axial-imbalance phase (drawn per flight); arm_c/arm_s:
@@ -449,10 +449,15 @@ def sonar_ping(r: float, n: Vec, c: Vec, st: Out) -> float:
     """One ping's reading of the true slant range r (m): junk below the minimum range, 0 beyond
     the maximum (no echo); in range the range plus noise, or, with probability echo_p, a late
     (multipath) echo from anywhere between r and the maximum range. A no-echo burst (reads 0)
-    starts with probability burst_p per ping and goes on with probability burst_stay."""
+    starts with probability burst_p per ping and goes on with probability burst_stay. Both
+    fault probabilities are those at 1 m, times (r / 1 m) ** fault_k: the direct echo weakens
+    with range (the real flights' faults come above 0.9 m)."""
+    g = 1.0
+    if c[S_FAULT_K] != 0.0 and r > 0.0 and math.isfinite(r):
+        g = r ** c[S_FAULT_K]
     if st[ST_BURST] > 0.5:
         st[ST_BURST] = 1.0 if n[N_BURST] < c[S_BURST_STAY] else 0.0
-    elif n[N_BURST] < c[S_BURST_P]:
+    elif n[N_BURST] < c[S_BURST_P] * g:
         st[ST_BURST] = 1.0
     if st[ST_BURST] > 0.5:
         return 0.0
@@ -460,7 +465,7 @@ def sonar_ping(r: float, n: Vec, c: Vec, st: Out) -> float:
         return c[S_JUNK] + c[S_JUNK_STD] * n[N_JUNK]
     if r > c[S_SMAX] or not math.isfinite(r):
         return 0.0
-    if n[N_ECHO] < c[S_ECHO_P]:
+    if n[N_ECHO] < c[S_ECHO_P] * g:
         return r + (c[S_SMAX] - r) * n[N_ECHO_RANGE]
     return r + c[S_SONAR_STD] * n[N_SONAR]
 

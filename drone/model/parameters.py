@@ -57,7 +57,7 @@ MODEL_PARAMS = ParamSet("model", flight_field="model_params", params=[
     Param("rotor_turbulence", "1", 0.0108, 0.0, 0.2, "measured", _TURB,
           "each rotor's thrust fluctuation std, relative, from the turbulence of its inflow "
           "(drone.model.cycle.rotor_turbulence; 0: smooth inflow)"),
-    Param("rotor_turbulence_tau_s", "s", 0.049, 0.001, 10.0, "measured", _TURB,
+    Param("rotor_turbulence_tau_s", "s", 0.0503, 0.001, 10.0, "measured", _TURB,
           "correlation time of each rotor's thrust fluctuation"),
     # --- motors -------------------------------------------------------------------------------
     Param("motor_tau_s", "s", 0.0475, 0.001, 0.5, "measured",
