@@ -276,7 +276,7 @@ def test_without_the_rotors_inflow_turbulence_the_hover_is_quieter_than_every_re
         real_stats):
     """What brings the default hover's attitude into the real range: with smooth inflow
     (model.rotor_turbulence = 0) the roll, pitch and gyro x move less than in every real
-    flight (roll std ~0.0023 rad against 0.0048-0.043), however the motors lag; with the
+    flight (roll std ~0.0022 rad against 0.0048-0.043), however the motors lag; with the
     fitted turbulence (the default, `hover`'s) they fall inside."""
     real = [fidelity.hover_stats(f) for f in real_stats]
     smooth = fidelity.hover_stats(drone.fly(duration_s=20.0, seed=0,

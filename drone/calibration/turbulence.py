@@ -16,16 +16,17 @@ longest airborne stretch of a flight (all motors > 100, the estimate above 0.45 
 at each end; at least MIN_S left) this gives the residual's std per axis and the share of its
 variance below LOW_BAND_HZ.
 
-On the provided real flights r is 0.75-4.0 rad/s^2 (roll) and 0.85-3.5 (pitch); on the
-simulator without turbulence 0.14-0.30 (what the fit's form misses: the lag's exact shape, the
+On the provided real flights r is 0.79-4.0 rad/s^2 (roll) and 0.84-3.95 (pitch); on the
+simulator without turbulence 0.18-0.32 (what the fit's form misses: the lag's exact shape, the
 propellers' reaction torque). The closed loop makes the residual a biased measure of the
 disturbance (the controller's commands answer it, and the fit gives part of it to the k_i), so
 the fit is not inverted analytically but against the simulator itself: hovers flown by the
 controller of the real flights (`rse`) at REF_SIGMA and each correlation time of TAU_GRID_S,
 analysed the same way, give the residual per unit sigma and the low-band share per tau
 (`reference`, computed once per process). The residual grows linearly with sigma (0.005 /
-0.01 / 0.02 give 1.28 / 2.50 / 4.94 rad/s^2 on roll), and with tau its low-band share
-(0.12 at 0.02 s, 0.21 at 0.06 s, 0.28 at 0.15 s).
+0.01 / 0.02 give 1.42 / 2.78 / 5.62 rad/s^2 on roll at tau 0.05 s, `rse`, seed 3), and its
+low-band share with tau (the reference's 0.11 / 0.12 / 0.19 / 0.23 at 0.01 / 0.02 / 0.05 /
+0.1 s; 0.20 at 0.2 s, so the grid's top is kept to the monotone part).
 
   * model.rotor_turbulence_tau_s: the tau whose share is the flights' median share (log-linear
     between grid points, clamped to the grid);
