@@ -118,18 +118,10 @@ SENSOR_PARAMS = ParamSet("sensors", flight_field="sensor_options", params=[
           "1: the pressure sensor never reads (reports 0 Pa), as a dead MS5607 would"),
     # rotor-synchronous vibration (cycle.rotor_vibration): amplitude per rotor at the IMU
     # before the low-pass, k w^2 (accelerometer) and k w (gyro), w the rotor speed in rad/s
-    Param("vib_acc_x", "m/s^2/(rad/s)^2", VIB["vib_acc_x"], 0.0, 1e-4, "measured", FITTED,
-          "accelerometer x vibration per rotor per (rotor speed)^2"),
-    Param("vib_acc_y", "m/s^2/(rad/s)^2", VIB["vib_acc_y"], 0.0, 1e-4, "measured", FITTED,
-          "accelerometer y vibration per rotor per (rotor speed)^2"),
-    Param("vib_acc_z", "m/s^2/(rad/s)^2", VIB["vib_acc_z"], 0.0, 1e-4, "measured", FITTED,
-          "accelerometer z vibration per rotor per (rotor speed)^2"),
-    Param("vib_gyro_x", "rad/s/(rad/s)", VIB["vib_gyro_x"], 0.0, 1e-2, "measured", FITTED,
-          "gyro x vibration per rotor per rotor speed"),
-    Param("vib_gyro_y", "rad/s/(rad/s)", VIB["vib_gyro_y"], 0.0, 1e-2, "measured", FITTED,
-          "gyro y vibration per rotor per rotor speed"),
-    Param("vib_gyro_z", "rad/s/(rad/s)", VIB["vib_gyro_z"], 0.0, 1e-2, "measured", FITTED,
-          "gyro z vibration per rotor per rotor speed"),
+    *(Param(f"vib_acc_{a}", "m/s^2/(rad/s)^2", VIB[f"vib_acc_{a}"], 0.0, 1e-4, "measured",
+            FITTED, f"accelerometer {a} vibration per rotor per (rotor speed)^2") for a in "xyz"),
+    *(Param(f"vib_gyro_{a}", "rad/s/(rad/s)", VIB[f"vib_gyro_{a}"], 0.0, 1e-2, "measured",
+            FITTED, f"gyro {a} vibration per rotor per rotor speed") for a in "xyz"),
     Param("imu_dlpf_hz", "Hz", 98.0, 5.0, 260.0, "assumed",
           "MPU6050 DLPF_CFG 2 (98 Hz gyro): RSE's HAL reads the FIFO at 1 kHz (5 samples per "
           "5 ms cycle, embcode/HAL.h HAL_fifo_size), so the DLPF is on (CFG 1-6), and the quiet "

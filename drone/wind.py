@@ -45,7 +45,7 @@ from drone.model.engine import INT, REAL
 FT_M = 0.3048  # m per ft
 MIN_ALT_FT = 10.0  # lower end of MIL-F-8785C's low-altitude model, ft
 BLOCK = 1024  # steps of noise drawn at a time
-NOISE_COLS = 9  # normals per step: the gusts' u, lateral (2), vertical (2); the four rotors'
+NOISE_COLS = cycle.AIR_COLS  # normals per step: the gusts' u, lateral (2), vertical (2); rotors'
 
 
 @dataclass(frozen=True)
@@ -169,8 +169,8 @@ class DrydenWind:
         return [float(chol[0, 0] * n1), float(chol[1, 0] * n1 + chol[1, 1] * n2)]
 
     def noise_rows(self, n: int) -> np.ndarray:
-        """The next n rows of normals, one (n, NOISE_COLS) array, drawn BLOCK rows at a time: the only
-        source of the gusts' noise (the C kernel takes it in chunks, `step` row by row)."""
+        """The next n rows of normals, one (n, NOISE_COLS) array, drawn BLOCK rows at a time: the
+        only source of the air's noise (the C kernel takes it in chunks, `step` row by row)."""
         parts = []
         while n > 0:
             if self._i >= len(self._block):
@@ -192,6 +192,6 @@ class DrydenWind:
         out = self.wind
         cycle.dryden_step(self._u, self._lat, self._ver, self._x, n, self._out)
         self.wind = tuple(self._out)
-        cycle.rotor_turbulence(self._tc, self._tx, n[5:], self._turb)
+        cycle.rotor_turbulence(self._tc, self._tx, n, self._turb)
         self.turbulence = tuple(self._turb)
         return out

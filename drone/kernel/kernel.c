@@ -81,7 +81,7 @@ static void dryden_step(Kernel *K, const double *n)
 {
     py_frd_to_world(K->frd_sign, K->dr_out, K->wind);  /* the drag's air velocity: MuJoCo axes */
     py_dryden_step(K->dr_u, K->dr_lat, K->dr_ver, K->dr_x, n, K->dr_out);
-    py_rotor_turbulence(K->turb_c, K->turb_x, n + 5, K->turb);  /* the rotors' inflow */
+    py_rotor_turbulence(K->turb_c, K->turb_x, n, K->turb);  /* the rotors' inflow */
 }
 
 /* Plant.state_finite: drone.model.cycle.state_finite, generated */

@@ -239,7 +239,8 @@ def pack_voltage(bat_state: Vec, bat: Vec, curve_soc: Vec, curve_shape: Vec, n: 
 
 
 def plant_period(cmd: Vec, armed: int, h: float, kin: Vec, ge: Vec, prop_w: Vec, wind: Vec,
-                 turb: Vec, mot: Vec, tab_cmd: Vec, tab_hz: Vec, tab_thrust: Vec, n_tab: int, bat: Vec,
+                 turb: Vec, mot: Vec, tab_cmd: Vec, tab_hz: Vec, tab_thrust: Vec, n_tab: int,
+                 bat: Vec,
                  curve_soc: Vec, curve_shape: Vec, n_curve: int, gain: Vec, spin: Vec,
                  prop_izz: float, drag: int, c_xy: float, c_z: float, omega: Out,
                  bat_state: Out, thrust: Out, ctrl: Out, xfrc: Out) -> None:
@@ -396,17 +397,23 @@ def truth(t: float, qp: Vec, k: Vec, sd: Vec, acc: int, sonar: int, s: Vec, batt
 
 
 # --- the rotors' inflow turbulence ---------------------------------------------------------
-# c: sigma (relative thrust std), a = exp(-h / tau), sqrt(1 - a^2); x: the four unit processes
+# c: sigma (relative thrust std), a = exp(-h / tau), sqrt(1 - a^2); x: the four unit processes.
+# One row of the air's normals (drone.wind): the gusts' AIR_GUST_COLS, then the four rotors'
+AIR_GUST_COLS = 5  # the Dryden filters': u, lateral (2), vertical (2)
+AIR_COLS = AIR_GUST_COLS + 4
+
+
 def rotor_turbulence(c: Vec, x: Out, n: Vec, out: Out) -> None:
     """Each rotor's thrust factor for this period, out[i] = 1 + sigma x_i, then the unit
-    first-order Gauss-Markov processes x_i advance one period on the normals n (4): the air a
+    first-order Gauss-Markov processes x_i advance one period on the rotors' normals of the
+    air's row n (n[AIR_GUST_COLS + i]): the air a
     hovering rotor draws in is turbulent (indoors, much of it the drone's own recirculating
     wake), and at the induced velocity of a 68 g drone's rotor (~4.5 m/s) a few cm/s of inflow
     change the thrust by a percent; rotor-sized eddies, so the four are independent. Sampled
     exactly at the period (x <- a x + sqrt(1 - a^2) n)."""
     for i in range(4):
         out[i] = 1.0 + c[0] * x[i]
-        x[i] = c[1] * x[i] + c[2] * n[i]
+        x[i] = c[1] * x[i] + c[2] * n[AIR_GUST_COLS + i]
 
 
 # --- sensors ---------------------------------------------------------------------------------
@@ -421,7 +428,8 @@ SENS = ("alsb", "glsb", "ar", "gr", "smin", "smax", "junk", "junk_std", "flow_dt
  S_FLOW_MIN, S_FLOW_MAX, S_SONAR_STD, S_DROP, S_P0, S_GRAD, S_P_STD, S_P_DEAD,
  S_STUCK_S, S_VIB_AX, S_VIB_AY, S_VIB_AZ, S_VIB_GX, S_VIB_GY, S_VIB_GZ, S_DLPF_W, S_DRIFT,
  S_DRIFT_TAU,
- S_PING_DT, S_ECHO_P, S_MISS_P, S_BURST_P, S_BURST_STAY, S_FAULT_K, S_PH_C1, S_PH_C2, S_PH_C3, S_PH_C4,
+ S_PING_DT, S_ECHO_P, S_MISS_P, S_BURST_P, S_BURST_STAY, S_FAULT_K, S_PH_C1, S_PH_C2, S_PH_C3,
+ S_PH_C4,
  S_PH_S1, S_PH_S2, S_PH_S3, S_PH_S4, S_ARM_C1, S_ARM_C2, S_ARM_C3, S_ARM_C4, S_ARM_S1,
  S_ARM_S2, S_ARM_S3, S_ARM_S4) = range(len(SENS))
 # ph_c/ph_s: cos, sin of each propeller's axial-imbalance phase (drawn per flight); arm_c/arm_s:
@@ -607,7 +615,8 @@ KERNEL_FUNCTIONS = (state_finite, contact_free, step_flags, table_interp, rotor_
                     motor_clamp, battery_ocv,
                     motor_voltage_factor, battery_polarization, battery_gauge_v, battery_gauge_pct,
                     battery_terminal, battery_current, battery_soc_after, ground_effect_gain,
-                    ray_gain, dryden_output, dryden_step, rotor_turbulence, quant_sat, kinematics, clamp1, truth,
+                    ray_gain, dryden_output, dryden_step, rotor_turbulence, quant_sat, kinematics,
+                    clamp1, truth,
                     sonar_ping, rotor_vibration, gyro_drift, measure,
                     motors_advance, battery_voltage, ground_effect_on, controls, drag_wrench,
                     frd_to_world, pack_voltage, plant_period)
